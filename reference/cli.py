@@ -1,0 +1,105 @@
+"""``python -m reference render|dataset``: Mitsuba 3 ground truth on disk.
+
+Bad input (an invalid scene or camera file, a bad option) exits 2 with one line naming the
+problem, and nothing is written to ``--out``: outputs are built in a staging folder and
+merged in only when complete (`core.atomic.staged_dir`).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from core.cli import ArgumentParser, UserError, run
+
+PROG = "python -m reference"
+DEFAULT_K = 3
+
+
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description="Mitsuba 3 ground truth of the sphere-on-a-plane "
+                       "scene: every shading component and the pixel-centre geometry.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
+    r = sub.add_parser(
+        "render", help="render the components of every camera of a transforms JSON",
+        description="Writes OUT/<frame>/<component>.exr (float32 linear) for ambient, diffuse, "
+        "specular, shadow, composite, depth, normal, mask, and OUT/<frame>/composite.png "
+        "(sRGB preview). Shading is box-averaged over K x K unjittered stratified "
+        "sub-samples (spp = K*K); geometry is that of the pixel-centre ray.")
+    r.add_argument("--scene", required=True, help="scene TOML file")
+    r.add_argument("--cameras", required=True, help="NeRF-synthetic transforms JSON")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--supersample", type=int, default=DEFAULT_K, metavar="K",
+                   help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
+    d = sub.add_parser(
+        "dataset", help="write a NeRF-synthetic dataset (nerfstudio / instant-ngp readable)",
+        description="N views on the upper hemisphere (radius 4.03, camera_angle_x "
+        "0.7494921684265137, R x R pixels), split in order: 10% val and 10% test (rounded, "
+        "at least 1 each), the rest train (N >= 3). Writes transforms_{train,val,test}.json, "
+        "<split>/r_<i>.png (sRGB composite), <split>/r_<i>.exr (linear composite), "
+        "<split>/r_<i>_depth.exr, r_<i>_normal.exr, r_<i>_mask.exr (pixel-centre geometry) "
+        "and scene.toml.")
+    d.add_argument("--scene", required=True, help="scene TOML file")
+    d.add_argument("--views", type=int, required=True, metavar="N", help="number of views")
+    d.add_argument("--res", type=int, required=True, metavar="R", help="image side in pixels")
+    d.add_argument("--out", required=True, help="output folder")
+    d.add_argument("--seed", type=int, default=0, metavar="X",
+                   help="seed of the view directions (default 0)")
+    d.add_argument("--supersample", type=int, default=DEFAULT_K, metavar="K",
+                   help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
+    return p
+
+
+def _check_k(k: int) -> int:
+    if not 1 <= k <= 16:
+        raise UserError(f"--supersample: expected an integer in [1, 16], got {k}")
+    return k
+
+
+def _render(args) -> int:
+    from core.atomic import staged_dir
+    from core.cameras import load_cameras
+    from core.scene import load_scene
+
+    scene = load_scene(args.scene)
+    cameras = load_cameras(args.cameras)
+    k = _check_k(args.supersample)
+    from reference.renderer import ReferenceRenderer
+    from reference.writers import write_components
+
+    r = ReferenceRenderer(scene)
+    with staged_dir(args.out) as stage:
+        for cam in cameras:
+            write_components(stage / cam.name, r.render(cam, k=k))
+    print(f"wrote {len(cameras)} frame(s) to {args.out}")
+    return 0
+
+
+def _dataset(args) -> int:
+    from core.atomic import staged_dir
+    from core.scene import load_scene
+    from reference.dataset import dataset_cameras
+
+    scene = load_scene(args.scene)
+    k = _check_k(args.supersample)
+    dataset_cameras(args.views, args.res, args.seed)  # validates before anything is written
+    from reference.dataset import write_dataset
+
+    with staged_dir(args.out) as stage:
+        counts = write_dataset(scene, stage, views=args.views, res=args.res, seed=args.seed, k=k)
+    print(f"wrote {sum(counts.values())} views ({counts['train']} train, {counts['val']} val, "
+          f"{counts['test']} test) to {args.out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    return {"render": _render, "dataset": _dataset}[args.command](args)
+
+
+def entry(argv: Sequence[str] | None = None) -> int:
+    return run(main, argv, prog=PROG)
+
+
+if __name__ == "__main__":
+    sys.exit(entry())

@@ -1,0 +1,98 @@
+"""One-pass Mitsuba integrator for every ground-truth component (``type = "components"``).
+
+Per camera ray, with Mitsuba's own machinery only:
+
+* one ``scene.ray_intersect`` (Mitsuba's ray tracer) for the hit, its normal and shape;
+* one ``scene.sample_emitter_direction`` (the point light: direction, and ``I / d^2``);
+* one ``scene.ray_test`` towards the light (the shadow ray, visibility V);
+* the hit's BSDF ``eval`` twice, with a diffuse-only and a glossy-only `BSDFContext`.
+
+This is exactly the arithmetic of Mitsuba's ``direct`` integrator with
+``emitter_samples = 1, bsdf_samples = 0`` for a delta light (``f * cos * I / d^2 * V``), split
+into lobes; ``tests/test_reference_integrator.py`` checks it against ``direct`` itself.
+
+The main output is ``diffuse + specular`` (what ``direct`` returns). AOVs, in order
+(`AOV_NAMES`)::
+
+    albedo.R/G/B     bsdf.eval_diffuse_reflectance (rho), 0 where nothing is hit
+    diffuse.R/G/B    rho / pi * E
+    specular.R/G/B   k_s (N + 2) / (2 pi) max(0, r.v)^N * E
+    shadow           1 where the ray hits and is lit (V = 1 and n.l > 0), else 0
+    depth            ``si.t`` (from the ray origin, which Mitsuba's camera puts on the near
+                     plane: the caller adds ``near_clip / cos``), 0 where nothing is hit
+    nx/ny/nz         the geometric normal, 0 where nothing is hit
+    mask             0 none, 1 the shape registered as the sphere, 2 anything else hit
+
+Supersampled with a box filter these AOVs are box averages of the sub-samples, so ``shadow``
+becomes the fraction of lit sub-samples; geometry should be read at one sample per pixel.
+"""
+
+from __future__ import annotations
+
+from core.mitsuba_env import import_drjit, import_mitsuba
+
+mi = import_mitsuba()
+dr = import_drjit()
+
+PLUGIN_NAME = "components"
+
+AOV_NAMES = ["albedo.R", "albedo.G", "albedo.B", "diffuse.R", "diffuse.G", "diffuse.B",
+             "specular.R", "specular.G", "specular.B", "shadow", "depth",
+             "nx", "ny", "nz", "mask"]
+
+# Channel slices of the developed image: RGB of the main output first, then the AOVs.
+CHANNELS = {"direct": slice(0, 3), "albedo": slice(3, 6), "diffuse": slice(6, 9),
+            "specular": slice(9, 12), "shadow": 12, "depth": 13, "normal": slice(14, 17),
+            "mask": 17}
+
+
+class ComponentIntegrator(mi.SamplingIntegrator):
+    """Ambient (albedo), diffuse, specular, shadow and geometry in one pass."""
+
+    def __init__(self, props: mi.Properties) -> None:
+        mi.SamplingIntegrator.__init__(self, props)
+        self.sphere_id = None  # set by `set_sphere`; the mask's 1
+
+    def set_sphere(self, shape) -> None:
+        """Remember which shape of the scene is the sphere (for ``mask``)."""
+        self.sphere_id = dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))
+        dr.make_opaque(self.sphere_id)
+
+    def aov_names(self) -> list[str]:
+        return AOV_NAMES
+
+    def sample(self, scene, sampler, ray, medium=None, active=True):
+        si = scene.ray_intersect(mi.Ray3f(ray), active)
+        hit = active & si.is_valid()
+        bsdf = si.bsdf(ray)
+
+        # The light: Mitsuba samples it (direction, distance, weight I / d^2).
+        ds, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(hit), False, hit)
+        visible = hit & ~scene.ray_test(si.spawn_ray_to(ds.p), hit)
+        wo = si.to_local(ds.d)
+
+        ctx_d = mi.BSDFContext(mi.TransportMode.Radiance, +mi.BSDFFlags.DiffuseReflection)
+        ctx_g = mi.BSDFContext(mi.TransportMode.Radiance, +mi.BSDFFlags.GlossyReflection)
+        zero = mi.Color3f(0.0)
+        diffuse = dr.select(visible, bsdf.eval(ctx_d, si, wo, visible) * em_weight, zero)
+        specular = dr.select(visible, bsdf.eval(ctx_g, si, wo, visible) * em_weight, zero)
+        albedo = dr.select(hit, bsdf.eval_diffuse_reflectance(si, hit), zero)
+
+        lit = visible & (dr.dot(si.n, ds.d) > 0.0)
+        n = dr.select(hit, si.n, mi.Vector3f(0.0))
+        if self.sphere_id is None:
+            mask = dr.select(hit, mi.Float(2.0), 0.0)
+        else:
+            is_sphere = dr.reinterpret_array(mi.UInt32, si.shape) == self.sphere_id
+            mask = dr.select(hit, dr.select(is_sphere, mi.Float(1.0), 2.0), 0.0)
+        aovs = [albedo.x, albedo.y, albedo.z, diffuse.x, diffuse.y, diffuse.z,
+                specular.x, specular.y, specular.z,
+                dr.select(lit, mi.Float(1.0), 0.0), dr.select(hit, si.t, 0.0),
+                n.x, n.y, n.z, mask]
+        return mi.Spectrum(diffuse + specular), hit, aovs
+
+    def to_string(self) -> str:
+        return "ComponentIntegrator[]"
+
+
+mi.register_integrator(PLUGIN_NAME, lambda props: ComponentIntegrator(props))

@@ -1,0 +1,121 @@
+"""The one place a `core.scene.Scene` and a `core.cameras.Camera` become Mitsuba objects.
+
+Scene: a ``sphere`` with the ``normalised_phong`` BSDF (`reference.phong`), a ``rectangle``
+of half side ``plane.extent`` at ``z = plane.height`` (normal +z) with the ``diffuse`` BSDF, a
+``point`` light of radiant intensity ``light.intensity``, no environment (black background).
+The ambient term is not part of the Mitsuba scene: it is rho * A, from the albedo AOV.
+
+Sensor: ``perspective`` with ``to_world = c2w @ diag(-1, 1, -1, 1)``, ``fov_axis = 'x'``,
+``fov = degrees(camera_angle_x)``, a tiny ``near_clip`` (`NEAR_CLIP`, corrected for in depth),
+an ``hdrfilm`` with a ``box`` filter and the ``stratified`` sampler, ``jitter = false``,
+``k * k`` samples per pixel: sub-samples at (i + (a + 0.5)/k, j + (b + 0.5)/k).
+
+Names in `mitsuba.traverse` of the scene (`PARAM_KEYS`) let the renderer change the light and
+the colours without rebuilding anything.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from core.cameras import Camera
+from core.mitsuba_env import import_mitsuba
+from core.scene import Scene
+
+mi = import_mitsuba()
+
+import reference.integrator  # noqa: E402,F401  (registers "components")
+import reference.phong  # noqa: E402,F401  (registers "normalised_phong")
+
+NEAR_CLIP = 1e-4
+FAR_CLIP = 1e4
+OPENGL_TO_MITSUBA = np.diag([-1.0, 1.0, -1.0, 1.0])
+
+# traverse() keys of the values that may change without a rebuild.
+PARAM_KEYS = {
+    "light_position": "light.position",
+    "light_intensity": "light.intensity.value",
+    "sphere_albedo": "sphere.bsdf.reflectance",
+    "sphere_specular": "sphere.bsdf.specular",
+    "sphere_shininess": "sphere.bsdf.shininess",
+    "plane_albedo": "plane.bsdf.reflectance.value",
+}
+
+
+def geometry_key(scene: Scene) -> tuple:
+    """What forces a rebuild when it changes: the shapes (colours and light do not)."""
+    return (scene.sphere.center, scene.sphere.radius, scene.plane.height, scene.plane.extent)
+
+
+def param_values(scene: Scene) -> dict[str, object]:
+    """``traverse`` key -> value for every cheaply changeable field of ``scene``."""
+    return {
+        PARAM_KEYS["light_position"]: mi.Point3f(*scene.light.position),
+        PARAM_KEYS["light_intensity"]: mi.Color3f(*scene.light.intensity),
+        PARAM_KEYS["sphere_albedo"]: mi.Color3f(*scene.sphere.albedo),
+        PARAM_KEYS["sphere_specular"]: mi.Float(scene.sphere.specular),
+        PARAM_KEYS["sphere_shininess"]: mi.Float(scene.sphere.shininess),
+        PARAM_KEYS["plane_albedo"]: mi.Color3f(*scene.plane.albedo),
+    }
+
+
+def scene_dict(scene: Scene) -> dict:
+    """The Mitsuba scene dictionary of ``scene`` (no sensor, no integrator)."""
+    T = mi.ScalarTransform4f
+    sp, pl, li = scene.sphere, scene.plane, scene.light
+    return {
+        "type": "scene",
+        "sphere": {
+            "type": "sphere",
+            "center": mi.ScalarPoint3f(*sp.center),
+            "radius": float(sp.radius),
+            "bsdf": {"type": reference.phong.PLUGIN_NAME,
+                     "reflectance": mi.ScalarColor3f(*sp.albedo),
+                     "specular": float(sp.specular), "shininess": float(sp.shininess)},
+        },
+        "plane": {
+            "type": "rectangle",
+            "to_world": T().translate([0.0, 0.0, pl.height]).scale([pl.extent, pl.extent, 1.0]),
+            "bsdf": {"type": "diffuse",
+                     "reflectance": {"type": "rgb", "value": list(pl.albedo)}},
+        },
+        "light": {
+            "type": "point",
+            "position": list(li.position),
+            "intensity": {"type": "rgb", "value": list(li.intensity)},
+        },
+    }
+
+
+def sensor_to_world(camera: Camera) -> np.ndarray:
+    """(4, 4) Mitsuba ``to_world`` of an OpenGL camera-to-world matrix."""
+    return np.asarray(camera.c2w, dtype=np.float64) @ OPENGL_TO_MITSUBA
+
+
+def sensor_dict(camera: Camera, k: int = 1) -> dict:
+    """A perspective sensor for ``camera`` with k x k stratified, unjittered sub-samples."""
+    return {
+        "type": "perspective",
+        "to_world": mi.ScalarTransform4f(sensor_to_world(camera).tolist()),
+        "fov_axis": "x",
+        "fov": math.degrees(camera.camera_angle_x),
+        "near_clip": NEAR_CLIP,
+        "far_clip": FAR_CLIP,
+        "film": {"type": "hdrfilm", "width": int(camera.w), "height": int(camera.h),
+                 "pixel_format": "rgb", "component_format": "float32",
+                 "rfilter": {"type": "box"}},
+        "sampler": {"type": "stratified", "sample_count": int(k * k), "jitter": False},
+    }
+
+
+def depth_correction(camera: Camera) -> np.ndarray:
+    """(h, w) ``near_clip / cos(angle to the optical axis)`` of every pixel-centre ray.
+
+    Mitsuba's camera rays start on the near plane, so its hit distance is short by this.
+    """
+    from core.cameras import camera_directions
+
+    d = camera_directions(camera.w, camera.h, camera.camera_angle_x)
+    return NEAR_CLIP / -d[..., 2]

@@ -1,0 +1,166 @@
+"""`ReferenceRenderer`: Mitsuba 3 ground truth for every component, kernels compiled once.
+
+    >>> r = ReferenceRenderer(scene)
+    >>> out = r.render(camera, k=3)          # dict of float32 arrays
+    >>> r.set_scene(scene.replace(light_position=(1.0, 2.0, 3.0)))   # no rebuild, no compile
+    >>> out2 = r.render(camera, k=3)
+
+Components (``out[name]``): ``ambient``, ``diffuse``, ``specular``, ``composite`` (h, w, 3);
+``shadow`` (h, w), the fraction of the k x k sub-samples that hit and are lit; geometry of the
+pixel-centre ray: ``depth`` (h, w) Euclidean distance (0 where nothing is hit), ``normal``
+(h, w, 3), ``mask`` (h, w) in {0 none, 1 sphere, 2 plane}.
+
+How: one pass of `reference.integrator.ComponentIntegrator` with the ``stratified`` sampler
+(``jitter = false``, ``k * k`` samples per pixel, so spp = 1, 4, 16, 64 for k = 1, 2, 4, 8) and
+a ``box`` filter gives ``albedo``, ``diffuse``, ``specular``, ``shadow``; ambient is
+``albedo * A`` and composite the sum. For k > 1 the geometry comes from a second, 1 spp pass
+(the pixel-centre ray). Depth is Mitsuba's hit distance plus ``near_clip / cos`` (its rays
+start on the near plane).
+
+Kernels: the scene is built once per geometry. Light and colours change through
+`mitsuba.traverse` + ``update()`` on opaque parameters, and one sensor per image size is kept
+and moved with its ``to_world``, so renders after the first of a given size and k compile
+nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from core.cameras import Camera
+from core.mitsuba_env import import_drjit, import_mitsuba
+from core.scene import Scene
+from reference import mitsuba_scene as ms
+from reference.integrator import CHANNELS
+
+mi = import_mitsuba()
+dr = import_drjit()
+
+SHADING = ("ambient", "diffuse", "specular", "shadow", "composite")
+GEOMETRY = ("depth", "normal", "mask")
+COMPONENTS = SHADING + GEOMETRY
+
+
+def _check_k(k) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 64:
+        raise ValueError(f"supersample: expected an integer k in [1, 64], got {k!r}")
+    return int(k)
+
+
+def _check_components(components: Iterable[str] | None) -> tuple[str, ...]:
+    if components is None:
+        return COMPONENTS
+    if isinstance(components, str):
+        components = (components,)
+    names = tuple(components)
+    bad = [c for c in names if c not in COMPONENTS]
+    if bad or not names:
+        raise ValueError(f"components: unknown {bad or 'empty list'}; expected some of "
+                         f"{', '.join(COMPONENTS)}")
+    return names
+
+
+class ReferenceRenderer:
+    """Mitsuba ground truth for one scene geometry; light and colours change cheaply."""
+
+    def __init__(self, scene: Scene) -> None:
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
+        self._sensors: dict[tuple, object] = {}
+        self._build(scene)
+
+    # -- scene --------------------------------------------------------------------------------
+    def _build(self, scene: Scene) -> None:
+        self._mi_scene = mi.load_dict(ms.scene_dict(scene))
+        self._params = mi.traverse(self._mi_scene)
+        self._integrator = mi.load_dict({"type": "components"})
+        sphere = [s for s in self._mi_scene.shapes() if s.id() == "sphere"]
+        self._integrator.set_sphere(sphere[0])
+        self._geometry = ms.geometry_key(scene)
+        self._values = {}
+        self.scene = scene
+        self._update(scene)
+        self.builds = getattr(self, "builds", 0) + 1
+
+    def _update(self, scene: Scene) -> None:
+        changed = False
+        for key, value in ms.param_values(scene).items():
+            plain = tuple(np.ravel(np.array(value, dtype=np.float64)).tolist())
+            if self._values.get(key) != plain:
+                self._params[key] = value
+                self._values[key] = plain
+                changed = True
+        if changed:
+            self._params.update()
+            # Keep every changed value in memory (not a literal baked into the kernel).
+            for key in self._values:
+                dr.make_opaque(self._params[key])
+
+    def set_scene(self, scene: Scene) -> None:
+        """Switch to ``scene``: cheap (no rebuild, no new kernel) if only the light, the
+        colours, k_s, N or A differ; a rebuild if the sphere or the plane moved or resized."""
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
+        if ms.geometry_key(scene) != self._geometry:
+            self._build(scene)
+        else:
+            self._update(scene)
+            self.scene = scene
+
+    # -- cameras ------------------------------------------------------------------------------
+    def _sensor(self, camera: Camera, k: int):
+        key = (camera.w, camera.h, float(camera.camera_angle_x), k)
+        sensor = self._sensors.get(key)
+        if sensor is None:
+            sensor = mi.load_dict(ms.sensor_dict(camera, k))
+            self._sensors[key] = sensor
+        params = mi.traverse(sensor)
+        params["to_world"] = mi.AffineTransform4f(ms.sensor_to_world(camera).tolist())
+        params.update()
+        dr.make_opaque(params["to_world"])
+        return sensor
+
+    def _pass(self, camera: Camera, k: int) -> np.ndarray:
+        """(h, w, 18) float32 developed film of one render at k x k samples per pixel."""
+        img = mi.render(self._mi_scene, sensor=self._sensor(camera, k),
+                        integrator=self._integrator, spp=k * k, seed=0)
+        return np.array(img, dtype=np.float32)
+
+    # -- rendering ----------------------------------------------------------------------------
+    def render(self, camera: Camera, k: int = 3,
+               components: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        """Render ``camera`` with k x k sub-samples per pixel (spp = k * k).
+
+        Returns float32 arrays by name (see the module docstring); ``components`` picks a
+        subset (default all). Geometry is always that of the pixel-centre ray.
+        """
+        if not isinstance(camera, Camera):
+            raise ValueError(f"camera: expected a core.cameras.Camera, "
+                             f"got {type(camera).__name__}")
+        k = _check_k(k)
+        names = _check_components(components)
+        out: dict[str, np.ndarray] = {}
+        shade = geo = None
+        if any(n in SHADING for n in names):
+            shade = self._pass(camera, k)
+        if any(n in GEOMETRY for n in names):
+            geo = shade if k == 1 else self._pass(camera, 1)
+        if shade is not None:
+            albedo = shade[..., CHANNELS["albedo"]].astype(np.float64)
+            ambient = albedo * np.asarray(self.scene.ambient.radiance)
+            diffuse = shade[..., CHANNELS["diffuse"]]
+            specular = shade[..., CHANNELS["specular"]]
+            parts = {"ambient": ambient, "diffuse": diffuse, "specular": specular,
+                     "shadow": shade[..., CHANNELS["shadow"]],
+                     "composite": ambient + diffuse + specular}
+            out.update({n: parts[n] for n in names if n in parts})
+        if geo is not None:
+            mask = np.rint(geo[..., CHANNELS["mask"]])
+            hit = mask > 0
+            depth = np.where(hit, geo[..., CHANNELS["depth"]].astype(np.float64)
+                             + ms.depth_correction(camera), 0.0)
+            parts = {"depth": depth, "normal": geo[..., CHANNELS["normal"]], "mask": mask}
+            out.update({n: parts[n] for n in names if n in parts})
+        return {n: np.ascontiguousarray(out[n], dtype=np.float32) for n in names}

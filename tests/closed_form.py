@@ -1,0 +1,110 @@
+"""An independent numpy closed form of the shading model of ``../shared/DESIGN.md``.
+
+For tests only: written from the formulas of the contract, sharing no code with
+`reference` (only the camera rays of `core.cameras`, which are the contract's convention).
+Everything in float64.
+
+For a hit point x with normal n, albedo rho, view direction v (towards the camera):
+l = (p_L - x)/|p_L - x|, d = |p_L - x|, V = 1 if x -> p_L is unblocked (only the sphere can
+block it: the light and the sphere are above the plane), E = I max(0, n.l) / d^2 V,
+r = 2 (n.l) n - l, and
+
+    ambient = rho A,  diffuse = rho / pi E,  specular = k_s (N + 2)/(2 pi) max(0, r.v)^N E
+    (sphere only), composite = their sum, shadow = [hit and V = 1 and n.l > 0].
+
+`render` box-averages k x k sub-samples (the pixel centres of the k-times-larger image) and
+takes depth, normal and mask from the pixel-centre rays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.cameras import Camera, box_downsample
+
+
+def intersect_sphere(o: np.ndarray, d: np.ndarray, center, radius: float,
+                     t_min: float = 0.0) -> np.ndarray:
+    """Nearest t > t_min of o + t d on the sphere; inf on a miss. o, d: (..., 3) -> (...)."""
+    oc = o - np.asarray(center, dtype=np.float64)
+    b = np.sum(oc * d, axis=-1)
+    c = np.sum(oc * oc, axis=-1) - radius * radius
+    a = np.sum(d * d, axis=-1)
+    disc = b * b - a * c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t0, t1 = (-b - sq) / a, (-b + sq) / a
+    t = np.where(t0 > t_min, t0, np.where(t1 > t_min, t1, np.inf))
+    return np.where(disc >= 0.0, t, np.inf)
+
+
+def intersect_plane(o: np.ndarray, d: np.ndarray, height: float, extent: float) -> np.ndarray:
+    """t > 0 of o + t d on the square |x|, |y| <= extent at z = height; inf on a miss."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (height - o[..., 2]) / d[..., 2]
+    p = o + t[..., None] * d
+    ok = (t > 0.0) & (np.abs(p[..., 0]) <= extent) & (np.abs(p[..., 1]) <= extent)
+    return np.where(ok, t, np.inf)
+
+
+def trace(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
+    """First hit: ``t`` (inf on a miss), ``mask`` (0/1 sphere/2 plane), ``x``, ``n``."""
+    sp, pl = scene.sphere, scene.plane
+    ts = intersect_sphere(o, d, sp.center, sp.radius)
+    tp = intersect_plane(o, d, pl.height, pl.extent)
+    on_sphere = ts <= tp
+    t = np.minimum(ts, tp)
+    hit = np.isfinite(t)
+    mask = np.where(hit, np.where(on_sphere, 1, 2), 0)
+    x = o + np.where(hit, t, 0.0)[..., None] * d
+    n_sphere = (x - np.asarray(sp.center)) / sp.radius
+    n = np.where((mask == 1)[..., None], n_sphere, 0.0)
+    n = np.where((mask == 2)[..., None], np.array([0.0, 0.0, 1.0]), n)
+    return {"t": t, "mask": mask, "x": x, "n": n}
+
+
+def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
+    """Every component per ray: RGB (..., 3) and ``shadow`` (...); geometry too."""
+    sp, pl, li = scene.sphere, scene.plane, scene.light
+    g = trace(scene, o, d)
+    mask, x, n = g["mask"], g["x"], g["n"]
+    hit = mask > 0
+    rho = np.where((mask == 1)[..., None], np.asarray(sp.albedo), np.asarray(pl.albedo))
+    rho = np.where(hit[..., None], rho, 0.0)
+
+    to_light = np.asarray(li.position) - x
+    dist = np.linalg.norm(to_light, axis=-1)
+    l = to_light / dist[..., None]
+    n_dot_l = np.sum(n * l, axis=-1)
+    # Shadow ray x -> p_L against the sphere (a plane point's only possible occluder).
+    t_block = intersect_sphere(x, l, sp.center, sp.radius, t_min=1e-6)
+    blocked = (mask == 2) & (t_block < dist)
+    V = (~blocked).astype(np.float64)
+    E = np.asarray(li.intensity) * (np.maximum(n_dot_l, 0.0) * V / dist**2)[..., None]
+    E = np.where(hit[..., None], E, 0.0)
+
+    v = -d / np.linalg.norm(d, axis=-1, keepdims=True)
+    r = 2.0 * n_dot_l[..., None] * n - l
+    r_dot_v = np.maximum(np.sum(r * v, axis=-1), 0.0)
+    lobe = sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi) * r_dot_v**sp.shininess
+    lobe = np.where(mask == 1, lobe, 0.0)
+
+    ambient = rho * np.asarray(scene.ambient.radiance)
+    diffuse = rho / np.pi * E
+    specular = lobe[..., None] * E
+    shadow = (hit & (V > 0) & (n_dot_l > 0)).astype(np.float64)
+    return {"ambient": ambient, "diffuse": diffuse, "specular": specular,
+            "composite": ambient + diffuse + specular, "shadow": shadow,
+            "depth": np.where(hit, g["t"], 0.0), "normal": n, "mask": mask}
+
+
+def render(scene, camera: Camera, k: int = 3) -> dict[str, np.ndarray]:
+    """Closed-form image of ``camera``: shading box-averaged over k x k, geometry at the
+    pixel centre. Same names and shapes as `reference.renderer.ReferenceRenderer.render`."""
+    o, d = camera.rays(k)
+    sub = shade_rays(scene, o, d)
+    out = {c: box_downsample(sub[c], k)
+           for c in ("ambient", "diffuse", "specular", "composite", "shadow")}
+    o1, d1 = camera.rays(1)
+    centre = shade_rays(scene, o1, d1)
+    out.update({c: centre[c] for c in ("depth", "normal", "mask")})
+    return out
