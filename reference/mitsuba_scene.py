@@ -21,10 +21,11 @@ import math
 import numpy as np
 
 from core.cameras import Camera
-from core.mitsuba_env import import_mitsuba
+from core.mitsuba_env import import_drjit, import_mitsuba
 from core.scene import Scene
 
 mi = import_mitsuba()
+dr = import_drjit()
 
 import reference.integrator  # noqa: E402,F401  (registers "components")
 import reference.phong  # noqa: E402,F401  (registers "normalised_phong")
@@ -49,15 +50,22 @@ def geometry_key(scene: Scene) -> tuple:
     return (scene.sphere.center, scene.sphere.radius, scene.plane.height, scene.plane.extent)
 
 
+def _opaque(cls, *values: float):
+    """A ``cls`` whose entries live in memory, never kernel literals (a literal would be
+    baked into, and so recompile, every kernel that reads it)."""
+    parts = [dr.opaque(mi.Float, float(v)) for v in values]
+    return parts[0] if cls is mi.Float else cls(*parts)
+
+
 def param_values(scene: Scene) -> dict[str, object]:
-    """``traverse`` key -> value for every cheaply changeable field of ``scene``."""
+    """``traverse`` key -> opaque value for every cheaply changeable field of ``scene``."""
     return {
-        PARAM_KEYS["light_position"]: mi.Point3f(*scene.light.position),
-        PARAM_KEYS["light_intensity"]: mi.Color3f(*scene.light.intensity),
-        PARAM_KEYS["sphere_albedo"]: mi.Color3f(*scene.sphere.albedo),
-        PARAM_KEYS["sphere_specular"]: mi.Float(scene.sphere.specular),
-        PARAM_KEYS["sphere_shininess"]: mi.Float(scene.sphere.shininess),
-        PARAM_KEYS["plane_albedo"]: mi.Color3f(*scene.plane.albedo),
+        PARAM_KEYS["light_position"]: _opaque(mi.Point3f, *scene.light.position),
+        PARAM_KEYS["light_intensity"]: _opaque(mi.Color3f, *scene.light.intensity),
+        PARAM_KEYS["sphere_albedo"]: _opaque(mi.Color3f, *scene.sphere.albedo),
+        PARAM_KEYS["sphere_specular"]: _opaque(mi.Float, scene.sphere.specular),
+        PARAM_KEYS["sphere_shininess"]: _opaque(mi.Float, scene.sphere.shininess),
+        PARAM_KEYS["plane_albedo"]: _opaque(mi.Color3f, *scene.plane.albedo),
     }
 
 

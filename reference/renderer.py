@@ -69,6 +69,7 @@ class ReferenceRenderer:
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
         self._sensors: dict[tuple, object] = {}
+        self._direct = None
         self._build(scene)
 
     # -- scene --------------------------------------------------------------------------------
@@ -87,7 +88,7 @@ class ReferenceRenderer:
     def _update(self, scene: Scene) -> None:
         changed = False
         for key, value in ms.param_values(scene).items():
-            plain = tuple(np.ravel(np.array(value, dtype=np.float64)).tolist())
+            plain = tuple(np.ravel(np.array(value, dtype=np.float32)).tolist())
             if self._values.get(key) != plain:
                 self._params[key] = value
                 self._values[key] = plain
@@ -129,6 +130,18 @@ class ReferenceRenderer:
         return np.array(img, dtype=np.float32)
 
     # -- rendering ----------------------------------------------------------------------------
+    def render_direct(self, camera: Camera, k: int = 3) -> np.ndarray:
+        """(h, w, 3) float32 of Mitsuba's own ``direct`` integrator (``emitter_samples = 1,
+        bsdf_samples = 0``), same sensor and sampler: the literal ground truth of
+        ``diffuse + specular``, to check `reference.integrator` against."""
+        k = _check_k(k)
+        if self._direct is None:
+            self._direct = mi.load_dict({"type": "direct", "emitter_samples": 1,
+                                         "bsdf_samples": 0})
+        img = mi.render(self._mi_scene, sensor=self._sensor(camera, k),
+                        integrator=self._direct, spp=k * k, seed=0)
+        return np.array(img, dtype=np.float32)[..., :3]
+
     def render(self, camera: Camera, k: int = 3,
                components: Iterable[str] | None = None) -> dict[str, np.ndarray]:
         """Render ``camera`` with k x k sub-samples per pixel (spp = k * k).
