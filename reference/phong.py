@@ -30,7 +30,7 @@ PLUGIN_NAME = "normalised_phong"
 
 
 def _colour(props, name: str, default: tuple[float, float, float]) -> tuple[float, ...]:
-    if not props.has_property(name):
+    if name not in props:
         return tuple(default)
     v = props[name]
     vals = [float(v)] * 3 if isinstance(v, (int, float)) else [float(x) for x in v]
@@ -40,7 +40,7 @@ def _colour(props, name: str, default: tuple[float, float, float]) -> tuple[floa
 
 
 def _number(props, name: str, default: float, lo: float) -> float:
-    v = float(props[name]) if props.has_property(name) else default
+    v = float(props[name]) if name in props else default
     if not math.isfinite(v) or v < lo:
         raise ValueError(f"{PLUGIN_NAME}.{name}: expected a finite number >= {lo:g}, got {v}")
     return v

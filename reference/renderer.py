@@ -159,7 +159,7 @@ class ReferenceRenderer:
         if any(n in SHADING for n in names):
             shade = self._pass(camera, k)
         if any(n in GEOMETRY for n in names):
-            geo = shade if k == 1 else self._pass(camera, 1)
+            geo = shade if k == 1 and shade is not None else self._pass(camera, 1)
         if shade is not None:
             albedo = shade[..., CHANNELS["albedo"]].astype(np.float64)
             ambient = albedo * np.asarray(self.scene.ambient.radiance)
