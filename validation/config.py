@@ -1,0 +1,358 @@
+"""The matrix configuration: what `run_matrix.py` renders, relights, measures and sweeps.
+
+A TOML file validated like the scene (`core.scene`): every key below is accepted, every
+other key is an error naming it, and a bad value is a one-line `ConfigError` naming the field.
+Two presets ship in ``validation/presets/`` (``quick``, ``full``).
+
+    [matrix]            resolution, supersample, views, view_seed, methods, geometries,
+                        scene (path, relative to the repository root), cache_dir, grid_cells
+    [[lights]]          name, position               (at least one)
+    [[colours]]         name, albedo                 (sphere albedo; at least one)
+    [training]          light, views, resolution, seed, budget_s, nerf (table for nerf.train)
+    [speed]             spp (Mitsuba samples per pixel, perfect squares), view
+    [sweeps]            enabled, resolution, supersample, elevation_deg, distance,
+                        azimuth_deg, depth_noise, shininess, camera_elevation_deg,
+                        resolutions, nerf_budgets_s (light distances are in sphere radii,
+                        elevations about the sphere centre)
+
+Number lists may be written out, or as ``{linspace = [a, b, n]}`` / ``{geomspace = [a, b, n]}``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+METHODS = ("exact", "approx", "stylized")
+GEOMETRIES = ("analytic", "oracle", "nerf")
+
+
+class ConfigError(ValueError):
+    """An invalid matrix configuration; the message names the field."""
+
+
+# -- value checks --------------------------------------------------------------------------
+def _num(name: str, v: Any, *, lo: float | None = None, hi: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise ConfigError(f"{name}: expected a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}: expected a finite number, got {v}")
+    if lo is not None and v < lo:
+        raise ConfigError(f"{name}: expected a number >= {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{name}: expected a number <= {hi:g}, got {v:g}")
+    return v
+
+
+def _int(name: str, v: Any, *, lo: int = 1, hi: int | None = None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ConfigError(f"{name}: expected an integer, got {v!r}")
+    if v < lo or (hi is not None and v > hi):
+        bound = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ConfigError(f"{name}: expected an integer {bound}, got {v}")
+    return v
+
+
+def _bool(name: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ConfigError(f"{name}: expected true or false, got {v!r}")
+    return v
+
+
+def _vec3(name: str, v: Any, *, lo: float | None = None, hi: float | None = None):
+    if not isinstance(v, list) or len(v) != 3:
+        raise ConfigError(f"{name}: expected a list of 3 numbers, got {v!r}")
+    return tuple(_num(f"{name}[{i}]", x, lo=lo, hi=hi) for i, x in enumerate(v))
+
+
+def _str(name: str, v: Any) -> str:
+    if not isinstance(v, str) or not v:
+        raise ConfigError(f"{name}: expected a non-empty string, got {v!r}")
+    return v
+
+
+def _name(name: str, v: Any) -> str:
+    s = _str(name, v)
+    if not all(c.isalnum() or c in "-_" for c in s):
+        raise ConfigError(f"{name}: expected letters, digits, '-' or '_', got {s!r}")
+    return s
+
+
+def _choices(name: str, v: Any, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    if not isinstance(v, list) or not v:
+        raise ConfigError(f"{name}: expected a non-empty list, got {v!r}")
+    for i, x in enumerate(v):
+        if x not in allowed:
+            raise ConfigError(f"{name}[{i}]: unknown value {x!r}; expected one of "
+                              f"{', '.join(allowed)}")
+    if len(set(v)) != len(v):
+        raise ConfigError(f"{name}: duplicate entries in {v!r}")
+    return tuple(v)
+
+
+def _numlist(name: str, v: Any, *, lo: float | None = None, hi: float | None = None,
+             allow_empty: bool = False) -> tuple[float, ...]:
+    """A list of numbers, or ``{linspace = [a, b, n]}`` / ``{geomspace = [a, b, n]}``."""
+    if isinstance(v, dict):
+        if len(v) != 1 or next(iter(v)) not in ("linspace", "geomspace"):
+            raise ConfigError(f"{name}: expected a list of numbers or a table with one key, "
+                              f"linspace or geomspace, got {v!r}")
+        kind, spec = next(iter(v.items()))
+        if not isinstance(spec, list) or len(spec) != 3:
+            raise ConfigError(f"{name}.{kind}: expected [start, stop, count], got {spec!r}")
+        a = _num(f"{name}.{kind}[0]", spec[0])
+        b = _num(f"{name}.{kind}[1]", spec[1])
+        n = _int(f"{name}.{kind}[2]", spec[2])
+        if kind == "geomspace" and (a <= 0 or b <= 0):
+            raise ConfigError(f"{name}.geomspace: expected positive start and stop")
+        if n == 1:
+            vals = [a]
+        elif kind == "linspace":
+            vals = [a + (b - a) * i / (n - 1) for i in range(n)]
+        else:
+            vals = [a * (b / a) ** (i / (n - 1)) for i in range(n)]
+        v = vals
+    if not isinstance(v, list) or (not v and not allow_empty):
+        raise ConfigError(f"{name}: expected a non-empty list of numbers, got {v!r}")
+    return tuple(_num(f"{name}[{i}]", x, lo=lo, hi=hi) for i, x in enumerate(v))
+
+
+def _table(name: str, v: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    if not isinstance(v, dict):
+        raise ConfigError(f"{name}: expected a table, got {v!r}")
+    for k in v:
+        if k not in allowed:
+            raise ConfigError(f"{name}.{k}: unknown key; expected one of {', '.join(allowed)}")
+    return v
+
+
+# -- the configuration ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class NamedLight:
+    name: str
+    position: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class NamedColour:
+    name: str
+    albedo: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Training:
+    light: tuple[float, float, float] | None = None  # None: the scene's light
+    views: int = 40
+    resolution: int = 100
+    seed: int = 0
+    budget_s: float = 90.0
+    nerf: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Speed:
+    spp: tuple[int, ...] = (1, 4, 16, 64)
+    view: int = 0  # which matrix view is timed
+
+
+@dataclass(frozen=True)
+class Sweeps:
+    enabled: bool = True
+    resolution: int = 64
+    supersample: int = 2
+    elevation_deg: tuple[float, ...] = (90.0, 60.0, 30.0, 10.0, 0.0, -10.0)
+    distance: tuple[float, ...] = (1.1, 1.6, 3.0, 6.0, 20.0, 200.0)  # sphere radii
+    azimuth_deg: tuple[float, ...] = (90.0,)
+    depth_noise: tuple[float, ...] = (0.0, 1e-3, 1e-2)
+    shininess: tuple[float, ...] = (1.0, 20.0, 1000.0)
+    camera_elevation_deg: tuple[float, ...] = (90.0, 30.0, 2.0)
+    resolutions: tuple[float, ...] = (32.0, 64.0)
+    nerf_budgets_s: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class MatrixConfig:
+    scene: str = "scenes/default.toml"
+    resolution: int = 100
+    supersample: int = 3
+    views: int = 2
+    view_seed: int = 1
+    methods: tuple[str, ...] = METHODS
+    geometries: tuple[str, ...] = GEOMETRIES
+    cache_dir: str = ".cache"
+    grid_cells: int = 2  # how many cells get image grids in the report
+    lights: tuple[NamedLight, ...] = (NamedLight("report", (0.0, 2.5, 1.5)),)
+    colours: tuple[NamedColour, ...] = (NamedColour("yellow", (0.8, 0.7, 0.05)),)
+    training: Training = field(default_factory=Training)
+    speed: Speed = field(default_factory=Speed)
+    sweeps: Sweeps = field(default_factory=Sweeps)
+    source: str = "defaults"  # where it was read from (not a TOML key)
+
+    def scene_path(self) -> Path:
+        p = Path(self.scene)
+        return p if p.is_absolute() else REPO_ROOT / p
+
+    def cache_path(self) -> Path:
+        p = Path(self.cache_dir)
+        return p if p.is_absolute() else REPO_ROOT / p
+
+    def to_dict(self) -> dict[str, Any]:
+        from dataclasses import asdict
+
+        d = asdict(self)
+        d.pop("source")
+        return d
+
+
+_SECTIONS = ("matrix", "lights", "colours", "training", "speed", "sweeps")
+_MATRIX_KEYS = ("scene", "resolution", "supersample", "views", "view_seed", "methods",
+                "geometries", "cache_dir", "grid_cells")
+_SWEEP_LISTS = {"elevation_deg": (-90.0, 90.0), "distance": (1.0, None),
+                "azimuth_deg": (None, None), "depth_noise": (0.0, None),
+                "shininess": (1.0, None), "camera_elevation_deg": (0.0, 90.0),
+                "resolutions": (8.0, 2048.0), "nerf_budgets_s": (1.0, None)}
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConfig:
+    """Validate the TOML structure. Raises `ConfigError` naming the first bad field."""
+    if not isinstance(data, dict):
+        raise ConfigError("config: expected a table of sections")
+    for k in data:
+        if k not in _SECTIONS:
+            raise ConfigError(f"{k}: unknown section; expected one of {', '.join(_SECTIONS)}")
+    kw: dict[str, Any] = {"source": source}
+    m = _table("matrix", data.get("matrix", {}), _MATRIX_KEYS)
+    checks = {
+        "scene": lambda n, v: _str(n, v), "cache_dir": lambda n, v: _str(n, v),
+        "resolution": lambda n, v: _int(n, v, lo=8, hi=4096),
+        "supersample": lambda n, v: _int(n, v, lo=1, hi=16),
+        "views": lambda n, v: _int(n, v, lo=1, hi=1000),
+        "view_seed": lambda n, v: _int(n, v, lo=0),
+        "grid_cells": lambda n, v: _int(n, v, lo=0),
+        "methods": lambda n, v: _choices(n, v, METHODS),
+        "geometries": lambda n, v: _choices(n, v, GEOMETRIES),
+    }
+    for k, v in m.items():
+        kw[k] = checks[k](f"matrix.{k}", v)
+
+    for sec, cls, key, lo in (("lights", NamedLight, "position", None),
+                              ("colours", NamedColour, "albedo", 0.0)):
+        if sec not in data:
+            continue
+        items = data[sec]
+        if not isinstance(items, list) or not items:
+            raise ConfigError(f"{sec}: expected a non-empty array of tables ([[{sec}]])")
+        out = []
+        for i, it in enumerate(items):
+            t = _table(f"{sec}[{i}]", it, ("name", key))
+            for req in ("name", key):
+                if req not in t:
+                    raise ConfigError(f"{sec}[{i}].{req}: missing")
+            out.append(cls(_name(f"{sec}[{i}].name", t["name"]),
+                           _vec3(f"{sec}[{i}].{key}", t[key], lo=lo,
+                                 hi=1.0 if sec == "colours" else None)))
+        names = [o.name for o in out]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"{sec}: names must be unique, got {names}")
+        kw[sec] = tuple(out)
+
+    if "training" in data:
+        t = _table("training", data["training"],
+                   ("light", "views", "resolution", "seed", "budget_s", "nerf"))
+        tk: dict[str, Any] = {}
+        for k, v in t.items():
+            n = f"training.{k}"
+            if k == "light":
+                tk[k] = _vec3(n, v)
+            elif k in ("views",):
+                tk[k] = _int(n, v, lo=2, hi=1000)
+            elif k == "resolution":
+                tk[k] = _int(n, v, lo=8, hi=4096)
+            elif k == "seed":
+                tk[k] = _int(n, v, lo=0)
+            elif k == "budget_s":
+                tk[k] = _num(n, v, lo=1.0)
+            else:
+                if not isinstance(v, dict):
+                    raise ConfigError(f"{n}: expected a table of nerf.train options, got {v!r}")
+                tk[k] = dict(v)
+        kw["training"] = Training(**tk)
+
+    if "speed" in data:
+        s = _table("speed", data["speed"], ("spp", "view"))
+        sk: dict[str, Any] = {}
+        if "spp" in s:
+            spp = s["spp"]
+            if not isinstance(spp, list):
+                raise ConfigError(f"speed.spp: expected a list of integers, got {spp!r}")
+            vals = tuple(_int(f"speed.spp[{i}]", x, lo=1, hi=1024) for i, x in enumerate(spp))
+            for i, x in enumerate(vals):
+                if math.isqrt(x) ** 2 != x:
+                    raise ConfigError(f"speed.spp[{i}]: expected a perfect square "
+                                      f"(k x k stratified samples), got {x}")
+            sk["spp"] = vals
+        if "view" in s:
+            sk["view"] = _int("speed.view", s["view"], lo=0)
+        kw["speed"] = Speed(**sk)
+
+    if "sweeps" in data:
+        allowed = ("enabled", "resolution", "supersample", *_SWEEP_LISTS)
+        s = _table("sweeps", data["sweeps"], allowed)
+        wk: dict[str, Any] = {}
+        for k, v in s.items():
+            n = f"sweeps.{k}"
+            if k == "enabled":
+                wk[k] = _bool(n, v)
+            elif k == "resolution":
+                wk[k] = _int(n, v, lo=8, hi=1024)
+            elif k == "supersample":
+                wk[k] = _int(n, v, lo=1, hi=8)
+            else:
+                lo, hi = _SWEEP_LISTS[k]
+                wk[k] = _numlist(n, v, lo=lo, hi=hi,
+                                 allow_empty=k in ("nerf_budgets_s",))
+        if "resolutions" in wk and any(r != int(r) for r in wk["resolutions"]):
+            raise ConfigError("sweeps.resolutions: expected whole numbers of pixels")
+        kw["sweeps"] = Sweeps(**wk)
+
+    cfg = MatrixConfig(**kw)
+    if cfg.speed.view >= cfg.views:
+        raise ConfigError(f"speed.view: expected an index < matrix.views = {cfg.views}, "
+                          f"got {cfg.speed.view}")
+    return cfg
+
+
+def load_config(path: str | Path) -> MatrixConfig:
+    """Read and validate a matrix TOML file. Raises `ConfigError` with one line."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"config: file not found: {path}") from None
+    except OSError as e:
+        raise ConfigError(f"config: cannot read {path}: {e.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config: malformed TOML in {path}: {e}") from None
+    return config_from_dict(data, source=str(path))
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_preset(name: str) -> MatrixConfig:
+    """One of the shipped presets (``quick``, ``full``)."""
+    path = PRESET_DIR / f"{name}.toml"
+    if not path.is_file():
+        raise ConfigError(f"preset: unknown preset {name!r}; expected one of "
+                          f"{', '.join(preset_names())}")
+    return load_config(path)

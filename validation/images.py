@@ -1,0 +1,62 @@
+"""Image files for the report: sRGB previews and error heat maps, written atomically.
+
+Error heat maps show |display(truth) - display(test)| (the values PSNR compares), the
+maximum over channels, on a fixed scale ``ERR_SCALE`` so that maps are comparable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from core.atomic import atomic_write_bytes
+from core.imageio import to_png_bytes
+from validation.metrics import display, finite
+
+ERR_SCALE = 0.1  # display-value error shown as the top of the colour map
+
+
+def _u8(x: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def write_preview(path: Path, img: np.ndarray, component: str = "composite") -> None:
+    """sRGB preview of a linear component ((h, w, 3)) or a grey shadow map ((h, w))."""
+    img, _ = finite(img)
+    d = display(img, component)
+    atomic_write_bytes(path, to_png_bytes(_u8(d)))
+
+
+def error_map(truth: np.ndarray, test: np.ndarray, component: str = "composite") -> np.ndarray:
+    """(h, w) display-value absolute error, max over channels."""
+    t, _ = finite(truth)
+    x, _ = finite(test)
+    e = np.abs(display(t, component) - display(x, component))
+    return e.max(axis=-1) if e.ndim == 3 else e
+
+
+def write_heat(path: Path, err: np.ndarray, scale: float = ERR_SCALE) -> None:
+    """An (h, w) error as an inferno-coloured PNG, 0 -> black, ``scale`` and above -> yellow."""
+    from matplotlib import colormaps
+
+    rgba = colormaps["inferno"](np.clip(err / scale, 0.0, 1.0))
+    atomic_write_bytes(path, to_png_bytes(_u8(rgba[..., :3])))
+
+
+def save_cell_images(folder: Path, truth: dict[str, np.ndarray],
+                     relit: dict[tuple[str, str], dict[str, np.ndarray]],
+                     nerf_rgb: np.ndarray | None = None) -> None:
+    """truth_<component>.png, <method>_<geometry>_<component>.png and ..._err.png for the
+    composite and shadow of every method x geometry; the NeRF's own colour if given."""
+    for comp in ("composite", "shadow", "diffuse", "specular"):
+        write_preview(folder / f"truth_{comp}.png", truth[comp], comp)
+    for (method, geometry), imgs in relit.items():
+        comps = ("composite", "shadow", "diffuse", "specular")
+        for comp in comps:
+            stem = f"{method}_{geometry}_{comp}"
+            write_preview(folder / f"{stem}.png", imgs[comp], comp)
+            write_heat(folder / f"{stem}_err.png", error_map(truth[comp], imgs[comp], comp))
+    if nerf_rgb is not None:
+        atomic_write_bytes(folder / "nerf_rgb.png",
+                           to_png_bytes(_u8(np.asarray(nerf_rgb, dtype=np.float64))))
