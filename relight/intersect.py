@@ -1,0 +1,66 @@
+"""Ray and segment tests against the scene's two shapes, as compiled scalar functions.
+
+Scalar numba functions (inlined into the method kernels): every argument is one float of the
+kernel's dtype, ``prm`` is `relight.params.pack`'s array. Directions are unit length.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from relight.params import CX, CY, CZ, EPS, ONE, PE, PH, R
+
+JIT = {"inline": "always", "fastmath": True, "cache": True}
+
+
+@njit(**JIT)
+def sphere_t(ox, oy, oz, dx, dy, dz, prm):
+    """Distance to the first sphere hit along the ray, or -1 if none.
+
+    Uses the perpendicular-distance form of the discriminant (r^2 - |q|^2, q the offset of the
+    closest approach), which keeps float32 accurate at a distance of many radii.
+    """
+    ocx, ocy, ocz = ox - prm[CX], oy - prm[CY], oz - prm[CZ]
+    b = ocx * dx + ocy * dy + ocz * dz
+    qx, qy, qz = ocx - b * dx, ocy - b * dy, ocz - b * dz
+    disc = prm[R] * prm[R] - (qx * qx + qy * qy + qz * qz)
+    if disc < 0.0:
+        return -prm[ONE]
+    s = math.sqrt(disc)
+    t = -b - s
+    if t > prm[EPS]:
+        return t
+    t = -b + s  # origin inside the sphere
+    if t > prm[EPS]:
+        return t
+    return -prm[ONE]
+
+
+@njit(**JIT)
+def plane_t(ox, oy, oz, dx, dy, dz, prm):
+    """Distance to the square plane (half side ``extent``) along the ray, or -1 if none."""
+    if dz == 0.0:
+        return -prm[ONE]
+    t = (prm[PH] - oz) / dz
+    if t <= prm[EPS]:
+        return -prm[ONE]
+    x, y = ox + t * dx, oy + t * dy
+    if abs(x) > prm[PE] or abs(y) > prm[PE]:
+        return -prm[ONE]
+    return t
+
+
+@njit(**JIT)
+def segment_blocked(px, py, pz, lx, ly, lz, dist, prm):
+    """True if the segment from p (outside the sphere) along unit l, length dist, meets it."""
+    ocx, ocy, ocz = px - prm[CX], py - prm[CY], pz - prm[CZ]
+    b = ocx * lx + ocy * ly + ocz * lz
+    if b >= 0.0:  # heading away from the centre from outside: no hit
+        return False
+    qx, qy, qz = ocx - b * lx, ocy - b * ly, ocz - b * lz
+    disc = prm[R] * prm[R] - (qx * qx + qy * qy + qz * qz)
+    if disc <= 0.0:
+        return False
+    return -b - math.sqrt(disc) < dist

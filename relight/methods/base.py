@@ -1,0 +1,48 @@
+"""What a relighting method is: one compiled kernel behind one signature.
+
+A method shades (H*k, W*k) sub-sample rays into (H, W) box-averaged components. Its kernel
+has the signature of `relight.methods.exact.kernel`; ``params(scene, dtype)`` packs the
+scene (plus whatever the method precomputes, e.g. the shadow ellipse) into the flat array
+the kernel reads; ``domain_warnings(scene)`` says, one line each, where the scene leaves the
+method's validity domain (empty: valid). Output is always finite, valid or not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.scene import Scene
+from relight.params import INV_SAMPLES
+
+
+@dataclass(frozen=True)
+class KernelMethod:
+    name: str
+    kernel: Callable[..., None]
+    params: Callable[[Scene, type], np.ndarray]
+    domain_warnings: Callable[[Scene], list[str]]
+    summary: str = ""
+
+    def run(self, scene: Scene, o: np.ndarray, d: np.ndarray, depth: np.ndarray | None,
+            opacity: np.ndarray | None, k: int, out: dict[str, np.ndarray]) -> None:
+        """Fill ``out`` (the arrays of `relight.api.allocate`) in place.
+
+        o, d: (H*k, W*k, 3) of one float dtype; depth, opacity: (H*k, W*k) or None.
+        """
+        prm = self.params(scene, d.dtype)
+        prm[INV_SAMPLES] = 1.0 / (k * k)
+        if depth is None:
+            dep, opa = np.zeros((1, 1), d.dtype), np.ones((1, 1), d.dtype)
+        else:
+            dep = depth
+            opa = opacity if opacity is not None else _ones_like_view(depth)
+        self.kernel(o, d, dep, opa, depth is not None, k, prm, out["ambient"], out["diffuse"],
+                    out["specular"], out["composite"], out["shadow"], out["mask"])
+
+
+def _ones_like_view(a: np.ndarray) -> np.ndarray:
+    """A read-only all-ones array of a's shape without allocating it (stride 0)."""
+    return np.broadcast_to(np.ones((1, 1), dtype=a.dtype), a.shape)
