@@ -11,20 +11,21 @@ This is exactly the arithmetic of Mitsuba's ``direct`` integrator with
 ``emitter_samples = 1, bsdf_samples = 0`` for a delta light (``f * cos * I / d^2 * V``), split
 into lobes; ``tests/test_reference_integrator.py`` checks it against ``direct`` itself.
 
-The main output is ``diffuse + specular`` (what ``direct`` returns). AOVs, in order
-(`AOV_NAMES`)::
+The main output is ``diffuse + specular`` (what ``direct`` returns). AOVs (`aov_layout`)::
 
-    albedo.R/G/B     bsdf.eval_diffuse_reflectance (rho), 0 where nothing is hit
-    diffuse.R/G/B    rho / pi * E
-    specular.R/G/B   k_s (N + 2) / (2 pi) max(0, r.v)^N * E
-    shadow           1 where the ray hits and is lit (V = 1 and n.l > 0), else 0
-    depth            ``si.t`` (from the ray origin, which Mitsuba's camera puts on the near
-                     plane: the caller adds ``near_clip / cos``), 0 where nothing is hit
-    nx/ny/nz         the geometric normal, 0 where nothing is hit
-    mask             0 none, 1 the shape registered as the sphere, 2 anything else hit
+    albedo   (3)  bsdf.eval_diffuse_reflectance (rho), 0 where nothing is hit
+    diffuse  (3)  rho / pi * E
+    specular (3)  k_s (N + 2) / (2 pi) max(0, r.v)^N * E
+    shadow   (1)  1 where the ray hits and is lit (V = 1 and n.l > 0), else 0
+    depth    (1)  ``si.t`` (from the ray origin, which Mitsuba's camera puts on the near
+                  plane: the caller adds ``near_clip / cos``), 0 where nothing is hit
+    normal   (3)  the geometric normal, 0 where nothing is hit
+    mask     (1)  0 none, 1 the shape registered as the sphere, 2 anything else hit
 
-Supersampled with a box filter these AOVs are box averages of the sub-samples, so ``shadow``
-becomes the fraction of lit sub-samples; geometry should be read at one sample per pixel.
+Property ``outputs``: ``"all"`` (default), ``"shading"`` (albedo to shadow) or ``"geometry"``
+(depth, normal, mask: no light sample, no shadow ray). Supersampled with a box filter the
+AOVs are box averages of the sub-samples, so ``shadow`` becomes the fraction of lit
+sub-samples; geometry should be read at one sample per pixel.
 """
 
 from __future__ import annotations
@@ -36,14 +37,34 @@ dr = import_drjit()
 
 PLUGIN_NAME = "components"
 
-AOV_NAMES = ["albedo.R", "albedo.G", "albedo.B", "diffuse.R", "diffuse.G", "diffuse.B",
-             "specular.R", "specular.G", "specular.B", "shadow", "depth",
-             "nx", "ny", "nz", "mask"]
+SHADING_AOVS = {"albedo": 3, "diffuse": 3, "specular": 3, "shadow": 1}
+GEOMETRY_AOVS = {"depth": 1, "normal": 3, "mask": 1}
+OUTPUTS = {"all": {**SHADING_AOVS, **GEOMETRY_AOVS}, "shading": SHADING_AOVS,
+           "geometry": GEOMETRY_AOVS}
 
-# Channel slices of the developed image: RGB of the main output first, then the AOVs.
-CHANNELS = {"direct": slice(0, 3), "albedo": slice(3, 6), "diffuse": slice(6, 9),
-            "specular": slice(9, 12), "shadow": 12, "depth": 13, "normal": slice(14, 17),
-            "mask": 17}
+
+def aov_layout(outputs: str = "all") -> dict[str, slice]:
+    """Channel slices of the developed film: the main RGB (``direct``) first, then the AOVs.
+
+    >>> aov_layout("geometry")
+    {'direct': slice(0, 3, None), 'depth': slice(3, 4, None), 'normal': slice(4, 7, None), \
+'mask': slice(7, 8, None)}
+    """
+    if outputs not in OUTPUTS:
+        raise ValueError(f"{PLUGIN_NAME}.outputs: expected one of {', '.join(OUTPUTS)}, "
+                         f"got {outputs!r}")
+    layout, start = {"direct": slice(0, 3)}, 3
+    for name, n in OUTPUTS[outputs].items():
+        layout[name] = slice(start, start + n)
+        start += n
+    return layout
+
+
+def _channel_names(outputs: str) -> list[str]:
+    names = []
+    for name, n in OUTPUTS[outputs].items():
+        names += [name] if n == 1 else [f"{name}.{c}" for c in ("R", "G", "B")[:n]]
+    return names
 
 
 class ComponentIntegrator(mi.SamplingIntegrator):
@@ -51,6 +72,8 @@ class ComponentIntegrator(mi.SamplingIntegrator):
 
     def __init__(self, props: mi.Properties) -> None:
         mi.SamplingIntegrator.__init__(self, props)
+        self.outputs = str(props["outputs"]) if "outputs" in props else "all"
+        aov_layout(self.outputs)  # validates
         self.sphere_id = None  # set by `set_sphere`; the mask's 1
 
     def set_sphere(self, shape) -> None:
@@ -59,13 +82,22 @@ class ComponentIntegrator(mi.SamplingIntegrator):
         dr.make_opaque(self.sphere_id)
 
     def aov_names(self) -> list[str]:
-        return AOV_NAMES
+        return _channel_names(self.outputs)
 
     def sample(self, scene, sampler, ray, medium=None, active=True):
         si = scene.ray_intersect(mi.Ray3f(ray), active)
         hit = active & si.is_valid()
-        bsdf = si.bsdf(ray)
+        zero = mi.Color3f(0.0)
+        aovs, direct = [], zero
+        if self.outputs in ("all", "shading"):
+            direct, shading = self._shading(scene, sampler, si, hit)
+            aovs += shading
+        if self.outputs in ("all", "geometry"):
+            aovs += self._geometry(si, hit)
+        return mi.Spectrum(direct), hit, aovs
 
+    def _shading(self, scene, sampler, si, hit):
+        bsdf = si.bsdf()
         # The light: Mitsuba samples it (direction, distance, weight I / d^2).
         ds, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(hit), False, hit)
         visible = hit & ~scene.ray_test(si.spawn_ray_to(ds.p), hit)
@@ -77,22 +109,22 @@ class ComponentIntegrator(mi.SamplingIntegrator):
         diffuse = dr.select(visible, bsdf.eval(ctx_d, si, wo, visible) * em_weight, zero)
         specular = dr.select(visible, bsdf.eval(ctx_g, si, wo, visible) * em_weight, zero)
         albedo = dr.select(hit, bsdf.eval_diffuse_reflectance(si, hit), zero)
-
         lit = visible & (dr.dot(si.n, ds.d) > 0.0)
+        aovs = [albedo.x, albedo.y, albedo.z, diffuse.x, diffuse.y, diffuse.z,
+                specular.x, specular.y, specular.z, dr.select(lit, mi.Float(1.0), 0.0)]
+        return diffuse + specular, aovs
+
+    def _geometry(self, si, hit):
         n = dr.select(hit, si.n, mi.Vector3f(0.0))
         if self.sphere_id is None:
             mask = dr.select(hit, mi.Float(2.0), 0.0)
         else:
             is_sphere = dr.reinterpret_array(mi.UInt32, si.shape) == self.sphere_id
             mask = dr.select(hit, dr.select(is_sphere, mi.Float(1.0), 2.0), 0.0)
-        aovs = [albedo.x, albedo.y, albedo.z, diffuse.x, diffuse.y, diffuse.z,
-                specular.x, specular.y, specular.z,
-                dr.select(lit, mi.Float(1.0), 0.0), dr.select(hit, si.t, 0.0),
-                n.x, n.y, n.z, mask]
-        return mi.Spectrum(diffuse + specular), hit, aovs
+        return [dr.select(hit, si.t, 0.0), n.x, n.y, n.z, mask]
 
     def to_string(self) -> str:
-        return "ComponentIntegrator[]"
+        return f"ComponentIntegrator[outputs={self.outputs}]"
 
 
 mi.register_integrator(PLUGIN_NAME, lambda props: ComponentIntegrator(props))

@@ -33,7 +33,7 @@ from core.cameras import Camera
 from core.mitsuba_env import import_drjit, import_mitsuba
 from core.scene import Scene
 from reference import mitsuba_scene as ms
-from reference.integrator import CHANNELS
+from reference.integrator import aov_layout
 
 mi = import_mitsuba()
 dr = import_drjit()
@@ -76,9 +76,12 @@ class ReferenceRenderer:
     def _build(self, scene: Scene) -> None:
         self._mi_scene = mi.load_dict(ms.scene_dict(scene))
         self._params = mi.traverse(self._mi_scene)
-        self._integrator = mi.load_dict({"type": "components"})
-        sphere = [s for s in self._mi_scene.shapes() if s.id() == "sphere"]
-        self._integrator.set_sphere(sphere[0])
+        sphere = [s for s in self._mi_scene.shapes() if s.id() == "sphere"][0]
+        self._integrators = {}
+        for outputs in ("all", "shading", "geometry"):
+            integ = mi.load_dict({"type": "components", "outputs": outputs})
+            integ.set_sphere(sphere)
+            self._integrators[outputs] = integ
         self._geometry = ms.geometry_key(scene)
         self._values = {}
         self.scene = scene
@@ -123,11 +126,12 @@ class ReferenceRenderer:
         dr.make_opaque(params["to_world"])
         return sensor
 
-    def _pass(self, camera: Camera, k: int) -> np.ndarray:
-        """(h, w, 18) float32 developed film of one render at k x k samples per pixel."""
+    def _pass(self, camera: Camera, k: int, outputs: str = "all") -> dict[str, np.ndarray]:
+        """One render at k x k samples per pixel: (h, w, c) float32 arrays by AOV name."""
         img = mi.render(self._mi_scene, sensor=self._sensor(camera, k),
-                        integrator=self._integrator, spp=k * k, seed=0)
-        return np.array(img, dtype=np.float32)
+                        integrator=self._integrators[outputs], spp=k * k, seed=0)
+        img = np.array(img, dtype=np.float32)
+        return {name: img[..., sl] for name, sl in aov_layout(outputs).items()}
 
     # -- rendering ----------------------------------------------------------------------------
     def render_direct(self, camera: Camera, k: int = 3) -> np.ndarray:
@@ -155,25 +159,26 @@ class ReferenceRenderer:
         k = _check_k(k)
         names = _check_components(components)
         out: dict[str, np.ndarray] = {}
+        want_shading = any(n in SHADING for n in names)
+        want_geometry = any(n in GEOMETRY for n in names)
         shade = geo = None
-        if any(n in SHADING for n in names):
-            shade = self._pass(camera, k)
-        if any(n in GEOMETRY for n in names):
-            geo = shade if k == 1 and shade is not None else self._pass(camera, 1)
+        if k == 1 and want_shading and want_geometry:
+            shade = geo = self._pass(camera, 1, "all")  # one pass: the sample is the centre
+        else:
+            if want_shading:
+                shade = self._pass(camera, k, "shading")
+            if want_geometry:
+                geo = self._pass(camera, 1, "geometry")
         if shade is not None:
-            albedo = shade[..., CHANNELS["albedo"]].astype(np.float64)
-            ambient = albedo * np.asarray(self.scene.ambient.radiance)
-            diffuse = shade[..., CHANNELS["diffuse"]]
-            specular = shade[..., CHANNELS["specular"]]
-            parts = {"ambient": ambient, "diffuse": diffuse, "specular": specular,
-                     "shadow": shade[..., CHANNELS["shadow"]],
-                     "composite": ambient + diffuse + specular}
+            ambient = shade["albedo"].astype(np.float64) * np.asarray(self.scene.ambient.radiance)
+            parts = {"ambient": ambient, "diffuse": shade["diffuse"],
+                     "specular": shade["specular"], "shadow": shade["shadow"][..., 0],
+                     "composite": ambient + shade["diffuse"] + shade["specular"]}
             out.update({n: parts[n] for n in names if n in parts})
         if geo is not None:
-            mask = np.rint(geo[..., CHANNELS["mask"]])
-            hit = mask > 0
-            depth = np.where(hit, geo[..., CHANNELS["depth"]].astype(np.float64)
+            mask = np.rint(geo["mask"][..., 0])
+            depth = np.where(mask > 0, geo["depth"][..., 0].astype(np.float64)
                              + ms.depth_correction(camera), 0.0)
-            parts = {"depth": depth, "normal": geo[..., CHANNELS["normal"]], "mask": mask}
+            parts = {"depth": depth, "normal": geo["normal"], "mask": mask}
             out.update({n: parts[n] for n in names if n in parts})
         return {n: np.ascontiguousarray(out[n], dtype=np.float32) for n in names}

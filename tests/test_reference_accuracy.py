@@ -136,7 +136,7 @@ def test_near_clip_is_corrected():
     scene = load_scene(SCENES / "default.toml")
     cam = cameras(32)[1]
     r = ReferenceRenderer(scene)
-    raw = r._pass(cam, 1)[..., 13]  # si.t, CHANNELS["depth"]
+    raw = r._pass(cam, 1, "geometry")["depth"][..., 0]  # Mitsuba's si.t
     corr = ms.depth_correction(cam)
     o, d = cam.rays(1)
     truth = cf.shade_rays(scene, o, d)["depth"]
