@@ -33,11 +33,12 @@ THRESHOLD_DB = {"composite": 60.0, "ambient": 50.0, "diffuse": 50.0, "specular":
 
 
 def cameras(res: int = RES) -> list[Camera]:
-    """Two views of the hemisphere (seeded) and one from straight above."""
+    """Two views of the hemisphere (seeded) and one from nearly straight above, wider than
+    high (``fov_axis = 'x'``)."""
     views = [Camera(m, res, res, name=f"h{i}") for i, m in enumerate(hemisphere_views(2,
                                                                                        seed=7))]
-    top = Camera(look_at((0.3, -0.2, 4.03), (0.0, 0.0, 0.3), up=(0.0, 1.0, 0.0)), res, res,
-                 name="top")
+    top = Camera(look_at((0.3, -0.2, 4.03), (0.0, 0.0, 0.3), up=(0.0, 1.0, 0.0)), res,
+                 res * 3 // 4, name="top")
     return views + [top]
 
 
