@@ -3,7 +3,8 @@
 Prints three tables:
 
 1. seconds per view (all components) at 200, 400, 800 pixels with k = 1 and 3, once
-   compiled (median over views), beside the first, compiling render;
+   compiled (median over views), beside the first, compiling render (fast when Dr.Jit's
+   on-disk kernel cache is warm) and Mitsuba's ``direct`` integrator alone;
 2. seconds per view at 1, 4, 16, 64 samples per pixel (k = 1, 2, 4, 8) at one resolution;
 3. kernels compiled across a sweep of 4 lights x 3 sphere colours (Dr.Jit kernel history:
    a kernel is new if it missed the in-memory cache); should be 0 after the first render;
@@ -44,14 +45,16 @@ def new_kernels(dr) -> int:
                and (not k["cache_hit"] or k["cache_disk"]))
 
 
-def time_views(r, cams, k: int) -> tuple[float, float]:
+def time_views(r, cams, k: int, fn: str = "render") -> tuple[float, float]:
+    """(first render's seconds, median seconds of the others) of ``r.<fn>(cam, k=k)``."""
+    call = getattr(r, fn)
     t0 = time.perf_counter()
-    r.render(cams[0], k=k)
+    call(cams[0], k=k)
     first = time.perf_counter() - t0
     times = []
     for cam in cams[1:]:
         t0 = time.perf_counter()
-        r.render(cam, k=k)
+        call(cam, k=k)
         times.append(time.perf_counter() - t0)
     return first, statistics.median(times)
 
@@ -104,10 +107,12 @@ def main() -> None:
         cams = [Camera(m, res, res) for m in mats]
         for k in (1, 3):
             first, t = time_views(r, cams, k)
-            rows.append([res, k, k * k, f"{first:.3f}", f"{t:.3f}"])
+            _, t_direct = time_views(r, cams, k, "render_direct")
+            rows.append([res, k, k * k, f"{first:.3f}", f"{t:.3f}", f"{t_direct:.3f}"])
     print("\nSeconds per view, all components (ambient diffuse specular shadow composite "
-          "depth normal mask)")
-    print(table(["res", "k", "spp", "first (compiles)", "compiled"], rows))
+          "depth normal mask); beside it Mitsuba's own `direct` integrator (diffuse + "
+          "specular only, one pass) for scale")
+    print(table(["res", "k", "spp", "first (compiles)", "compiled", "direct only"], rows))
 
     rows = []
     res = 400
