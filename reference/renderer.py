@@ -70,6 +70,7 @@ class ReferenceRenderer:
             raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
         self._sensors: dict[tuple, object] = {}
         self._direct = None
+        self.builds = 0  # how many times a Mitsuba scene was built (geometry changes)
         self._build(scene)
 
     # -- scene --------------------------------------------------------------------------------
@@ -86,7 +87,7 @@ class ReferenceRenderer:
         self._values = {}
         self.scene = scene
         self._update(scene)
-        self.builds = getattr(self, "builds", 0) + 1
+        self.builds += 1
 
     def _update(self, scene: Scene) -> None:
         changed = False
