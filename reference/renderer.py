@@ -20,7 +20,8 @@ start on the near plane).
 Kernels: the scene is built once per geometry. Light and colours change through
 `mitsuba.traverse` + ``update()`` on opaque parameters, and one sensor per image size is kept
 and moved with its ``to_world``, so renders after the first of a given size and k compile
-nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history).
+nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history). A new
+sphere centre or radius rebuilds the scene and compiles one kernel for it.
 """
 
 from __future__ import annotations
