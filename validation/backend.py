@@ -103,7 +103,7 @@ class RealBackend:
                    config: dict[str, Any]) -> dict[str, Any]:
         import nerf
 
-        return _jsonable(nerf.train(data_dir, out_path, budget_s=budget_s, seed=seed,
+        return _jsonable(nerf.train(data_dir, out_path, budget_s=budget_s or None, seed=seed,
                                     config=config))
 
     def load_nerf(self, path: Path):

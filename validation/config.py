@@ -8,7 +8,9 @@ Two presets ship in ``validation/presets/`` (``quick``, ``full``).
                         scene (path, relative to the repository root), cache_dir, grid_cells
     [[lights]]          name, position               (at least one)
     [[colours]]         name, albedo                 (sphere albedo; at least one)
-    [training]          light, views, resolution, seed, budget_s, nerf (table for nerf.train)
+    [training]          light, views, resolution, seed, budget_s (0: no time limit, the
+                        step cap ``nerf.steps`` decides, so training is deterministic),
+                        nerf (table for nerf.train)
     [speed]             spp (Mitsuba samples per pixel, perfect squares), view
     [sweeps]            enabled, resolution, supersample, elevation_deg, distance,
                         azimuth_deg, depth_noise, shininess, camera_elevation_deg,
@@ -278,7 +280,10 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
             elif k == "seed":
                 tk[k] = _int(n, v, lo=0)
             elif k == "budget_s":
-                tk[k] = _num(n, v, lo=1.0)
+                tk[k] = _num(n, v, lo=0.0)
+                if 0.0 < tk[k] < 1.0:
+                    raise ConfigError(f"{n}: expected 0 (no time limit: nerf.steps caps "
+                                      f"training) or at least 1 second, got {tk[k]:g}")
             else:
                 if not isinstance(v, dict):
                     raise ConfigError(f"{n}: expected a table of nerf.train options, got {v!r}")

@@ -58,5 +58,4 @@ def save_cell_images(folder: Path, truth: dict[str, np.ndarray],
             write_preview(folder / f"{stem}.png", imgs[comp], comp)
             write_heat(folder / f"{stem}_err.png", error_map(truth[comp], imgs[comp], comp))
     if nerf_rgb is not None:
-        atomic_write_bytes(folder / "nerf_rgb.png",
-                           to_png_bytes(_u8(np.asarray(nerf_rgb, dtype=np.float64))))
+        write_preview(folder / "nerf_rgb.png", nerf_rgb)  # NeRF colour is linear radiance

@@ -1,0 +1,217 @@
+"""The harness's plumbing with a fake backend (no Mitsuba, no NeRF): outputs, resume,
+caching, report. The fake's images and perturbations give closed-form metrics."""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.cameras import Camera
+from core.scene import Scene
+from validation.cache import verify
+from validation.config import GEOMETRIES, METHODS, MatrixConfig, config_from_dict
+from validation.metrics import COMPONENTS, REGIONS
+from validation.pipeline import run
+
+
+class FakeBackend:
+    def __init__(self) -> None:
+        self.dataset_builds = 0
+        self.nerf_trainings = 0
+        self.reference_renders = 0
+
+    def reference(self, scene: Scene):
+        return {"scene": scene}
+
+    def _paint(self, scene: Scene, camera: Camera) -> dict[str, np.ndarray]:
+        h, w = camera.h, camera.w
+        yy, xx = np.mgrid[0:h, 0:w]
+        mask = np.where(yy < h // 3, 0, np.where(xx < w // 2, 1, 2)).astype(np.float32)
+        lz = scene.light.position[2]
+        rho = np.where((mask == 1)[..., None], np.asarray(scene.sphere.albedo),
+                       np.where((mask == 2)[..., None], np.asarray(scene.plane.albedo), 0.0))
+        ramp = (0.2 + 0.6 * xx / w)[..., None] / (1.0 + 0.1 * lz)
+        amb = rho * np.asarray(scene.ambient.radiance)
+        diff = rho * ramp
+        spec = np.where((mask == 1)[..., None], 0.1 * ramp, 0.0) * np.ones(3)
+        shadow = np.where(mask > 0, np.where(yy > h // 2, 1.0, 0.5), 0.0)
+        return {"ambient": amb, "diffuse": diff, "specular": spec,
+                "composite": amb + diff + spec, "shadow": shadow, "mask": mask,
+                "depth": np.where(mask > 0, 4.0, 0.0)}
+
+    def reference_render(self, ref, scene: Scene, camera: Camera, k: int):
+        self.reference_renders += 1
+        return self._paint(scene, camera)
+
+    def oracle_depth(self, ref, camera: Camera, k: int) -> np.ndarray:
+        return np.full((camera.h * k, camera.w * k), 4.0)
+
+    def relight(self, scene: Scene, camera: Camera, k: int, method: str, geometry):
+        out = self._paint(scene, camera)
+        if method == "approx":
+            out["shadow"] = out["shadow"] + 0.1
+        elif method == "stylized":
+            for c in ("ambient", "diffuse", "specular", "composite"):
+                out[c] = 0.5 * out[c]
+        return out
+
+    def domain_warnings(self, scene: Scene, method: str) -> list[str]:
+        return ["light below the top"] if method == "approx" and \
+            scene.light.position[2] < 1.0 else []
+
+    def build_dataset(self, scene: Scene, views: int, res: int, seed: int, out: Path) -> None:
+        self.dataset_builds += 1
+        out.mkdir(parents=True)
+        (out / "transforms_train.json").write_text('{"frames": []}')
+
+    def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int, config):
+        self.nerf_trainings += 1
+        out_path.write_bytes(b"fake checkpoint " + str(budget_s).encode())
+        return {"steps": 10, "curve": [{"seconds": 1.0, "step": 5, "psnr": 20.0},
+                                       {"seconds": 2.0, "step": 10, "psnr": 25.0}]}
+
+    def load_nerf(self, path: Path):
+        return path.read_bytes()
+
+    def render_nerf(self, model, camera: Camera, k: int):
+        hk, wk = camera.h * k, camera.w * k
+        return {"rgb": np.full((hk, wk, 3), 0.25), "depth": np.full((hk, wk), 4.0),
+                "opacity": np.ones((hk, wk))}
+
+    def source_digest(self, packages) -> str:
+        return "fake-code"
+
+
+@pytest.fixture(scope="module")
+def one_run(tmp_path_factory):
+    """One complete fake run shared by the read-only tests: (out folder, results)."""
+    tmp = tmp_path_factory.mktemp("fake")
+    out = tmp / "out"
+    res = run(fake_config(tmp), out, backend=FakeBackend(), progress=False, log=lambda m: None)
+    return out, res
+
+
+def fake_config(tmp_path: Path, sweeps: bool = True, **matrix) -> MatrixConfig:
+    data = {
+        "matrix": {"resolution": 12, "supersample": 2, "views": 2, "grid_cells": 1,
+                   "cache_dir": str(tmp_path / "cache"), **matrix},
+        "lights": [{"name": "a", "position": [0.0, 2.5, 1.5]},
+                   {"name": "b", "position": [2.0, 0.0, 0.8]}],
+        "colours": [{"name": "y", "albedo": [0.8, 0.7, 0.05]}],
+        "training": {"views": 3, "resolution": 8, "budget_s": 5},
+        "speed": {"spp": [1, 4]},
+        "sweeps": {"resolution": 10, "elevation_deg": [90.0, 0.0], "distance": [1.5, 20.0],
+                   "depth_noise": [0.0, 0.01], "shininess": [20.0], "camera_elevation_deg":
+                   [30.0], "resolutions": [8.0], "nerf_budgets_s": [2.0]},
+    }
+    if not sweeps:
+        data["sweeps"] = {"enabled": False}
+    return config_from_dict(data)
+
+
+def metric_values(out: Path) -> list[tuple]:
+    with open(out / "metrics.csv") as f:
+        return [(r["light"], r["colour"], r["view"], r["method"], r["geometry"],
+                 r["component"], r["region"], r["psnr"], r["ssim"], r["max_abs_err"])
+                for r in csv.DictReader(f)]
+
+
+def test_every_method_geometry_component_region_appears(one_run):
+    out, _ = one_run
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    for col in ("light", "colour", "view", "method", "geometry", "component", "region",
+                "psnr", "ssim", "seconds", "max_abs_err", "nonfinite", "out_of_domain"):
+        assert col in rows[0]
+    combos = {(r["method"], r["geometry"], r["component"], r["region"]) for r in rows}
+    assert combos == {(m, g, c, r) for m in METHODS for g in GEOMETRIES
+                      for c in COMPONENTS for r in REGIONS}
+    # 2 lights x 1 colour x 2 views x 3 x 3 x 5 x 3
+    assert len(rows) == 2 * 2 * 3 * 3 * 5 * 3
+    assert (out / "metrics.json").is_file() and (out / "report.html").is_file()
+
+
+def test_closed_form_values_through_the_pipeline(one_run):
+    """The fake's exact is the truth (inf dB), approx's shadow is offset by 0.1 (20 dB, as
+    10 log10(1 / 0.1^2)), and approx flags the light below z = 1 as out of its domain."""
+    out, _ = one_run
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    exact = [r for r in rows if r["method"] == "exact"]
+    assert all(float(r["psnr"]) == math.inf and float(r["ssim"]) == 1.0 for r in exact)
+    shadow = [r for r in rows if r["method"] == "approx" and r["component"] == "shadow"]
+    assert all(float(r["psnr"]) == pytest.approx(20.0, abs=1e-9) for r in shadow)
+    ood = {r["light"]: r["out_of_domain"] for r in rows if r["method"] == "approx"}
+    assert ood == {"a": "False", "b": "True"}
+
+
+def test_resume_after_losing_cells_gives_identical_metrics(tmp_path):
+    cfg = fake_config(tmp_path, sweeps=False)
+    out = tmp_path / "out"
+    run(cfg, out, backend=FakeBackend(), progress=False, log=lambda m: None)
+    first = metric_values(out)
+    # a killed run: some cells were never written, the outputs never produced
+    cells = sorted((out / "cells").glob("*.json"))
+    for p in cells[1:]:
+        p.unlink()
+    for name in ("metrics.csv", "metrics.json", "report.html"):
+        (out / name).unlink()
+    fb = FakeBackend()
+    run(cfg, out, backend=fb, progress=False, log=lambda m: None)
+    assert metric_values(out) == first
+    assert fb.nerf_trainings == 0 and fb.dataset_builds == 0  # the cache was used
+
+
+def test_finished_run_is_not_recomputed_and_other_config_is(tmp_path):
+    cfg = fake_config(tmp_path, sweeps=False)
+    out = tmp_path / "out"
+    run(cfg, out, backend=FakeBackend(), progress=False, log=lambda m: None)
+    fb = FakeBackend()
+    run(cfg, out, backend=fb, progress=False, log=lambda m: None)
+    assert fb.reference_renders == 0
+    other = fake_config(tmp_path, sweeps=False, view_seed=5)
+    fb2 = FakeBackend()
+    run(other, out, backend=fb2, progress=False, log=lambda m: None)
+    assert fb2.reference_renders > 0
+
+
+def test_corrupt_cache_entry_is_rebuilt(tmp_path):
+    cfg = fake_config(tmp_path, sweeps=False)
+    fb = FakeBackend()
+    run(cfg, tmp_path / "o1", backend=fb, progress=False, log=lambda m: None)
+    assert (fb.dataset_builds, fb.nerf_trainings) == (1, 1)
+    ckpts = list((tmp_path / "cache" / "nerf").glob("*/model.ckpt"))
+    ckpts[0].write_bytes(b"truncated")
+    fb2 = FakeBackend()
+    run(cfg, tmp_path / "o2", backend=fb2, progress=False, log=lambda m: None)
+    assert (fb2.dataset_builds, fb2.nerf_trainings) == (0, 1)  # only the corrupt one
+    assert all(verify(p.parent) for p in (tmp_path / "cache" / "nerf").glob("*/model.ckpt"))
+
+
+def test_report_images_all_exist(one_run):
+    out, _ = one_run
+    html = (out / "report.html").read_text()
+    srcs = re.findall(r'<img[^>]*src="([^"]+)"', html)
+    assert len(srcs) > 20
+    missing = [s for s in srcs if not (out / s).is_file()]
+    assert not missing, f"report.html images missing: {missing[:5]}"
+    for needed in ("images/speed_accuracy.png", "images/nerf_training.png",
+                   "images/failure_az90.png"):
+        assert needed in srcs
+
+
+def test_sweeps_cover_their_grid_and_count_invalid(one_run):
+    _, res = one_run
+    sw = res["sweeps"]
+    light = {(r["elevation_deg"], r["distance_r"]) for r in sw["rows"] if r["sweep"] == "light"}
+    # elevation 0 at 20 radii is 10 units sideways at z = 0.5: valid; all four are valid
+    assert light == {(90.0, 1.5), (90.0, 20.0), (0.0, 1.5), (0.0, 20.0)}
+    assert sw["invalid"] == 0
+    assert {r["sweep"] for r in sw["rows"]} == {"light", "shininess", "depth_noise",
+                                                 "camera_elevation", "resolution",
+                                                 "degenerate", "nerf_budget"}
