@@ -1,0 +1,171 @@
+"""Unit tests of the harness's pieces: the matrix config, the metrics, the store, the cache.
+
+Expected values are closed forms: a constant error e in display space has MSE e^2 and PSNR
+-20 log10(e) (data_range 1); identical images have SSIM 1; the sRGB encoding of 0.5 is
+1.055 * 0.5^(1/2.4) - 0.055 = 0.735357 (IEC 61966-2-1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from validation.cache import Cache, verify
+from validation.config import (
+    ConfigError,
+    config_from_dict,
+    load_config,
+    load_preset,
+    preset_names,
+)
+from validation.metrics import display, measure, pooled_psnr, region_masks
+from validation.store import JsonStore, load_npz, save_npz
+
+
+# -- config ---------------------------------------------------------------------------------
+def test_presets_load_and_full_meets_its_brief():
+    assert set(preset_names()) >= {"quick", "full"}
+    quick, full = load_preset("quick"), load_preset("full")
+    assert quick.methods == ("exact", "approx", "stylized")
+    assert quick.geometries == ("analytic", "oracle", "nerf")
+    assert full.resolution == 800 and len(full.colours) == 4 and full.views == 8
+    positions = {lt.position for lt in full.lights}
+    assert len(positions) >= 8 and {(0.0, 0.0, 5.0), (0.0, 2.5, 1.5)} <= positions
+    s = full.sweeps
+    grid = len(s.elevation_deg) * len(s.distance) * len(s.azimuth_deg)
+    assert grid >= 500
+
+
+@pytest.mark.parametrize(("data", "message"), [
+    ({"matrix": {"colour": 1}}, r"^matrix.colour: unknown key; expected one of scene, "),
+    ({"matrx": {}}, r"^matrx: unknown section; expected one of matrix, lights"),
+    ({"matrix": {"resolution": "100"}}, r"^matrix.resolution: expected an integer, got '100'"),
+    ({"matrix": {"resolution": 4}}, r"^matrix.resolution: expected an integer in \[8, 4096\]"),
+    ({"matrix": {"methods": ["exact", "magic"]}},
+     r"^matrix.methods\[1\]: unknown value 'magic'; expected one of exact, approx, stylized"),
+    ({"lights": [{"name": "a", "position": [0.0, 1.0]}]},
+     r"^lights\[0\].position: expected a list of 3 numbers"),
+    ({"lights": [{"name": "a", "position": [0.0, float("nan"), 1.0]}]},
+     r"^lights\[0\].position\[1\]: expected a finite number, got nan"),
+    ({"colours": [{"name": "a", "albedo": [0.5, -0.1, 0.5]}]},
+     r"^colours\[0\].albedo\[1\]: expected a number >= 0, got -0.1"),
+    ({"colours": [{"name": "a", "albedo": [0.5, 0.5, 0.5], "gloss": 1}]},
+     r"^colours\[0\].gloss: unknown key"),
+    ({"speed": {"spp": [1, 3]}}, r"^speed.spp\[1\]: expected a perfect square"),
+    ({"sweeps": {"distance": {"logspace": [1, 2, 3]}}},
+     r"^sweeps.distance: expected a list of numbers or a table with one key"),
+    ({"sweeps": {"distance": [0.5]}}, r"^sweeps.distance\[0\]: expected a number >= 1"),
+    ({"training": {"budget_s": 0.5}}, r"^training.budget_s: expected 0 \(no time limit"),
+])
+def test_bad_config_is_refused_naming_the_field(data, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict(data)
+
+
+def test_number_list_forms():
+    cfg = config_from_dict({"sweeps": {"distance": {"geomspace": [1.0, 100.0, 3]},
+                                       "elevation_deg": {"linspace": [90.0, 0.0, 4]}}})
+    assert cfg.sweeps.distance == pytest.approx((1.0, 10.0, 100.0))
+    assert cfg.sweeps.elevation_deg == pytest.approx((90.0, 60.0, 30.0, 0.0))
+
+
+def test_config_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match=r"^config: file not found: "):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[matrix\nresolution = 3")
+    with pytest.raises(ConfigError, match=r"^config: malformed TOML in "):
+        load_config(bad)
+    with pytest.raises(ConfigError, match=r"^preset: unknown preset 'huge'; expected one of"):
+        load_preset("huge")
+
+
+# -- metrics --------------------------------------------------------------------------------
+def test_srgb_display_value():
+    assert display(np.array([0.5]), "composite")[0] == pytest.approx(0.735357, abs=1e-6)
+    assert display(np.array([0.5]), "shadow")[0] == 0.5  # shadow is compared as it is
+
+
+def test_psnr_ssim_closed_forms_per_region():
+    h, w = 16, 20
+    mask = np.zeros((h, w))  # sphere and plane 8 columns apart: SSIM's 7x7 window
+    mask[:, :6] = 1          # around a sphere pixel never reaches the plane's error
+    mask[:, 14:] = 2
+    truth = {"shadow": np.full((h, w), 0.5)}
+    test = {"shadow": truth["shadow"].copy()}
+    test["shadow"][mask == 2] += 0.1  # error only on the plane
+    got = {m.region: m for m in measure(truth, test, mask, ("shadow",))}
+    assert got["sphere"].psnr == math.inf and got["sphere"].ssim == pytest.approx(1.0)
+    assert got["plane"].psnr == pytest.approx(20.0)  # -20 log10(0.1)
+    n_plane, n_all = (mask == 2).sum(), mask.size
+    assert got["all"].psnr == pytest.approx(-10 * math.log10(0.01 * n_plane / n_all))
+    assert got["plane"].max_abs_err == pytest.approx(0.1)
+    assert got["all"].nonfinite == 0
+
+
+def test_nonfinite_pixels_are_counted_per_region():
+    mask = np.ones((8, 8))
+    mask[:, 4:] = 2
+    truth = {"composite": np.full((8, 8, 3), 0.2)}
+    test = {"composite": truth["composite"].copy()}
+    test["composite"][0, 0, 1] = np.nan
+    test["composite"][1, 5, :] = np.inf
+    got = {m.region: m for m in measure(truth, test, mask, ("composite",))}
+    assert (got["all"].nonfinite, got["sphere"].nonfinite, got["plane"].nonfinite) == (2, 1, 1)
+    assert math.isfinite(got["all"].psnr)
+
+
+def test_region_masks_and_pooling():
+    r = region_masks(np.array([[0, 1], [2, 2]]))
+    assert r["all"].sum() == 4 and r["sphere"].sum() == 1 and r["plane"].sum() == 2
+    assert pooled_psnr([0.0, 0.02]) == pytest.approx(20.0)  # mean MSE 0.01
+    assert pooled_psnr([0.0, 0.0]) == math.inf
+    with pytest.raises(ValueError, match=r"^mask: expected shape \(h, w\)"):
+        region_masks(np.zeros((2, 2, 3)))
+
+
+# -- store and cache ------------------------------------------------------------------------
+def test_store_round_trip_and_run_key(tmp_path):
+    s = JsonStore(tmp_path, "key1")
+    s.save("cell", {"psnr": math.inf, "x": [1.0, math.nan]})
+    back = s.load("cell")
+    assert back["psnr"] == math.inf and math.isnan(back["x"][1])
+    assert JsonStore(tmp_path, "key2").load("cell") is None
+    (tmp_path / "broken.json").write_text('{"run_key": "key1", "da')
+    assert s.load("broken") is None
+    save_npz(tmp_path / "g.npz", "key1", depth=np.arange(4.0))
+    assert load_npz(tmp_path / "g.npz", "key1")["depth"].tolist() == [0, 1, 2, 3]
+    assert load_npz(tmp_path / "g.npz", "key2") is None
+
+
+def test_cache_builds_once_verifies_and_rebuilds_corruption(tmp_path):
+    calls = []
+
+    def build(folder):
+        calls.append(folder)
+        (folder / "a.bin").write_bytes(b"payload")
+
+    c = Cache(tmp_path)
+    e1 = c.get_or_build("kind", {"x": 1}, build)
+    e2 = c.get_or_build("kind", {"x": 1}, build)
+    assert e1 == e2 and len(calls) == 1 and verify(e1)
+    (e1 / "a.bin").write_bytes(b"payloaX")
+    assert not verify(e1)
+    c.get_or_build("kind", {"x": 1}, build)
+    assert len(calls) == 2 and verify(e1)
+    (e1 / "extra").write_text("x")  # an unexpected file also fails verification
+    assert not verify(e1)
+
+
+def test_failed_build_leaves_no_entry(tmp_path):
+    def build(folder):
+        (folder / "half").write_bytes(b"x")
+        raise RuntimeError("killed")
+
+    c = Cache(tmp_path)
+    with pytest.raises(RuntimeError):
+        c.get_or_build("kind", {"x": 2}, build)
+    assert not c.path("kind", {"x": 2}).exists()
+    assert list((tmp_path / "kind").iterdir()) == []
