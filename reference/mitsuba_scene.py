@@ -16,6 +16,7 @@ the colours without rebuilding anything.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -119,11 +120,20 @@ def sensor_dict(camera: Camera, k: int = 1) -> dict:
 
 
 def depth_correction(camera: Camera) -> np.ndarray:
-    """(h, w) ``near_clip / cos(angle to the optical axis)`` of every pixel-centre ray.
+    """(h, w) float32 ``near_clip / cos(angle to the optical axis)`` of every pixel-centre ray.
 
     Mitsuba's camera rays start on the near plane, so its hit distance is short by this.
+    With x = (u - w/2)/f, y = (v - h/2)/f the pixel's camera-space direction is
+    (x, -y, -1)/|.|, so 1 / cos = sqrt(1 + x^2 + y^2).
     """
-    from core.cameras import camera_directions
+    return _depth_correction(int(camera.w), int(camera.h), float(camera.camera_angle_x))
 
-    d = camera_directions(camera.w, camera.h, camera.camera_angle_x)
-    return NEAR_CLIP / -d[..., 2]
+
+@functools.lru_cache(maxsize=16)
+def _depth_correction(w: int, h: int, camera_angle_x: float) -> np.ndarray:
+    f = w / (2.0 * math.tan(0.5 * camera_angle_x))
+    x = (np.arange(w, dtype=np.float64) + 0.5 - 0.5 * w) / f
+    y = (np.arange(h, dtype=np.float64) + 0.5 - 0.5 * h) / f
+    out = (NEAR_CLIP * np.sqrt(1.0 + x[None, :] ** 2 + y[:, None] ** 2)).astype(np.float32)
+    out.setflags(write=False)
+    return out

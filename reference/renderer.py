@@ -172,15 +172,15 @@ class ReferenceRenderer:
             if want_geometry:
                 geo = self._pass(camera, 1, "geometry")
         if shade is not None:
-            ambient = shade["albedo"].astype(np.float64) * np.asarray(self.scene.ambient.radiance)
+            ambient = shade["albedo"] * np.asarray(self.scene.ambient.radiance, np.float32)
             parts = {"ambient": ambient, "diffuse": shade["diffuse"],
                      "specular": shade["specular"], "shadow": shade["shadow"][..., 0],
                      "composite": ambient + shade["diffuse"] + shade["specular"]}
             out.update({n: parts[n] for n in names if n in parts})
         if geo is not None:
             mask = np.rint(geo["mask"][..., 0])
-            depth = np.where(mask > 0, geo["depth"][..., 0].astype(np.float64)
-                             + ms.depth_correction(camera), 0.0)
+            depth = np.where(mask > 0, geo["depth"][..., 0] + ms.depth_correction(camera),
+                             np.float32(0.0))
             parts = {"depth": depth, "normal": geo["normal"], "mask": mask}
             out.update({n: parts[n] for n in names if n in parts})
         return {n: np.ascontiguousarray(out[n], dtype=np.float32) for n in names}
