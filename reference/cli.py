@@ -50,6 +50,24 @@ def _parser() -> ArgumentParser:
     return p
 
 
+def _check_out(out: str) -> str:
+    from pathlib import Path
+
+    if Path(out).exists() and not Path(out).is_dir():
+        raise UserError(f"--out: {out} exists and is not a folder; expected a folder path")
+    return out
+
+
+def _progress(total: int, what: str):
+    """A tqdm bar on stderr when it is a terminal, else None (quiet in logs and tests)."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit=what, file=sys.stderr)
+    return lambda *_: bar.update(1)
+
+
 def _check_k(k: int) -> int:
     if not 1 <= k <= 16:
         raise UserError(f"--supersample: expected an integer in [1, 16], got {k}")
@@ -64,13 +82,17 @@ def _render(args) -> int:
     scene = load_scene(args.scene)
     cameras = load_cameras(args.cameras)
     k = _check_k(args.supersample)
+    _check_out(args.out)
     from reference.renderer import ReferenceRenderer
     from reference.writers import write_components
 
     r = ReferenceRenderer(scene)
+    step = _progress(len(cameras), "frame")
     with staged_dir(args.out) as stage:
         for cam in cameras:
             write_components(stage / cam.name, r.render(cam, k=k))
+            if step:
+                step()
     print(f"wrote {len(cameras)} frame(s) to {args.out}")
     return 0
 
@@ -83,10 +105,12 @@ def _dataset(args) -> int:
     scene = load_scene(args.scene)
     k = _check_k(args.supersample)
     dataset_cameras(args.views, args.res, args.seed)  # validates before anything is written
+    _check_out(args.out)
     from reference.dataset import write_dataset
 
     with staged_dir(args.out) as stage:
-        counts = write_dataset(scene, stage, views=args.views, res=args.res, seed=args.seed, k=k)
+        counts = write_dataset(scene, stage, views=args.views, res=args.res, seed=args.seed, k=k,
+                               progress=_progress(args.views, "view"))
     print(f"wrote {sum(counts.values())} views ({counts['train']} train, {counts['val']} val, "
           f"{counts['test']} test) to {args.out}")
     return 0

@@ -81,6 +81,14 @@ def test_bad_options_are_refused(tmp_path, args, field):
     assert_refused(run(*args, "--scene", DEFAULT, "--out", out), field, out)
 
 
+def test_out_that_is_a_file_is_refused(tmp_path):
+    out = tmp_path / "out"
+    out.write_text("not a folder")
+    proc = run("dataset", "--scene", DEFAULT, "--views", 3, "--res", 8, "--out", out)
+    assert proc.returncode == 2 and "--out" in proc.stderr and len(proc.stderr.splitlines()) == 1
+    assert out.read_text() == "not a folder"
+
+
 def test_bad_cameras_are_refused(tmp_path):
     cams = tmp_path / "cams.json"
     cams.write_text(json.dumps({"frames": []}))
