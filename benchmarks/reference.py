@@ -12,7 +12,7 @@ Prints three tables:
 and, with ``--accuracy``, the PSNR of every component against the closed form of
 ``tests/closed_form.py`` for the scenes under ``scenes/``.
 
-    .venv/bin/python benchmarks/reference.py [--reps 3] [--accuracy]
+    .venv/bin/python benchmarks/reference.py [--reps 3] [--accuracy] [--no-timing]
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ def time_views(r, cams, k: int, fn: str = "render") -> tuple[float, float]:
 def accuracy_rows(res: int, k: int) -> list[list[str]]:
     sys.path.insert(0, str(ROOT / "tests"))
     import closed_form as cf
+    import numpy as np
     from skimage.metrics import peak_signal_noise_ratio
 
     from core.imageio import srgb_encode
@@ -75,25 +76,36 @@ def accuracy_rows(res: int, k: int) -> list[list[str]]:
         r = r or ReferenceRenderer(scene)
         r.set_scene(scene)
         worst = dict.fromkeys(comps, float("inf"))
+        geo_err = {"depth": 0.0, "normal": 0.0, "mask": 0}
         for m in hemisphere_views(3, seed=7):
             cam = Camera(m, res, res)
             ours, truth = r.render(cam, k=k), cf.render(scene, cam, k)
+            ok = cf.interior(scene, cam)
+            for g in ("depth", "normal"):
+                geo_err[g] = max(geo_err[g], float(np.abs(ours[g] - truth[g])[ok].max()))
+            geo_err["mask"] += int((ours["mask"] != truth["mask"])[ok].sum())
             for c in comps:
                 f = (lambda x: x) if c == "shadow" else srgb_encode  # noqa: E731
                 a, b = f(truth[c]), f(ours[c])
                 p = float("inf") if (a == b).all() else \
                     peak_signal_noise_ratio(a, b, data_range=1.0)
                 worst[c] = min(worst[c], p)
-        rows.append([path.stem] + [f"{worst[c]:.1f}" for c in comps])
-    return [["scene"] + list(comps)], rows
+        rows.append([path.stem] + [f"{worst[c]:.1f}" for c in comps]
+                    + [f"{geo_err['depth']:.1e}", f"{geo_err['normal']:.1e}", geo_err["mask"]])
+    return [["scene"] + list(comps) + ["depth max err", "normal max err", "mask wrong"]], rows
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3, help="timed views per cell (default 3)")
     ap.add_argument("--accuracy", action="store_true", help="also print PSNR vs closed form")
+    ap.add_argument("--no-timing", action="store_true", help="print only the accuracy table")
     args = ap.parse_args()
     mi, dr = import_mitsuba(), import_drjit()
+    if args.no_timing:
+        header, rows = accuracy_rows(128, 3)
+        print(table(header[0], rows))
+        return
     from reference.renderer import ReferenceRenderer
 
     print(f"Mitsuba {mi.__version__}, variant {mi.variant()}; timings are wall-clock and "
@@ -147,7 +159,7 @@ def main() -> None:
     if args.accuracy:
         header, rows = accuracy_rows(128, 3)
         print("\nWorst PSNR (dB) over 3 views vs the closed form, 128x128, k = 3 "
-              "(display values; shadow as it is)")
+              "(display values; shadow as it is); geometry errors off the silhouettes")
         print(table(header[0], rows))
 
 

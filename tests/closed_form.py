@@ -108,3 +108,13 @@ def render(scene, camera: Camera, k: int = 3) -> dict[str, np.ndarray]:
     centre = shade_rays(scene, o1, d1)
     out.update({c: centre[c] for c in ("depth", "normal", "mask")})
     return out
+
+
+def interior(scene, camera: Camera) -> np.ndarray:
+    """(h, w) True where the pixel-centre ray is not on a silhouette: the four rays a quarter
+    pixel away (the k = 2 sub-samples) hit the same shape as the centre."""
+    o1, d1 = camera.rays(1)
+    centre = trace(scene, o1, d1)["mask"]
+    o2, d2 = camera.rays(2)
+    m2 = trace(scene, o2, d2)["mask"].reshape(camera.h, 2, camera.w, 2)
+    return np.all(m2 == centre[:, None, :, None], axis=(1, 3))

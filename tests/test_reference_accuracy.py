@@ -66,14 +66,7 @@ def renderer():
     return ReferenceRenderer(load_scene(SCENES / "default.toml"))
 
 
-def interior(scene, camera: Camera) -> np.ndarray:
-    """(h, w) True where the pixel-centre ray is not on a silhouette: the four rays a quarter
-    pixel away (the k = 2 sub-samples) hit the same shape as the centre."""
-    o1, d1 = camera.rays(1)
-    centre = cf.trace(scene, o1, d1)["mask"]
-    o2, d2 = camera.rays(2)
-    m2 = cf.trace(scene, o2, d2)["mask"].reshape(camera.h, 2, camera.w, 2)
-    return np.all(m2 == centre[:, None, :, None], axis=(1, 3))
+interior = cf.interior
 
 
 @pytest.mark.slow
