@@ -1,7 +1,7 @@
 """What a relighting method is: one compiled kernel behind one signature.
 
 A method shades (H*k, W*k) sub-sample rays into (H, W) box-averaged components. Its kernel
-has the signature of `relight.methods.exact.kernel`; ``params(scene, dtype)`` packs the
+has the signature of `relight.methods.exact.kernel`; ``params(scene, dtype, rays_d)`` packs the
 scene (plus whatever the method precomputes, e.g. the shadow ellipse) into the flat array
 the kernel reads; ``domain_warnings(scene)`` says, one line each, where the scene leaves the
 method's validity domain (empty: valid). Output is always finite, valid or not.
@@ -22,7 +22,7 @@ from relight.params import INV_SAMPLES
 class KernelMethod:
     name: str
     kernel: Callable[..., None]
-    params: Callable[[Scene, type], np.ndarray]
+    params: Callable[[Scene, type, np.ndarray], np.ndarray]
     domain_warnings: Callable[[Scene], list[str]]
     summary: str = ""
 
@@ -32,7 +32,7 @@ class KernelMethod:
 
         o, d: (H*k, W*k, 3) of one float dtype; depth, opacity: (H*k, W*k) or None.
         """
-        prm = self.params(scene, d.dtype)
+        prm = self.params(scene, d.dtype, d)
         prm[INV_SAMPLES] = 1.0 / (k * k)
         if depth is None:
             dep, opa = np.zeros((1, 1), d.dtype), np.ones((1, 1), d.dtype)

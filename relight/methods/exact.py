@@ -125,7 +125,7 @@ def domain_warnings(scene: Scene) -> list[str]:
 METHOD = KernelMethod(
     name="exact",
     kernel=kernel,
-    params=lambda scene, dtype: pack(scene, dtype),
+    params=lambda scene, dtype, rays_d: pack(scene, dtype),
     domain_warnings=domain_warnings,
     summary="the contract's shading model in closed form (ray-sphere, ray-plane, shadow ray)",
 )

@@ -1,0 +1,5 @@
+import sys
+
+from relight.cli import entry
+
+sys.exit(entry())

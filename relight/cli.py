@@ -1,0 +1,79 @@
+"""``python -m relight``: relight every camera of a cameras file and write the components.
+
+    python -m relight --scene S.toml --cameras C.json --method M --geometry G --out DIR
+                      [--supersample K]
+
+Writes ``DIR/<frame>/<component>.exr`` (float32 linear: ambient, diffuse, specular, shadow,
+composite, and the informative region mask) and ``composite.png`` (sRGB preview). The whole
+output is staged and moved into ``DIR`` only when every frame is done. Bad input: one line,
+exit 2. A scene outside the method's validity domain is a warning on stderr, not an error.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from core.cli import ArgumentParser, run
+
+PROG = "python -m relight"
+
+
+def parser() -> ArgumentParser:
+    from relight import methods
+
+    p = ArgumentParser(prog=PROG, description="Analytic relighting of the sphere-on-a-plane "
+                       "scene from known, oracle or NeRF geometry.")
+    p.add_argument("--scene", required=True, help="scene TOML (DESIGN.md contract)")
+    p.add_argument("--cameras", required=True, help="NeRF-synthetic transforms*.json")
+    p.add_argument("--method", required=True, choices=methods.names(),
+                   help="relighting method")
+    p.add_argument("--geometry", default="analytic",
+                   help="analytic (default), oracle:DIR (a reference render with depth.exr "
+                        "per frame, at sub-sample resolution for K > 1) or nerf:CKPT")
+    p.add_argument("--out", required=True, help="output folder: OUT/<frame>/<component>.exr")
+    p.add_argument("--supersample", type=int, default=1, metavar="K",
+                   help="K x K sub-samples per pixel, box-averaged (default 1)")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from pathlib import Path
+
+    from core.atomic import staged_dir
+    from core.cameras import load_cameras
+    from core.imageio import write_exr, write_png
+    from core.scene import load_scene
+    from relight import methods
+    from relight.api import COMPONENTS, relight
+    from relight.geometry import parse_geometry
+
+    args = parser().parse_args(argv)
+    if args.supersample < 1:
+        raise ValueError(f"supersample: expected a positive integer, got {args.supersample}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out: {out} exists and is not a folder")
+    scene = load_scene(args.scene)
+    cameras = load_cameras(args.cameras)
+    source = parse_geometry(args.geometry)
+    method = methods.get(args.method)
+    for w in method.domain_warnings(scene):
+        print(f"{PROG}: warning: {w}", file=sys.stderr)
+    k = args.supersample
+    with staged_dir(out) as stage:
+        for cam in cameras:
+            o, d = cam.rays(k, dtype=np.float32)
+            res = relight(scene, o, d, method=args.method, supersample=k,
+                          **source.maps(cam, k))
+            for c in COMPONENTS:
+                write_exr(stage / cam.name / f"{c}.exr", res[c])
+            write_exr(stage / cam.name / "mask.exr", res["mask"].astype(np.float32))
+            write_png(stage / cam.name / "composite.png", res["composite"])
+    return 0
+
+
+def entry(argv: Sequence[str] | None = None) -> int:
+    return run(main, argv, PROG)

@@ -1,0 +1,152 @@
+"""``approx``: the report's geometric tricks feeding the contract's physical shading.
+
+Per sub-sample ray (decisions from `relight.tricks`):
+- background: opacity < 0.5 or depth <= 0 (with depth); without depth (analytic) the exact
+  intersections supply it, and the depth, so the error is that of the tricks alone.
+- region: sphere if the ray is in the view cone, else plane.
+- point: o + depth d; sphere normal normalise(p - c), plane normal +z.
+- visibility: sphere, sigmoid(20 * signed distance to the terminator plane); plane, 0 inside
+  the distant-light shadow ellipse, else 1.
+- shading: `relight.shading.shade` (E = I max(0, n.l)/d^2 * visibility, Lambert + Phong).
+``shadow`` holds that visibility on the sphere (the trick's own soft estimate, also where
+n.l <= 0) and 0/1 on the plane. Its domain: a distant light above the sphere's top
+(`domain_warnings`); outside it the output stays finite, only less accurate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from core.scene import Scene
+from relight.intersect import plane_t, sphere_t
+from relight.methods.base import KernelMethod
+from relight.methods.store import add, first, store
+from relight.params import CX, CY, CZ, EPS, INV_SAMPLES, N_BASE, ONE, ZERO, pack
+from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
+from relight.tricks import (
+    STEEPNESS,
+    ellipse,
+    in_ellipse,
+    in_view_cone,
+    sigmoid,
+    terminator,
+)
+
+JIT = {"inline": "always", "fastmath": True, "cache": True}
+
+# extra parameters after the scene's
+TNX, TNY, TNZ, TOFF, STEEP = N_BASE, N_BASE + 1, N_BASE + 2, N_BASE + 3, N_BASE + 4
+EX, EY, EAX, EAY, EINV_MAJ, EINV_MIN = (N_BASE + 5 + i for i in range(6))
+
+MAGNIFICATION_TOL = 1.05  # point-light shadow larger than the distant ellipse by > 5%
+
+
+def params(scene: Scene, dtype, rays_d=None) -> np.ndarray:
+    n, off = terminator(scene)
+    ex, ey, ax, ay, major, minor = ellipse(scene)
+    return pack(scene, dtype, [*n, off, STEEPNESS, ex, ey, ax, ay, 1.0 / major, 1.0 / minor])
+
+
+def domain_warnings(scene: Scene) -> list[str]:
+    """Where ``scene`` leaves the domain of the shadow ellipse (a distant light above the
+    sphere's top). Empty inside it."""
+    c, r = np.asarray(scene.sphere.center), scene.sphere.radius
+    lp = np.asarray(scene.light.position)
+    top = c[2] + r
+    out = []
+    if lp[2] <= top:
+        out.append(f"approx: light.position z = {lp[2]:g} is at or below the sphere's top "
+                   f"(z = {top:g}): the true shadow is unbounded, not the ellipse used")
+        return out
+    ex, ey, *_ = ellipse(scene)
+    dist = float(np.linalg.norm(lp - c))
+    mag = float(np.linalg.norm(lp - (ex, ey, scene.plane.height))) / math.sqrt(dist ** 2 - r * r)
+    if mag > MAGNIFICATION_TOL:
+        out.append(f"approx: light not distant: the point light's shadow is {mag:.2f}x the "
+                   f"size of the distant-light ellipse (tolerance {MAGNIFICATION_TOL})")
+    return out
+
+
+@njit(**JIT)
+def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
+    """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit)."""
+    z = prm[ZERO]
+    cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
+    if has_depth:
+        if a_in < 0.5 or not t_in > 0.0:
+            return 0, z, z, z, z, z, z, z, z, z, z
+        t = t_in
+    elif cone:
+        t = sphere_t(ox, oy, oz, dx, dy, dz, prm)
+        if t <= 0.0:  # rounding at the silhouette: the closest approach
+            t = max((prm[CX] - ox) * dx + (prm[CY] - oy) * dy + (prm[CZ] - oz) * dz, prm[EPS])
+    else:
+        t = plane_t(ox, oy, oz, dx, dy, dz, prm)
+        if t <= 0.0:
+            return 0, z, z, z, z, z, z, z, z, z, z
+    px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
+    lx, ly, lz, dist, inv_d2 = to_light(px, py, pz, prm)
+    if cone:
+        region = SPHERE
+        nx, ny, nz = sphere_normal(px, py, pz, prm)
+        sd = (prm[TNX] * (px - prm[CX]) + prm[TNY] * (py - prm[CY])
+              + prm[TNZ] * (pz - prm[CZ]) - prm[TOFF])
+        vis = sigmoid(prm[STEEP] * sd, prm)
+    else:
+        region = PLANE
+        nx, ny, nz = z, z, prm[ONE]
+        vis = prm[ONE]
+        if in_ellipse(px, py, prm[EX], prm[EY], prm[EAX], prm[EAY], prm[EINV_MAJ],
+                      prm[EINV_MIN]):
+            vis = z
+    ar, ag, ab, fr, fg, fb, sr, sg, sb, lit = shade(region, nx, ny, nz, -dx, -dy, -dz,
+                                                    lx, ly, lz, inv_d2, vis, prm)
+    return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, vis
+
+
+@njit(**JIT)
+def sample_at(o, d, depth, opacity, has_depth, y, x, prm):
+    """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
+    dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
+    nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
+    t_in = depth[y, x] if has_depth else prm[ZERO]
+    a_in = opacity[y, x] if has_depth else prm[ONE]
+    return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
+                  has_depth, t_in, a_in, prm)
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def kernel(o, d, depth, opacity, has_depth, k, prm, amb, dif, spe, com, shd, mask):
+    """As `relight.methods.exact.kernel`, with this module's `sample`."""
+    h, w = shd.shape
+    mid = k // 2
+    for i in prange(h):
+        for j in range(w):
+            if k == 1:
+                s = sample_at(o, d, depth, opacity, has_depth, i, j, prm)
+                store(first(s), prm[ONE], s[0], i, j, amb, dif, spe, com, shd, mask)
+                continue
+            s = sample_at(o, d, depth, opacity, has_depth, i * k, j * k, prm)
+            acc, reg = first(s), s[0]
+            for a in range(k):
+                for b in range(k):
+                    if a + b == 0:
+                        continue
+                    s = sample_at(o, d, depth, opacity, has_depth, i * k + a, j * k + b, prm)
+                    acc = add(acc, s)
+                    if a == mid and b == mid:
+                        reg = s[0]
+            store(acc, prm[INV_SAMPLES], reg, i, j, amb, dif, spe, com, shd, mask)
+
+
+METHOD = KernelMethod(
+    name="approx",
+    kernel=kernel,
+    params=params,
+    domain_warnings=domain_warnings,
+    summary="the report's tricks (view cone, terminator sigmoid, shadow ellipse) with "
+            "physical shading",
+)

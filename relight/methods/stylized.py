@@ -1,0 +1,224 @@
+"""``stylized``: the 2022 report's own look (its ``change_color``), reproduced faithfully.
+
+What the report computed, in display (sRGB) values, and what is kept:
+- sphere pixels by the view-cone test (`relight.tricks.in_view_cone`), flat colour =
+  ``sphere.albedo`` written straight into display values, times the shadow weight
+  ``(1 - a) sigmoid(20 dist) + a``, a = 0.2, dist = signed distance to the terminator plane;
+  plus a white highlight ``clip((l.r)^5, 0, 1)`` (r = the view direction mirrored about n)
+  added in display space; the sum clipped to [0, 1].
+- sphere points from depth, with its quirk KEPT: it multiplied NeRF's z-depth (distance
+  along the optical axis) by the unit ray direction, so points off the image centre fall short
+  of the surface (inside the sphere), which bends its shading. Here z-depth = depth * (d.f),
+  f the optical axis, taken as the normalised mean ray direction (exact for a full pinhole
+  image, whose pixel grid is symmetric about the axis).
+- plane colour ``plane.albedo`` (the report's 0.8, the default), and ``0.2 * plane.albedo``
+  inside its shadow ellipse, with its quirks KEPT: the light's elevation measured from the
+  plane's centre (not from the sphere), the ellipse centred at c - n_L r/sin(elevation),
+  semi-axes r and r/sin(elevation); the plane point from intersecting the ray with the plane.
+- NOT kept: its background. Its plane filled the frame, so it filled every pixel with 0.8;
+  here pixels that hit nothing (from depth/opacity, or the exact intersection without depth)
+  stay black like the reference's.
+Components (linear, so that the harness's sRGB encode gives back the report's display
+values): composite = decode(display); ambient = decode(0.2 x flat colour), the report's
+shadow floor; diffuse = decode(display without highlight) - ambient; specular = composite -
+decode(display without highlight); so ambient + diffuse + specular = composite. ``shadow`` is
+sigmoid(20 dist) on the sphere and 0/1 (inside/outside the ellipse) on the plane.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from core.scene import Scene
+from relight.intersect import plane_t, sphere_t
+from relight.methods.base import KernelMethod
+from relight.methods.store import add, first, store
+from relight.params import (
+    CX,
+    CY,
+    CZ,
+    EPS,
+    INV_SAMPLES,
+    LX,
+    LY,
+    LZ,
+    N_BASE,
+    ONE,
+    PB,
+    PG,
+    PH,
+    PR,
+    SB,
+    SG,
+    SR,
+    TWO,
+    ZERO,
+    pack,
+)
+from relight.shading import PLANE, SPHERE, sphere_normal
+from relight.tricks import STEEPNESS, in_ellipse, in_view_cone, sigmoid, terminator
+
+JIT = {"inline": "always", "fastmath": True, "cache": True}
+
+SHADOW_FLOOR = 0.2  # the report's a: sphere_ambient = 0.2, plane_ambient = 0.2 * 0.8
+HIGHLIGHT_POWER = 5.0
+
+TNX, TNY, TNZ, TOFF, STEEP, FLOOR, HPOW = (N_BASE + i for i in range(7))
+EX, EY, EAX, EAY, EINV_MAJ, EINV_MIN = (N_BASE + 7 + i for i in range(6))
+FX, FY, FZ = N_BASE + 13, N_BASE + 14, N_BASE + 15
+
+
+def report_ellipse(scene: Scene) -> tuple[float, float, float, float, float, float]:
+    """(ex, ey, ax, ay, semi_major, semi_minor) exactly as the report's code built it."""
+    c, r = np.asarray(scene.sphere.center), scene.sphere.radius
+    lp = np.asarray(scene.light.position)
+    n, _ = terminator(scene)
+    elev = math.atan2(lp[2] - scene.plane.height, math.hypot(lp[0], lp[1]))
+    major = r / math.sin(elev)  # elev > 0: the scene keeps the light above the plane
+    e = c - n * major
+    axis = lp[:2] - e[:2]
+    norm = float(np.linalg.norm(axis))
+    ax, ay = (axis / norm) if norm > 1e-12 else (1.0, 0.0)
+    return float(e[0]), float(e[1]), float(ax), float(ay), major, r
+
+
+def optical_axis(rays_d: np.ndarray) -> np.ndarray:
+    """(3,) normalised mean ray direction: the optical axis of a full pinhole image."""
+    m = np.asarray(rays_d, dtype=np.float64).reshape(-1, 3).mean(axis=0)
+    n = float(np.linalg.norm(m))
+    return m / n if n > 0 else np.array([0.0, 0.0, -1.0])
+
+
+def params(scene: Scene, dtype, rays_d: np.ndarray) -> np.ndarray:
+    n, off = terminator(scene)
+    ex, ey, ax, ay, major, minor = report_ellipse(scene)
+    f = optical_axis(rays_d)
+    return pack(scene, dtype, [*n, off, STEEPNESS, SHADOW_FLOOR, HIGHLIGHT_POWER,
+                               ex, ey, ax, ay, 1.0 / major, 1.0 / minor, *f])
+
+
+def domain_warnings(scene: Scene) -> list[str]:
+    """The report's look has no physical domain; it is compared, never trusted: none."""
+    return []
+
+
+@njit(**JIT)
+def srgb_decode(x, prm):
+    if x <= 0.04045:
+        return x / 12.92
+    return ((x + 0.055) / 1.055) ** 2.4
+
+
+@njit(**JIT)
+def clip01(x, prm):
+    return min(max(x, prm[ZERO]), prm[ONE])
+
+
+@njit(**JIT)
+def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
+    """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit), linear."""
+    z = prm[ZERO]
+    cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
+    if has_depth:
+        if a_in < 0.5 or not t_in > 0.0:
+            return 0, z, z, z, z, z, z, z, z, z, z
+        t = t_in
+    elif cone:
+        t = sphere_t(ox, oy, oz, dx, dy, dz, prm)
+        if t <= 0.0:
+            t = max((prm[CX] - ox) * dx + (prm[CY] - oy) * dy + (prm[CZ] - oz) * dz, prm[EPS])
+    else:
+        t = plane_t(ox, oy, oz, dx, dy, dz, prm)
+        if t <= 0.0:
+            return 0, z, z, z, z, z, z, z, z, z, z
+    hl = z
+    if cone:
+        region = SPHERE
+        tz = t * (dx * prm[FX] + dy * prm[FY] + dz * prm[FZ])  # the z-depth quirk
+        px, py, pz = ox + tz * dx, oy + tz * dy, oz + tz * dz
+        nx, ny, nz = sphere_normal(px, py, pz, prm)
+        sd = (prm[TNX] * (px - prm[CX]) + prm[TNY] * (py - prm[CY])
+              + prm[TNZ] * (pz - prm[CZ]) - prm[TOFF])
+        lit = sigmoid(prm[STEEP] * sd, prm)
+        wgt = (prm[ONE] - prm[FLOOR]) * lit + prm[FLOOR]
+        br, bg, bb = prm[SR], prm[SG], prm[SB]
+        cr, cg, cb = br * wgt, bg * wgt, bb * wgt
+        ndv = -(nx * dx + ny * dy + nz * dz)
+        rx, ry, rz = prm[TWO] * ndv * nx + dx, prm[TWO] * ndv * ny + dy, prm[TWO] * ndv * nz + dz
+        rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+        lx, ly, lz = prm[LX] - px, prm[LY] - py, prm[LZ] - pz
+        ln = math.sqrt(lx * lx + ly * ly + lz * lz)
+        cosr = (lx * rx + ly * ry + lz * rz) / max(rn * ln, prm[EPS])
+        if cosr > 0.0:
+            hl = min(cosr ** prm[HPOW], prm[ONE])
+    else:
+        region = PLANE
+        if dz < 0.0:  # the report intersected the ray with the plane
+            tg = (prm[PH] - oz) / dz
+            px, py = ox + tg * dx, oy + tg * dy
+        else:
+            px, py = ox + t * dx, oy + t * dy
+        br, bg, bb = prm[PR], prm[PG], prm[PB]
+        lit = prm[ONE]
+        wgt = prm[ONE]
+        if in_ellipse(px, py, prm[EX], prm[EY], prm[EAX], prm[EAY], prm[EINV_MAJ],
+                      prm[EINV_MIN]):
+            lit, wgt = z, prm[FLOOR]
+        cr, cg, cb = br * wgt, bg * wgt, bb * wgt
+    ar = srgb_decode(clip01(br * prm[FLOOR], prm), prm)
+    ag = srgb_decode(clip01(bg * prm[FLOOR], prm), prm)
+    ab = srgb_decode(clip01(bb * prm[FLOOR], prm), prm)
+    br_, bg_, bb_ = (srgb_decode(clip01(cr, prm), prm), srgb_decode(clip01(cg, prm), prm),
+                     srgb_decode(clip01(cb, prm), prm))
+    kr, kg, kb = (srgb_decode(clip01(cr + hl, prm), prm), srgb_decode(clip01(cg + hl, prm), prm),
+                  srgb_decode(clip01(cb + hl, prm), prm))
+    return (region, ar, ag, ab, br_ - ar, bg_ - ag, bb_ - ab, kr - br_, kg - bg_, kb - bb_,
+            lit)
+
+
+@njit(**JIT)
+def sample_at(o, d, depth, opacity, has_depth, y, x, prm):
+    """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
+    dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
+    nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
+    t_in = depth[y, x] if has_depth else prm[ZERO]
+    a_in = opacity[y, x] if has_depth else prm[ONE]
+    return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
+                  has_depth, t_in, a_in, prm)
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def kernel(o, d, depth, opacity, has_depth, k, prm, amb, dif, spe, com, shd, mask):
+    """As `relight.methods.exact.kernel`, with this module's `sample`."""
+    h, w = shd.shape
+    mid = k // 2
+    for i in prange(h):
+        for j in range(w):
+            if k == 1:
+                s = sample_at(o, d, depth, opacity, has_depth, i, j, prm)
+                store(first(s), prm[ONE], s[0], i, j, amb, dif, spe, com, shd, mask)
+                continue
+            s = sample_at(o, d, depth, opacity, has_depth, i * k, j * k, prm)
+            acc, reg = first(s), s[0]
+            for a in range(k):
+                for b in range(k):
+                    if a + b == 0:
+                        continue
+                    s = sample_at(o, d, depth, opacity, has_depth, i * k + a, j * k + b, prm)
+                    acc = add(acc, s)
+                    if a == mid and b == mid:
+                        reg = s[0]
+            store(acc, prm[INV_SAMPLES], reg, i, j, amb, dif, spe, com, shd, mask)
+
+
+METHOD = KernelMethod(
+    name="stylized",
+    kernel=kernel,
+    params=params,
+    domain_warnings=domain_warnings,
+    summary="the 2022 report's own look (flat colour, sigmoid shadow, display-space "
+            "highlight)",
+)
