@@ -80,9 +80,13 @@ class RealBackend:
         o, d = camera.rays(k)
         kw: dict[str, Any] = {}
         if geometry is not None:
-            kw["depth"] = geometry["depth"]
-            if geometry.get("opacity") is not None:
-                kw["opacity"] = geometry["opacity"]
+            # float64 and C-contiguous like the rays, opacity always given (ones for oracle
+            # depth): every depth-based call then has one signature, so relight's compiled
+            # kernels are compiled once for oracle and NeRF geometry alike.
+            kw["depth"] = np.ascontiguousarray(geometry["depth"], dtype=np.float64)
+            opa = geometry.get("opacity")
+            kw["opacity"] = (np.ones_like(kw["depth"]) if opa is None else
+                             np.ascontiguousarray(opa, dtype=np.float64))
         out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
         return {c: _to_pixels(np.asarray(v), camera, k) for c, v in out.items()}
 
