@@ -60,6 +60,12 @@ def speed_chart(path: Path, points: dict[tuple[str, str], tuple[float, float]],
         for s, x, y in zip(mitsuba, xs, ys, strict=True):
             ax.annotate(f"{s['spp']} spp", (x, y), textcoords="offset points", xytext=(5, -12),
                         fontsize=8)
+    if any(math.isinf(p) for _, p in points.values()) or any(
+            math.isinf(s["psnr"]) for s in mitsuba):
+        ax.axhline(100.0, color="grey", lw=0.8, ls=":")
+        ax.annotate("100 dB line: identical to the truth (inf)", (0.01, 100.0),
+                    xycoords=("axes fraction", "data"), xytext=(0, 3),
+                    textcoords="offset points", fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_xlabel("ms per image (log)")
     ax.set_ylabel(f"composite PSNR vs the {truth_spp}-spp truth (dB)")
@@ -69,9 +75,11 @@ def speed_chart(path: Path, points: dict[tuple[str, str], tuple[float, float]],
 
 
 def failure_maps(path: Path, rows: list[dict[str, Any]], methods: tuple[str, ...],
-                 azimuth: float) -> dict[str, dict[str, Any]]:
+                 azimuth: float, ceiling: float) -> dict[str, dict[str, Any]]:
     """Heat maps of composite PSNR over elevation x distance (one per method) and the cells
-    where a method is > 3 dB below exact. Returns per method {"fail": [(el, d)], "n": total}."""
+    where a method is > 3 dB below exact, exact's PSNR capped at ``ceiling`` (exact is at
+    float precision, so uncapped every approximation would "fail" everywhere).
+    Returns per method {"fail": [(el, d)], "n": total}."""
     plt = _plt()
     rs = [r for r in rows if r["sweep"] == "light" and r["azimuth_deg"] == azimuth]
     els = sorted({r["elevation_deg"] for r in rs}, reverse=True)
@@ -80,15 +88,15 @@ def failure_maps(path: Path, rows: list[dict[str, Any]], methods: tuple[str, ...
     for r in rs:
         grid[r["method"]][els.index(r["elevation_deg"]), ds.index(r["distance_r"])] = \
             _finite_db(r["psnr_composite"])
-    fig, axes = plt.subplots(1, len(methods), figsize=(4.2 * len(methods), 3.8),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, len(methods), figsize=(5.0 * len(methods), 3.9),
+                             squeeze=False, layout="constrained")
     info: dict[str, dict[str, Any]] = {}
     for ax, m in zip(axes[0], methods, strict=True):
         g = grid[m]
         im = ax.imshow(g, cmap="viridis", vmin=10, vmax=100, aspect="auto")
         fails = []
         if m != "exact" and "exact" in grid:
-            delta = g - grid["exact"]
+            delta = g - np.minimum(grid["exact"], ceiling)
             for i, j in zip(*np.nonzero(delta < -FAIL_DB), strict=True):
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
                                            edgecolor="red", lw=1.5))
@@ -99,8 +107,8 @@ def failure_maps(path: Path, rows: list[dict[str, Any]], methods: tuple[str, ...
         ax.set_xlabel("light distance (sphere radii)")
         ax.set_ylabel("light elevation (deg)")
         ax.set_title(f"{m}: composite PSNR" + ("" if m == "exact" else
-                                               f"\n(red: > {FAIL_DB:g} dB below exact)"),
-                     fontsize=9)
+                                               f"\n(red: > {FAIL_DB:g} dB below "
+                                               f"min(exact, {ceiling:.1f} dB))"), fontsize=9)
         fig.colorbar(im, ax=ax, fraction=0.046, label="dB")
     _save(fig, path)
     return info

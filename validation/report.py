@@ -48,12 +48,14 @@ def _env():
                               undefined=jinja2.StrictUndefined)
 
 
-def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[float, float]
-                      ) -> str:
+def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[float, float],
+                      ceiling: float) -> str:
     """One sentence: how many light positions fail and where, then why."""
     fails, n = info["fail"], info["n"]
     if method == "exact":
-        return WHY["exact"] + "."
+        return (WHY["exact"] + f"; the maps call a method failed where it is more than "
+                f"{figures.FAIL_DB:g} dB below exact capped at {ceiling:.1f} dB, the accuracy "
+                f"of exact on the mission's NeRF geometry (or 40 dB without a NeRF).")
     if not fails:
         return (f"{method} stays within {figures.FAIL_DB:g} dB of exact at all {n} light "
                 f"positions of this map; " + WHY.get(method, "") + ".")
@@ -63,10 +65,12 @@ def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[flo
     return (f"{method} falls more than {figures.FAIL_DB:g} dB below exact at {len(fails)} of "
             f"{n} light positions (elevations {min(els):g} to {max(els):g} deg, distances "
             f"{min(ds):g} to {max(ds):g} sphere radii; {below} of them with the light at or "
-            f"below the sphere's top): " + WHY.get(method, "") + ".")
+            f"below the sphere's top; within it at the other {n - len(fails)}): "
+            + WHY.get(method, "") + ".")
 
 
-def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, base) -> dict | None:
+def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, ceiling: float
+                   ) -> dict | None:
     sw = results.get("sweeps")
     if not sw:
         return None
@@ -87,13 +91,13 @@ def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, base) 
     maps, sentences = [], []
     for az in sorted({r["azimuth_deg"] for r in rows if r["sweep"] == "light"}):
         png = f"images/failure_az{az:g}.png"
-        info = figures.failure_maps(out / png, rows, methods, az)
+        info = figures.failure_maps(out / png, rows, methods, az, ceiling)
         maps.append({"azimuth": f"{az:g}", "png": png})
         # the elevation (about the centre) at which a light at distance d is level with the top
         top_el = {d: math.degrees(math.asin(min(1.0, 1.0 / d))) for d in
                   {r["distance_r"] for r in rows if r["sweep"] == "light"}}
         if not sentences:
-            sentences = [boundary_sentence(m, info[m], top_el) for m in methods]
+            sentences = [boundary_sentence(m, info[m], top_el, ceiling) for m in methods]
     charts = []
     for sweep, param, log_x in (("shininess", "shininess", True),
                                 ("depth_noise", "depth_noise", True),
@@ -152,6 +156,8 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
                       "d_nerf": d(p.get("oracle", math.nan), p.get("nerf", math.nan)),
                       "d_model": d(ex, p.get("analytic", math.nan)) if m != "exact" else "-"})
 
+    nerf_db = agg.get(("exact", "nerf", "composite", "all"), {}).get("psnr", math.nan)
+    ceiling = nerf_db if math.isfinite(nerf_db) else 40.0
     (out / "images").mkdir(parents=True, exist_ok=True)
     speed = results.get("speed") or []
     points = {(m, g): (1e3 * secs[(m, g)], agg[(m, g, "composite", "all")]["psnr"])
@@ -196,7 +202,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         "nerf_render_ms": geo_ms["nerf"], "oracle_ms": geo_ms["oracle"],
         "grids": grids, "err_scale": ERR_SCALE, "curve_png": curve_png,
         "training_note": note,
-        "sweeps": _sweep_context(results, cfg, out, _scene(results)),
+        "sweeps": _sweep_context(results, cfg, out, ceiling),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
     }
     html = _env().get_template("report.html.j2").render(**ctx)
@@ -209,9 +215,3 @@ def _curve(stats: dict[str, Any]) -> list[dict[str, Any]]:
         if isinstance(c, list) and c and isinstance(c[0], dict):
             return c
     return []
-
-
-def _scene(results: dict[str, Any]):
-    from core.scene import Scene
-
-    return Scene.from_dict(results["scene"])
