@@ -139,3 +139,18 @@ def test_near_clip_is_corrected():
     np.testing.assert_allclose(short, corr[ok], atol=2e-5)
     # the corner ray is further from the axis, so its correction is larger than the centre's
     assert corr[0, 0] > corr[16, 16] >= ms.NEAR_CLIP
+
+
+@pytest.mark.slow
+def test_supersampling_is_the_box_average_of_a_larger_render(renderer):
+    """DESIGN.md's fact, Mitsuba against Mitsuba: the stratified, unjittered k x k samples
+    with a box filter are the pixel centres of the k-times-larger image, box-averaged."""
+    from core.cameras import box_downsample
+
+    scene = load_scene(SCENES / "test_low_light.toml")
+    renderer.set_scene(scene)
+    for cam in cameras(40):
+        small = renderer.render(cam, k=K, components=("composite", "shadow"))
+        big = renderer.render(cam.scaled(K), k=1, components=("composite", "shadow"))
+        for c in ("composite", "shadow"):
+            np.testing.assert_allclose(small[c], box_downsample(big[c], K), rtol=0, atol=1e-5)
