@@ -212,6 +212,8 @@ def test_sweeps_cover_their_grid_and_count_invalid(one_run):
     # elevation 0 at 20 radii is 10 units sideways at z = 0.5: valid; all four are valid
     assert light == {(90.0, 1.5), (90.0, 20.0), (0.0, 1.5), (0.0, 20.0)}
     assert sw["invalid"] == 0
+    # the NeRF's own view is scored on the cells under its training light and colour
+    assert [d["cell"] for d in res["cells"] if "nerf_view" in d] == ["a__y__v000", "a__y__v001"]
     assert {r["sweep"] for r in sw["rows"]} == {"light", "shininess", "depth_noise",
                                                  "camera_elevation", "resolution",
                                                  "degenerate", "nerf_budget"}

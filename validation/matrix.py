@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from core.cameras import Camera, hemisphere_views
+from core.cameras import Camera, box_downsample, hemisphere_views
 from core.scene import Scene
 from validation.backend import Backend
 from validation.config import MatrixConfig, NamedColour, NamedLight
@@ -77,7 +77,7 @@ class ViewGeometry:
         self._maps: dict[str, np.ndarray] = {}
 
     def get(self, camera: Camera) -> dict[str, np.ndarray]:
-        """{"oracle_depth", "nerf_depth", "nerf_opacity", "nerf_rgb": (h*k, w*k[, 3]),
+        """{"oracle_depth", "nerf_depth", "nerf_opacity": (h*k, w*k), "nerf_rgb": (h, w, 3),
         "oracle_s", "nerf_s": () seconds} for the geometries the matrix uses."""
         if camera.name == self._view:
             return self._maps
@@ -95,8 +95,11 @@ class ViewGeometry:
                 t0 = time.perf_counter()
                 out = self.backend.render_nerf(self.model, camera, k)
                 maps["nerf_s"] = np.array(time.perf_counter() - t0)
-                for n in ("depth", "opacity", "rgb"):
+                for n in ("depth", "opacity"):
                     maps[f"nerf_{n}"] = np.asarray(out[n], dtype=np.float32)
+                # the NeRF's own colour, kept at pixel resolution (images, novel-view PSNR)
+                maps["nerf_rgb"] = box_downsample(np.asarray(out["rgb"], np.float64),
+                                                  k).astype(np.float32)
             save_npz(path, self.run_key, **maps)
         self._view, self._maps = camera.name, maps
         return maps
@@ -146,7 +149,18 @@ def run_cell(cell: Cell, cfg: MatrixConfig, base: Scene, backend: Backend, ref: 
             relit_all[(method, geometry)] = relit
     if save_images is not None:
         save_images(cell, truth, relit_all, maps)
-    return {"rows": rows, "stages": stages}
+    doc: dict[str, Any] = {"rows": rows, "stages": stages}
+    train_light = cfg.training.light or base.light.position
+    if ("nerf_rgb" in maps and tuple(cell.light.position) == tuple(train_light)
+            and tuple(cell.colour.albedo) == tuple(base.sphere.albedo)):
+        # the NeRF's own novel view, under the light and colour it was trained on
+        m = {(x.component, x.region): x for x in measure(
+            truth, {"composite": maps["nerf_rgb"]}, truth["mask"], ("composite",))}
+        doc["nerf_view"] = {r: {"psnr": m[("composite", r)].psnr,
+                                "ssim": m[("composite", r)].ssim,
+                                "mse": m[("composite", r)].mse}
+                            for r in ("all", "sphere", "plane")}
+    return doc
 
 
 def run_matrix_cells(cfg: MatrixConfig, base: Scene, backend: Backend, ref: Any, model: Any,

@@ -59,12 +59,8 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     key = run_key(cfg, base.to_dict(), trained.digest if trained else None, backend)
 
     def images(cell, truth, relit, maps):
-        rgb = maps.get("nerf_rgb")
-        if rgb is not None:
-            from core.cameras import box_downsample
-
-            rgb = box_downsample(rgb, cfg.supersample)
-        save_cell_images(out / "images" / "cells" / cell.name, truth, relit, rgb)
+        save_cell_images(out / "images" / "cells" / cell.name, truth, relit,
+                         maps.get("nerf_rgb"))
 
     t0 = time.perf_counter()
     docs = run_matrix_cells(cfg, base, backend, ref, model, out, key, images, progress)

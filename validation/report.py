@@ -16,7 +16,7 @@ from core.atomic import atomic_write_text
 from validation import figures
 from validation.config import MatrixConfig
 from validation.images import ERR_SCALE
-from validation.metrics import COMPONENTS, REGIONS
+from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
 from validation.outputs import all_rows, machine, versions
 from validation.summary import aggregate, fmt, fmt_db, per_image_seconds
 
@@ -190,6 +190,14 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         note = ", ".join(f"{k} {v}" for k, v in st.items()
                          if isinstance(v, (int, float, str)) and k != "curve")
 
+    nv = [d["nerf_view"] for d in results["cells"] if d.get("nerf_view")]
+    nerf_view = None
+    if nv:
+        nerf_view = {r: f"{fmt_db(pooled_psnr([v[r]['mse'] for v in nv]))} dB / "
+                        f"{fmt(sum(v[r]['ssim'] for v in nv) / len(nv))}"
+                     for r in REGIONS}
+        nerf_view["n"] = len(nv)
+
     ctx = {
         "source": results["config_source"], "cfg": cfg, "run_key": results["run_key"],
         "n_lights": len(cfg.lights), "n_colours": len(cfg.colours),
@@ -201,7 +209,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
                    "ssim": fmt(s["ssim"])} for s in speed],
         "nerf_render_ms": geo_ms["nerf"], "oracle_ms": geo_ms["oracle"],
         "grids": grids, "err_scale": ERR_SCALE, "curve_png": curve_png,
-        "training_note": note,
+        "training_note": note, "nerf_view": nerf_view,
         "sweeps": _sweep_context(results, cfg, out, ceiling),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
     }
