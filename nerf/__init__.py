@@ -1,0 +1,19 @@
+"""A radiance field for the sphere-on-a-plane scene that trains in minutes on a CPU.
+
+    >>> stats = nerf.train("data/", "nerf.pt", budget_s=180.0, seed=0)
+    >>> field = nerf.load_checkpoint("nerf.pt")
+    >>> maps = nerf.render_camera(field, camera, k=1)   # rgb, depth, opacity, normal
+
+Dense density + feature grids (coarse to fine), a tiny view-dependent colour head and
+occupancy-based empty-space skipping, pure torch. ``render_camera(field, camera, k)`` returns
+maps at sub-sample resolution (h*k, w*k): the same as rendering ``camera.scaled(k)``.
+"""
+
+from nerf.checkpoint import CheckpointError, load_checkpoint
+from nerf.config import ConfigError, NerfConfig
+from nerf.data import DatasetError, load_dataset
+from nerf.render import render_camera
+from nerf.train import train
+
+__all__ = ["CheckpointError", "ConfigError", "DatasetError", "NerfConfig", "load_checkpoint",
+           "load_dataset", "render_camera", "train"]

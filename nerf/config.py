@@ -1,0 +1,106 @@
+"""Training and model configuration: one frozen, validated dataclass.
+
+The defaults are the model the sphere-on-a-plane scene needs (see ``benchmarks/nerf.py`` for
+the sweep behind them): a dense density grid and a dense feature grid of ``res`` points along
+the longest box side, ``features`` channels, decoded with a one-hidden-layer colour head that
+also sees the view direction (the Phong lobe is the only view-dependent part of the scene).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """Invalid configuration; the message names the field and what was expected."""
+
+
+@dataclass(frozen=True)
+class NerfConfig:
+    res: int = 224                  # grid points along the longest side of the box (final stage)
+    features: int = 8               # feature channels per grid point
+    hidden: int = 64                # width of the colour head's hidden layer
+    sh_degree: int = 3              # view-direction encoding: real SH up to this degree (<= 3)
+    coarse_levels: int = 2          # start at res / 2**coarse_levels, double at upsample_at
+    upsample_at: tuple[float, ...] = (0.12, 0.35)  # training progress of each doubling
+    steps: int = 30000              # step cap (the time budget usually binds first)
+    batch_samples: int = 32768      # samples per step: the ray batch adapts to keep this
+    batch_rays: int = 4096          # most rays per step (and the first batch)
+    min_batch_rays: int = 256
+    lr_density: float = 0.3
+    lr_features: float = 0.1
+    lr_head: float = 3e-3
+    lr_decay: float = 0.1           # final lr = lr * lr_decay (exponential in progress)
+    step_ratio: float = 0.5         # ray-marching step in voxels
+    alpha_init: float = 1e-4        # opacity of one step at initialisation
+    occ_threshold: float = 1e-3     # a cell is occupied if its max one-step alpha exceeds this
+    occ_every: int = 16             # steps between occupancy updates
+    occ_warmup: int = 32            # no pruning before this step (surfaces grow first)
+    weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
+    mask_weight: float = 0.1        # weight of the opacity-vs-foreground-mask loss
+    sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
+    linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
+    margin: float = 0.02            # box margin, fraction of the largest half extent
+    eval_views: int = 3             # held-out views scored for the training curve
+    eval_points: int = 10           # points on the training curve
+
+    def __post_init__(self) -> None:
+        ints = {"res": 16, "features": 1, "hidden": 1, "steps": 1, "batch_rays": 1,
+                "batch_samples": 1, "min_batch_rays": 1,
+                "occ_every": 1, "occ_warmup": 0, "eval_views": 1, "eval_points": 1}
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+                raise ConfigError(f"config.{name}: expected an integer >= {lo}, got {v!r}")
+        for name, lo, hi in (("sh_degree", 0, 3), ("coarse_levels", 0, 4)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not lo <= v <= hi:
+                raise ConfigError(f"config.{name}: expected an integer in [{lo}, {hi}], got {v!r}")
+        positive = ("lr_density", "lr_features", "lr_head", "lr_decay", "step_ratio", "alpha_init",
+                    "occ_threshold", "margin")
+        for name in positive:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
+                    math.isfinite(v) and v > 0):
+                raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
+        for name in ("weight_threshold", "mask_weight", "linear_weight", "sparsity_weight"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
+                    math.isfinite(v) and v >= 0):
+                raise ConfigError(f"config.{name}: expected a finite number >= 0, got {v!r}")
+        if self.alpha_init >= 1:
+            raise ConfigError(f"config.alpha_init: expected a number in (0, 1), got "
+                              f"{self.alpha_init!r}")
+        ups = tuple(float(x) for x in self.upsample_at)
+        if len(ups) != self.coarse_levels or any(not 0 <= x < 1 for x in ups) or list(
+                ups) != sorted(ups):
+            raise ConfigError(f"config.upsample_at: expected {self.coarse_levels} increasing "
+                              f"numbers in [0, 1) (one per coarse level), got {self.upsample_at!r}")
+        object.__setattr__(self, "upsample_at", ups)
+        if self.res >> self.coarse_levels < 8:
+            raise ConfigError(f"config.res: {self.res} is too small for {self.coarse_levels} "
+                              f"coarse levels; expected res / 2**coarse_levels >= 8")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None) -> NerfConfig:
+        """Build from a (partial) mapping; unknown keys are errors naming them."""
+        if data is None:
+            return cls()
+        if isinstance(data, NerfConfig):
+            return data
+        if not isinstance(data, dict):
+            raise ConfigError(f"config: expected a mapping, got {type(data).__name__}")
+        allowed = {f.name for f in fields(cls)}
+        for k in data:
+            if k not in allowed:
+                raise ConfigError(f"config.{k}: unknown key; expected one of "
+                                  f"{', '.join(sorted(allowed))}")
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["upsample_at"] = list(self.upsample_at)
+        return d

@@ -1,0 +1,120 @@
+"""The radiance field: a dense density grid, a dense feature grid and a tiny colour head.
+
+- density: raw values r on grid points, interpolated, then activated:
+  sigma = exp(r + shift) / voxel per world unit (exponent capped at ``MAX_LOG``), so one step
+  of ``step_ratio`` voxels has opacity 1 - exp(-exp(r + shift) * step_ratio) whatever the
+  resolution; ``shift`` makes that opacity ``alpha_init`` where r = 0. The exponential lets
+  Adam, whose steps are about ``lr`` in r, go from fog to an opaque surface in a few dozen
+  steps (softplus would need hundreds).
+- colour: trilinear features [C] and the real-SH encoding of the view direction go through
+  Linear -> ReLU -> Linear -> softplus, giving linear radiance >= 0 (highlights exceed 1).
+- occupancy: a cell is occupied when the largest one-step opacity of its 8 corners exceeds
+  ``occ_threshold``; ``coarse`` groups 4 x 4 x 4 cells and is dilated by one group, so a
+  ray-marching segment of up to 4 voxels whose midpoint misses it crosses no occupied cell.
+
+All state is parameters and buffers: one ``.to(device)`` moves it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from nerf.bounds import Box
+from nerf.config import NerfConfig
+from nerf.grid import corners, grid_shape, resample, trilinear
+from nerf.sh import sh_encode
+
+COARSE = 4  # fine cells per coarse occupancy cell, per axis
+
+
+MAX_LOG = 15.0  # cap of r + shift: exp(15) per voxel is opaque in any step
+
+
+def activate(x: Tensor) -> Tensor:
+    """exp(min(x, MAX_LOG)): density per voxel length from raw + shift."""
+    return torch.exp(torch.clamp(x, max=MAX_LOG))
+
+
+class RadianceField(nn.Module):
+    def __init__(self, box: Box, config: NerfConfig, res: int | None = None) -> None:
+        super().__init__()
+        self.box = box
+        self.config = config
+        self.res = res or config.res
+        self.shape, self.voxel = grid_shape(tuple(box.size), self.res)
+        a = config.alpha_init
+        self.shift = math.log(-math.log1p(-a) / config.step_ratio)
+        n = math.prod(self.shape)
+        self.density = nn.Parameter(torch.zeros(n, 1))
+        self.features = nn.Parameter(torch.zeros(n, config.features))
+        n_dir = (config.sh_degree + 1) ** 2
+        self.head = nn.Sequential(nn.Linear(config.features + n_dir, config.hidden), nn.ReLU(),
+                                  nn.Linear(config.hidden, 3))
+        self.register_buffer("lo", torch.tensor(box.lo, dtype=torch.float32))
+        self.register_buffer("occ", torch.ones(1, dtype=torch.bool))
+        self.register_buffer("occ_coarse", torch.ones(1, dtype=torch.bool))
+        self.fill_occupancy()
+
+    # -- geometry -------------------------------------------------------------------------
+    @property
+    def step(self) -> float:
+        """Ray-marching step in world units."""
+        return self.config.step_ratio * self.voxel
+
+    def to_voxel(self, p: Tensor) -> Tensor:  # [S, 3] world -> [S, 3] voxel units
+        return (p - self.lo) / self.voxel
+
+    def corners(self, u: Tensor) -> tuple[Tensor, Tensor]:
+        """Corner indices [S, 8] and trilinear weights [S, 8] at voxel coords ``u`` [S, 3]."""
+        return corners(u, self.shape)
+
+    def raw_density(self, u: Tensor) -> Tensor:  # [S, 3] voxel coords -> [S]
+        return trilinear(self.density, self.shape, u)[:, 0]
+
+    def sigma(self, idx: Tensor, w: Tensor) -> Tensor:
+        """[S] density per world unit from `corners` ``idx``, ``w`` [S, 8]."""
+        raw = (self.density[idx][..., 0] * w).sum(-1)
+        return activate(raw + self.shift) / self.voxel
+
+    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor) -> Tensor:
+        """[S, 3] linear radiance from `corners` ``idx``, ``w`` [S, 8] along ``dirs`` [S, 3]."""
+        f = (self.features[idx] * w[..., None]).sum(1)
+        x = torch.cat([f, sh_encode(dirs, self.config.sh_degree)], -1)
+        return F.softplus(self.head(x))
+
+    # -- occupancy and coarse-to-fine ------------------------------------------------------
+    @torch.no_grad()
+    def fill_occupancy(self) -> None:
+        """Mark every cell occupied (the start of training: nothing is carved yet)."""
+        self.occ = torch.ones(tuple(s - 1 for s in self.shape), dtype=torch.bool,
+                              device=self.density.device)
+        self.occ_coarse = torch.ones(tuple(-(-(s - 1) // COARSE) for s in self.shape),
+                                     dtype=torch.bool, device=self.density.device)
+
+    @torch.no_grad()
+    def update_occupancy(self) -> None:
+        raw = self.density.detach().view(1, 1, *self.shape)
+        corner_max = F.max_pool3d(raw, 2, stride=1)[0, 0]  # [nx-1, ny-1, nz-1]
+        alpha = -torch.expm1(-activate(corner_max + self.shift) * self.config.step_ratio)
+        self.occ = alpha > self.config.occ_threshold
+        c = F.max_pool3d(self.occ[None, None].float(), COARSE, stride=COARSE, ceil_mode=True)
+        self.occ_coarse = F.max_pool3d(c, 3, stride=1, padding=1)[0, 0] > 0
+
+    @torch.no_grad()
+    def upsample(self, res: int) -> None:
+        """Resample both grids to ``res`` points along the longest side (same box)."""
+        shape, voxel = grid_shape(tuple(self.box.size), res)
+        # keep sigma per world unit: exp(r' + s) / voxel' = exp(r + s) / voxel
+        raw = resample(self.density.detach(), self.shape, self.voxel, shape, voxel)
+        self.density = nn.Parameter(raw + math.log(voxel / self.voxel))
+        self.features = nn.Parameter(
+            resample(self.features.detach(), self.shape, self.voxel, shape, voxel))
+        self.shape, self.voxel, self.res = shape, voxel, res
+        self.update_occupancy()
+
+    def n_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,90 @@
+"""Ray marching with occupancy-based empty-space skipping (two levels, pure torch).
+
+Samples sit at a fixed step (``field.step``, half a voxel by default) from where a ray enters
+the box. First the ray is cut into segments of ``M`` steps (``M * step_ratio`` = 4 voxels =
+one coarse occupancy cell); segments whose midpoint is in no (dilated) occupied coarse cell
+are dropped. The kept segments are split into their ``M`` samples, and a sample is kept if
+its fine cell is occupied. In training every ray gets one uniform offset in [0, 1) step
+(stratified sampling); otherwise samples are at step midpoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from nerf.field import COARSE, RadianceField
+
+
+@dataclass
+class Samples:
+    """Packed samples, sorted by ray then distance: ``ray_idx`` [S] long, ``t`` [S] distance
+    along the unit ray, ``u`` [S, 3] voxel coordinates, ``delta`` (float, the step)."""
+
+    ray_idx: Tensor
+    t: Tensor
+    u: Tensor
+    delta: float
+
+
+def box_interval(o: Tensor, d: Tensor,  # [N, 3] voxel-space origins and directions
+                 hi: Tensor) -> tuple[Tensor, Tensor]:  # [3] box is [0, hi]
+    """Entry and exit distances [N] of rays through the box [0, hi] (t_near >= 0)."""
+    safe = torch.where(d.abs() < 1e-12, torch.full_like(d, 1e-12), d)
+    inv = 1.0 / safe
+    ta, tb = -o * inv, (hi - o) * inv
+    t0 = torch.minimum(ta, tb).amax(-1).clamp(min=0.0)
+    t1 = torch.maximum(ta, tb).amin(-1)
+    return t0, t1
+
+
+def _cells(u: Tensor, shape) -> Tensor:  # [..., 3] voxel coords -> [..., 3] clamped long
+    hi = torch.tensor([s - 1 for s in shape], device=u.device)
+    return torch.minimum(u.floor().long().clamp(min=0), hi)
+
+
+def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world, unit dirs
+          *, offset: Tensor | None = None) -> Samples:  # [N] in [0, 1), or None (midpoints)
+    """Samples of ``field``'s occupied cells along the rays."""
+    n = rays_o.shape[0]
+    dev = rays_o.device
+    vox = field.voxel
+    o = field.to_voxel(rays_o)
+    d = rays_d / vox  # voxel units per world unit of t
+    hi = torch.tensor([s - 1 for s in field.shape], dtype=o.dtype, device=dev)
+    t0, t1 = box_interval(o, d, hi)  # world distances (d carries the scale)
+    step = field.step
+    m = max(1, round(COARSE / field.config.step_ratio))  # steps per coarse segment
+    seg = m * step
+    n_seg = torch.clamp(torch.ceil((t1 - t0) / seg), min=0).long()
+    n_max = int(n_seg.max()) if n > 0 else 0
+    empty = Samples(torch.zeros(0, dtype=torch.long, device=dev),
+                    torch.zeros(0, device=dev), torch.zeros(0, 3, device=dev), step)
+    if n_max == 0:
+        return empty
+    j = torch.arange(n_max, device=dev)
+    valid = j[None, :] < n_seg[:, None]  # [N, n_max]
+    rr, jj = valid.nonzero(as_tuple=True)
+    tm = t0[rr] + (jj.to(o.dtype) + 0.5) * seg
+    uc = o[rr] + tm[:, None] * d[rr]
+    cc = _cells(uc, field.occ.shape) // COARSE
+    occ_c = field.occ_coarse
+    cc = torch.minimum(cc, torch.tensor(occ_c.shape, device=dev) - 1)
+    keep = occ_c[cc[:, 0], cc[:, 1], cc[:, 2]]
+    rr, jj = rr[keep], jj[keep]
+    if rr.numel() == 0:
+        return empty
+    # split kept segments into their m samples
+    k = torch.arange(m, device=dev)
+    rr = rr[:, None].expand(-1, m).reshape(-1)
+    idx = (jj[:, None] * m + k[None, :]).reshape(-1).to(o.dtype)
+    off = offset[rr] if offset is not None else 0.5
+    t = t0[rr] + (idx + off) * step
+    inside = t < t1[rr]
+    rr, t = rr[inside], t[inside]
+    u = o[rr] + t[:, None] * d[rr]
+    c = _cells(u, field.occ.shape)
+    keep = field.occ[c[:, 0], c[:, 1], c[:, 2]]
+    return Samples(rr[keep], t[keep], u[keep], step)

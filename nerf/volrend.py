@@ -1,0 +1,57 @@
+"""Volume rendering of packed samples (nerfacc style, pure torch).
+
+Samples of many rays are packed in one flat array, sorted by ray and, within a ray, by
+distance. With tau_i = sigma_i * delta_i (optical thickness of sample i):
+
+    alpha_i = 1 - exp(-tau_i),   T_i = exp(-sum_{j<i} tau_j),   w_i = T_i * alpha_i
+
+summed over the samples of the same ray only. The exclusive per-ray cumulative sum is done
+in float64: a packed cumsum runs over every sample of the batch, and float32 would lose the
+small per-ray differences once the running total is large.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def render_weights(tau: Tensor,  # [S] optical thickness sigma * delta >= 0
+                   ray_idx: Tensor,  # [S] long, sorted, in [0, n_rays)
+                   n_rays: int) -> tuple[Tensor, Tensor]:
+    """Compositing weights and transmittance of packed samples.
+
+    Returns ``weights`` [S] and ``transmittance`` [S] (T_i, before sample i), in tau's dtype.
+    """
+    if tau.shape != ray_idx.shape or tau.ndim != 1:
+        raise ValueError(f"tau and ray_idx: expected equal 1-d shapes, got {tuple(tau.shape)} "
+                         f"and {tuple(ray_idx.shape)}")
+    if tau.numel() == 0:
+        return tau.clone(), tau.clone()
+    t64 = tau.to(torch.float64)
+    incl = torch.cumsum(t64, 0)
+    excl = incl - t64
+    counts = torch.bincount(ray_idx, minlength=n_rays)
+    starts = torch.cumsum(counts, 0) - counts  # first sample of each ray
+    present = counts > 0
+    offset = torch.zeros(n_rays, dtype=torch.float64, device=tau.device)
+    offset[present] = excl[starts[present]]
+    excl = excl - offset[ray_idx]
+    trans = torch.exp(-excl)
+    weights = trans * -torch.expm1(-t64)
+    return weights.to(tau.dtype), trans.to(tau.dtype)
+
+
+def accumulate(values: Tensor | None,  # [S, C] or [S] or None (sum the weights)
+               weights: Tensor,  # [S]
+               ray_idx: Tensor,  # [S]
+               n_rays: int) -> Tensor:
+    """Per-ray weighted sums: [n_rays, C] (or [n_rays] for 1-d ``values`` or None)."""
+    if values is None:
+        src = weights
+    elif values.ndim == 1:
+        src = weights * values
+    else:
+        src = weights[:, None] * values
+    out = torch.zeros((n_rays, *src.shape[1:]), dtype=src.dtype, device=src.device)
+    return out.index_add(0, ray_idx, src)
