@@ -102,8 +102,8 @@ def failure_maps(path: Path, rows: list[dict[str, Any]], methods: tuple[str, ...
                                            edgecolor="red", lw=1.5))
                 fails.append((els[i], ds[j]))
         info[m] = {"fail": fails, "n": int(np.isfinite(g).sum())}
-        ax.set_xticks(range(len(ds)), [f"{d:g}" for d in ds], fontsize=7, rotation=45)
-        ax.set_yticks(range(len(els)), [f"{e:g}" for e in els], fontsize=7)
+        ax.set_xticks(range(len(ds)), [f"{d:.3g}" for d in ds], fontsize=7, rotation=45)
+        ax.set_yticks(range(len(els)), [f"{e:.0f}" for e in els], fontsize=7)
         ax.set_xlabel("light distance (sphere radii)")
         ax.set_ylabel("light elevation (deg)")
         ax.set_title(f"{m}: composite PSNR" + ("" if m == "exact" else

@@ -25,18 +25,18 @@ GRID_COMPONENTS = ("composite", "shadow", "diffuse", "specular")
 
 # Why each method's failure region is where it is (the boundary, in one sentence each).
 WHY = {
-    "approx": ("approx replaces the shadow tests by the report's geometric shortcuts (an "
-               "affine map of the shadow ellipse to a circle, a sigmoid of steepness 20 across "
-               "the terminator plane); they hold while the light is well above the sphere's "
-               "top and far from it compared with its radius, and break down as the light "
-               "comes near the sphere or drops towards its top, where the cast shadow stops "
-               "being a small ellipse and the sigmoid's width matters"),
-    "stylized": ("stylized is the report's own look (a constant shadow weight, a highlight "
-                 "added in display space, a flat plane shadow colour), not the physical model, "
-                 "so it is far from the truth wherever the light and the shadow it casts "
-                 "matter, and closest where the light is far and high"),
-    "exact": ("exact is the closed form of the shading model and stays at float precision "
-              "everywhere the scene is valid"),
+    "approx": ("approx's geometric shortcuts (the affine map of the shadow ellipse to a "
+               "circle, the terminator plane with a sigmoid of steepness 20) become exact only "
+               "as the light recedes, so its boundary is a distance, almost independent of "
+               "elevation: nearer than that the approximate shadows and terminator are off by "
+               "more than the NeRF path resolves, farther it is within a few dB of exact"),
+    "stylized": ("stylized is the report's own look, not the physical model (a constant "
+                 "shadow weight, the highlight added in display space, a flat plane shadow "
+                 "colour), so it is far from the truth at every light position: it has no "
+                 "domain in which it matches, only one in which it stays finite"),
+    "exact": ("exact is the closed form of the shading model; against Mitsuba it differs "
+              "only where a few shadow-edge sub-samples fall on the other side of the shadow "
+              "boundary (float32 against float64 shadow rays), most with a near light"),
 }
 
 
