@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from core.scene import load_scene
 from validation.cache import Cache, verify
 from validation.config import (
     ConfigError,
@@ -22,6 +23,7 @@ from validation.config import (
 )
 from validation.metrics import display, measure, pooled_psnr, region_masks
 from validation.store import JsonStore, load_npz, save_npz
+from validation.sweeps import light_cases, other_cases
 
 
 # -- config ---------------------------------------------------------------------------------
@@ -33,9 +35,11 @@ def test_presets_load_and_full_meets_its_brief():
     assert full.resolution == 800 and len(full.colours) == 4 and full.views == 8
     positions = {lt.position for lt in full.lights}
     assert len(positions) >= 8 and {(0.0, 0.0, 5.0), (0.0, 2.5, 1.5)} <= positions
-    s = full.sweeps
-    grid = len(s.elevation_deg) * len(s.distance) * len(s.azimuth_deg)
-    assert grid >= 500
+    base = load_scene(full.scene_path())
+    lights, invalid = light_cases(full, base)
+    n_valid = len(lights) + len(list(other_cases(full, base)))
+    assert n_valid >= 500  # issue 6: at least 500 valid swept configurations (651 now)
+    assert full.sweeps.nerf_budgets_s and not quick.sweeps.nerf_budgets_s
 
 
 @pytest.mark.parametrize(("data", "message"), [
