@@ -70,7 +70,7 @@ def _prepare(rays_o, rays_d, depth, opacity, k: int):
         if a.shape != lead:
             raise ValueError(f"{name}: expected shape {lead} (rays_d's without the last "
                              f"axis), got {a.shape}")
-        a = a.astype(dtype, copy=False)
+        a = np.ascontiguousarray(a, dtype=dtype)
         if not np.isfinite(a).all():
             raise ValueError(f"{name}: expected finite values, found NaN or inf")
         maps.append(a)
@@ -80,8 +80,9 @@ def _prepare(rays_o, rays_d, depth, opacity, k: int):
                          "(analytic geometry)")
     if dep is not None and dep.min(initial=0.0) < 0.0:
         raise ValueError("depth: expected distances >= 0 (0 where nothing was hit)")
-    o = o.astype(dtype, copy=False)
-    d = d.astype(dtype, copy=False)
+    # one memory layout (C-contiguous) per dtype: one compiled kernel variant each
+    o = np.ascontiguousarray(o, dtype=dtype)
+    d = np.ascontiguousarray(d, dtype=dtype)
     if d.ndim != 3:  # any (..., 3) batch becomes one row of rays
         o, d = o.reshape(1, -1, 3), d.reshape(1, -1, 3)
         dep = None if dep is None else dep.reshape(1, -1)

@@ -1,6 +1,6 @@
 """Ray and segment tests against the scene's two shapes, as compiled scalar functions.
 
-Scalar numba functions (inlined into the method kernels): every argument is one float of the
+Scalar numba functions (called from the method kernels): every argument is one float of the
 kernel's dtype, ``prm`` is `relight.params.pack`'s array. Directions are unit length.
 """
 
@@ -10,12 +10,11 @@ import math
 
 from numba import njit
 
+from relight.jit import SCALAR
 from relight.params import CX, CY, CZ, EPS, ONE, PE, PH, R
 
-JIT = {"inline": "always", "fastmath": True, "cache": True}
 
-
-@njit(**JIT)
+@njit(**SCALAR)
 def sphere_t(ox, oy, oz, dx, dy, dz, prm):
     """Distance to the first sphere hit along the ray, or -1 if none.
 
@@ -38,7 +37,7 @@ def sphere_t(ox, oy, oz, dx, dy, dz, prm):
     return -prm[ONE]
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def plane_t(ox, oy, oz, dx, dy, dz, prm):
     """Distance to the square plane (half side ``extent``) along the ray, or -1 if none."""
     if dz == 0.0:
@@ -52,7 +51,7 @@ def plane_t(ox, oy, oz, dx, dy, dz, prm):
     return t
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def segment_blocked(px, py, pz, lx, ly, lz, dist, prm):
     """True if the segment from p (outside the sphere) along unit l, length dist, meets it."""
     ocx, ocy, ocz = px - prm[CX], py - prm[CY], pz - prm[CZ]

@@ -14,6 +14,7 @@ import math
 
 from numba import njit
 
+from relight.jit import SCALAR
 from relight.params import (
     AB,
     AG,
@@ -41,12 +42,10 @@ from relight.params import (
     ZERO,
 )
 
-JIT = {"inline": "always", "fastmath": True, "cache": True}
-
 SPHERE, PLANE = 1, 2
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def to_light(px, py, pz, prm):
     """(lx, ly, lz, dist, inv_d2): unit direction and distance from p to the light."""
     lx, ly, lz = prm[LX] - px, prm[LY] - py, prm[LZ] - pz
@@ -56,7 +55,7 @@ def to_light(px, py, pz, prm):
     return lx * inv, ly * inv, lz * inv, dist, inv * inv
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def sphere_normal(px, py, pz, prm):
     """Unit outward normal of the sphere at p (p on the sphere, up to rounding)."""
     nx, ny, nz = px - prm[CX], py - prm[CY], pz - prm[CZ]
@@ -64,7 +63,7 @@ def sphere_normal(px, py, pz, prm):
     return nx * inv, ny * inv, nz * inv
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def shade(region, nx, ny, nz, vx, vy, vz, lx, ly, lz, inv_d2, vis, prm):
     """Returns (ambient rgb, diffuse rgb, specular rgb, lit): 10 scalars of prm's dtype."""
     if region == SPHERE:

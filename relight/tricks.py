@@ -19,9 +19,8 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
+from relight.jit import SCALAR
 from relight.params import CX, CY, CZ, ONE, R
-
-JIT = {"inline": "always", "fastmath": True, "cache": True}
 
 MIN_SIN = 1e-2  # light elevation (sine, seen from the centre) below which the ellipse is capped
 STEEPNESS = 20.0  # the report's sigmoid steepness
@@ -54,7 +53,7 @@ def ellipse(scene: Scene) -> tuple[float, float, float, float, float, float]:
     return c[0] - ax * run, c[1] - ay * run, ax, ay, r / sin_e, r
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def in_view_cone(ox, oy, oz, dx, dy, dz, prm):
     """The report's sphere-membership test for the ray (o, unit d)."""
     cx, cy, cz = prm[CX] - ox, prm[CY] - oy, prm[CZ] - oz
@@ -66,12 +65,12 @@ def in_view_cone(ox, oy, oz, dx, dy, dz, prm):
     return cos_view > 0.0 and cos_view * cos_view > prm[ONE] - r2 / p2
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def sigmoid(x, prm):
     return prm[ONE] / (prm[ONE] + math.exp(-x))
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def in_ellipse(px, py, ex, ey, ax, ay, inv_major, inv_minor):
     """True if the plane point (px, py) lies in the ellipse (translate, rotate, scale)."""
     ux, uy = px - ex, py - ey

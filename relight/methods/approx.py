@@ -22,8 +22,9 @@ from numba import njit, prange
 
 from core.scene import Scene
 from relight.intersect import plane_t, sphere_t
+from relight.jit import KERNEL, SCALAR
 from relight.methods.base import KernelMethod
-from relight.methods.store import add, first, store
+from relight.methods.store import add, store, store_sample
 from relight.params import CX, CY, CZ, EPS, INV_SAMPLES, N_BASE, ONE, ZERO, pack
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
 from relight.tricks import (
@@ -34,8 +35,6 @@ from relight.tricks import (
     sigmoid,
     terminator,
 )
-
-JIT = {"inline": "always", "fastmath": True, "cache": True}
 
 # extra parameters after the scene's
 TNX, TNY, TNZ, TOFF, STEEP = N_BASE, N_BASE + 1, N_BASE + 2, N_BASE + 3, N_BASE + 4
@@ -70,7 +69,7 @@ def domain_warnings(scene: Scene) -> list[str]:
     return out
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit)."""
     z = prm[ZERO]
@@ -107,35 +106,36 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, vis
 
 
-@njit(**JIT)
-def sample_at(o, d, depth, opacity, has_depth, y, x, prm):
+@njit(**SCALAR)
+def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
     """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
     dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
     nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
     t_in = depth[y, x] if has_depth else prm[ZERO]
-    a_in = opacity[y, x] if has_depth else prm[ONE]
+    a_in = opacity[y, x] if has_opacity else prm[ONE]
     return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
                   has_depth, t_in, a_in, prm)
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def kernel(o, d, depth, opacity, has_depth, k, prm, amb, dif, spe, com, shd, mask):
+@njit(**KERNEL)
+def kernel(o, d, depth, opacity, has_depth, has_opacity, k, prm,
+           amb, dif, spe, com, shd, mask):
     """As `relight.methods.exact.kernel`, with this module's `sample`."""
     h, w = shd.shape
     mid = k // 2
+    z = prm[ZERO]
     for i in prange(h):
         for j in range(w):
-            if k == 1:
-                s = sample_at(o, d, depth, opacity, has_depth, i, j, prm)
-                store(first(s), prm[ONE], s[0], i, j, amb, dif, spe, com, shd, mask)
+            if k == 1:  # the common case, without the accumulation
+                s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
+                store_sample(s, i, j, amb, dif, spe, com, shd, mask)
                 continue
-            s = sample_at(o, d, depth, opacity, has_depth, i * k, j * k, prm)
-            acc, reg = first(s), s[0]
+            acc = (z, z, z, z, z, z, z, z, z, z)
+            reg = 0
             for a in range(k):
                 for b in range(k):
-                    if a + b == 0:
-                        continue
-                    s = sample_at(o, d, depth, opacity, has_depth, i * k + a, j * k + b, prm)
+                    s = sample_at(o, d, depth, opacity, has_depth, has_opacity,
+                                  i * k + a, j * k + b, prm)
                     acc = add(acc, s)
                     if a == mid and b == mid:
                         reg = s[0]

@@ -30,19 +30,14 @@ class KernelMethod:
             opacity: np.ndarray | None, k: int, out: dict[str, np.ndarray]) -> None:
         """Fill ``out`` (the arrays of `relight.api.allocate`) in place.
 
-        o, d: (H*k, W*k, 3) of one float dtype; depth, opacity: (H*k, W*k) or None.
+        o, d: (H*k, W*k, 3) C-contiguous, one float dtype; depth, opacity: (H*k, W*k)
+        C-contiguous of that dtype, or None (no opacity: 1 wherever depth > 0).
         """
         prm = self.params(scene, d.dtype, d)
         prm[INV_SAMPLES] = 1.0 / (k * k)
-        if depth is None:
-            dep, opa = np.zeros((1, 1), d.dtype), np.ones((1, 1), d.dtype)
-        else:
-            dep = depth
-            opa = opacity if opacity is not None else _ones_like_view(depth)
-        self.kernel(o, d, dep, opa, depth is not None, k, prm, out["ambient"], out["diffuse"],
-                    out["specular"], out["composite"], out["shadow"], out["mask"])
-
-
-def _ones_like_view(a: np.ndarray) -> np.ndarray:
-    """A read-only all-ones array of a's shape without allocating it (stride 0)."""
-    return np.broadcast_to(np.ones((1, 1), dtype=a.dtype), a.shape)
+        dummy = np.zeros((1, 1), d.dtype)
+        dep = dummy if depth is None else depth
+        opa = dummy if opacity is None else opacity
+        self.kernel(o, d, dep, opa, depth is not None, opacity is not None, k, prm,
+                    out["ambient"], out["diffuse"], out["specular"], out["composite"],
+                    out["shadow"], out["mask"])

@@ -19,15 +19,14 @@ from numba import njit, prange
 
 from core.scene import Scene
 from relight.intersect import plane_t, segment_blocked, sphere_t
+from relight.jit import KERNEL, SCALAR
 from relight.methods.base import KernelMethod
-from relight.methods.store import add, first, store
+from relight.methods.store import add, store, store_sample
 from relight.params import CX, CY, CZ, EPS, INV_SAMPLES, ONE, PE, PH, ZERO, R, pack
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
 
-JIT = {"inline": "always", "fastmath": True, "cache": True}
 
-
-@njit(**JIT)
+@njit(**SCALAR)
 def _snap(ox, oy, oz, dx, dy, dz, t, prm):
     """Region and snapped point (region, px, py, pz) for a depth point at distance t."""
     px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
@@ -50,7 +49,7 @@ def _snap(ox, oy, oz, dx, dy, dz, t, prm):
     return PLANE, px, py, prm[PH]
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit)."""
     z = prm[ZERO]
@@ -81,36 +80,38 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, lit
 
 
-@njit(**JIT)
-def sample_at(o, d, depth, opacity, has_depth, y, x, prm):
+@njit(**SCALAR)
+def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
     """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
     dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
     nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
     t_in = depth[y, x] if has_depth else prm[ZERO]
-    a_in = opacity[y, x] if has_depth else prm[ONE]
+    a_in = opacity[y, x] if has_opacity else prm[ONE]
     return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
                   has_depth, t_in, a_in, prm)
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def kernel(o, d, depth, opacity, has_depth, k, prm, amb, dif, spe, com, shd, mask):
-    """Shade and box-average: o, d (H*k, W*k, 3); depth, opacity (H*k, W*k) or (1, 1) dummies;
+@njit(**KERNEL)
+def kernel(o, d, depth, opacity, has_depth, has_opacity, k, prm,
+           amb, dif, spe, com, shd, mask):
+    """Shade and box-average: o, d (H*k, W*k, 3); depth, opacity (H*k, W*k) or (1, 1) dummies
+    (``has_depth``, ``has_opacity`` say which are real);
     outputs amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8, written in place."""
     h, w = shd.shape
     mid = k // 2
+    z = prm[ZERO]
     for i in prange(h):
         for j in range(w):
-            if k == 1:
-                s = sample_at(o, d, depth, opacity, has_depth, i, j, prm)
-                store(first(s), prm[ONE], s[0], i, j, amb, dif, spe, com, shd, mask)
+            if k == 1:  # the common case, without the accumulation
+                s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
+                store_sample(s, i, j, amb, dif, spe, com, shd, mask)
                 continue
-            s = sample_at(o, d, depth, opacity, has_depth, i * k, j * k, prm)
-            acc, reg = first(s), s[0]
+            acc = (z, z, z, z, z, z, z, z, z, z)
+            reg = 0
             for a in range(k):
                 for b in range(k):
-                    if a + b == 0:
-                        continue
-                    s = sample_at(o, d, depth, opacity, has_depth, i * k + a, j * k + b, prm)
+                    s = sample_at(o, d, depth, opacity, has_depth, has_opacity,
+                                  i * k + a, j * k + b, prm)
                     acc = add(acc, s)
                     if a == mid and b == mid:
                         reg = s[0]

@@ -34,8 +34,9 @@ from numba import njit, prange
 
 from core.scene import Scene
 from relight.intersect import plane_t, sphere_t
+from relight.jit import KERNEL, SCALAR
 from relight.methods.base import KernelMethod
-from relight.methods.store import add, first, store
+from relight.methods.store import add, store, store_sample
 from relight.params import (
     CX,
     CY,
@@ -60,8 +61,6 @@ from relight.params import (
 )
 from relight.shading import PLANE, SPHERE, sphere_normal
 from relight.tricks import STEEPNESS, in_ellipse, in_view_cone, sigmoid, terminator
-
-JIT = {"inline": "always", "fastmath": True, "cache": True}
 
 SHADOW_FLOOR = 0.2  # the report's a: sphere_ambient = 0.2, plane_ambient = 0.2 * 0.8
 HIGHLIGHT_POWER = 5.0
@@ -105,19 +104,19 @@ def domain_warnings(scene: Scene) -> list[str]:
     return []
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def srgb_decode(x, prm):
     if x <= 0.04045:
         return x / 12.92
     return ((x + 0.055) / 1.055) ** 2.4
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def clip01(x, prm):
     return min(max(x, prm[ZERO]), prm[ONE])
 
 
-@njit(**JIT)
+@njit(**SCALAR)
 def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit), linear."""
     z = prm[ZERO]
@@ -179,35 +178,36 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
             lit)
 
 
-@njit(**JIT)
-def sample_at(o, d, depth, opacity, has_depth, y, x, prm):
+@njit(**SCALAR)
+def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
     """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
     dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
     nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
     t_in = depth[y, x] if has_depth else prm[ZERO]
-    a_in = opacity[y, x] if has_depth else prm[ONE]
+    a_in = opacity[y, x] if has_opacity else prm[ONE]
     return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
                   has_depth, t_in, a_in, prm)
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def kernel(o, d, depth, opacity, has_depth, k, prm, amb, dif, spe, com, shd, mask):
+@njit(**KERNEL)
+def kernel(o, d, depth, opacity, has_depth, has_opacity, k, prm,
+           amb, dif, spe, com, shd, mask):
     """As `relight.methods.exact.kernel`, with this module's `sample`."""
     h, w = shd.shape
     mid = k // 2
+    z = prm[ZERO]
     for i in prange(h):
         for j in range(w):
-            if k == 1:
-                s = sample_at(o, d, depth, opacity, has_depth, i, j, prm)
-                store(first(s), prm[ONE], s[0], i, j, amb, dif, spe, com, shd, mask)
+            if k == 1:  # the common case, without the accumulation
+                s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
+                store_sample(s, i, j, amb, dif, spe, com, shd, mask)
                 continue
-            s = sample_at(o, d, depth, opacity, has_depth, i * k, j * k, prm)
-            acc, reg = first(s), s[0]
+            acc = (z, z, z, z, z, z, z, z, z, z)
+            reg = 0
             for a in range(k):
                 for b in range(k):
-                    if a + b == 0:
-                        continue
-                    s = sample_at(o, d, depth, opacity, has_depth, i * k + a, j * k + b, prm)
+                    s = sample_at(o, d, depth, opacity, has_depth, has_opacity,
+                                  i * k + a, j * k + b, prm)
                     acc = add(acc, s)
                     if a == mid and b == mid:
                         reg = s[0]
