@@ -48,10 +48,7 @@ from relight.params import (
     LZ,
     N_BASE,
     ONE,
-    PB,
-    PG,
     PH,
-    PR,
     SB,
     SG,
     SR,
@@ -68,6 +65,8 @@ HIGHLIGHT_POWER = 5.0
 TNX, TNY, TNZ, TOFF, STEEP, FLOOR, HPOW = (N_BASE + i for i in range(7))
 EX, EY, EAX, EAY, EINV_MAJ, EINV_MIN = (N_BASE + 7 + i for i in range(6))
 FX, FY, FZ = N_BASE + 13, N_BASE + 14, N_BASE + 15
+# decoded constant colours: sphere floor, plane floor (= plane in shadow), lit plane
+SAR, SAG, SAB, PAR, PAG, PAB, PLR, PLG, PLB = (N_BASE + 16 + i for i in range(9))
 
 
 def report_ellipse(scene: Scene) -> tuple[float, float, float, float, float, float]:
@@ -95,8 +94,18 @@ def params(scene: Scene, dtype, rays_d: np.ndarray) -> np.ndarray:
     n, off = terminator(scene)
     ex, ey, ax, ay, major, minor = report_ellipse(scene)
     f = optical_axis(rays_d)
+    s_alb, p_alb = np.asarray(scene.sphere.albedo), np.asarray(scene.plane.albedo)
+    consts = [srgb_decode_np(SHADOW_FLOOR * s_alb), srgb_decode_np(SHADOW_FLOOR * p_alb),
+              srgb_decode_np(p_alb)]
     return pack(scene, dtype, [*n, off, STEEPNESS, SHADOW_FLOOR, HIGHLIGHT_POWER,
-                               ex, ey, ax, ay, 1.0 / major, 1.0 / minor, *f])
+                               ex, ey, ax, ay, 1.0 / major, 1.0 / minor, *f,
+                               *np.concatenate(consts)])
+
+
+def srgb_decode_np(x: np.ndarray) -> np.ndarray:
+    from core.imageio import srgb_decode as decode
+
+    return decode(np.clip(x, 0.0, 1.0))
 
 
 def domain_warnings(scene: Scene) -> list[str]:
@@ -133,49 +142,41 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
         t = plane_t(ox, oy, oz, dx, dy, dz, prm)
         if t <= 0.0:
             return 0, z, z, z, z, z, z, z, z, z, z
-    hl = z
-    if cone:
-        region = SPHERE
-        tz = t * (dx * prm[FX] + dy * prm[FY] + dz * prm[FZ])  # the z-depth quirk
-        px, py, pz = ox + tz * dx, oy + tz * dy, oz + tz * dz
-        nx, ny, nz = sphere_normal(px, py, pz, prm)
-        sd = (prm[TNX] * (px - prm[CX]) + prm[TNY] * (py - prm[CY])
-              + prm[TNZ] * (pz - prm[CZ]) - prm[TOFF])
-        lit = sigmoid(prm[STEEP] * sd, prm)
-        wgt = (prm[ONE] - prm[FLOOR]) * lit + prm[FLOOR]
-        br, bg, bb = prm[SR], prm[SG], prm[SB]
-        cr, cg, cb = br * wgt, bg * wgt, bb * wgt
-        ndv = -(nx * dx + ny * dy + nz * dz)
-        rx, ry, rz = prm[TWO] * ndv * nx + dx, prm[TWO] * ndv * ny + dy, prm[TWO] * ndv * nz + dz
-        rn = math.sqrt(rx * rx + ry * ry + rz * rz)
-        lx, ly, lz = prm[LX] - px, prm[LY] - py, prm[LZ] - pz
-        ln = math.sqrt(lx * lx + ly * ly + lz * lz)
-        cosr = (lx * rx + ly * ry + lz * rz) / max(rn * ln, prm[EPS])
-        if cosr > 0.0:
-            hl = min(cosr ** prm[HPOW], prm[ONE])
-    else:
-        region = PLANE
+    if not cone:
         if dz < 0.0:  # the report intersected the ray with the plane
             tg = (prm[PH] - oz) / dz
             px, py = ox + tg * dx, oy + tg * dy
         else:
             px, py = ox + t * dx, oy + t * dy
-        br, bg, bb = prm[PR], prm[PG], prm[PB]
-        lit = prm[ONE]
-        wgt = prm[ONE]
+        ar, ag, ab = prm[PAR], prm[PAG], prm[PAB]
         if in_ellipse(px, py, prm[EX], prm[EY], prm[EAX], prm[EAY], prm[EINV_MAJ],
                       prm[EINV_MIN]):
-            lit, wgt = z, prm[FLOOR]
-        cr, cg, cb = br * wgt, bg * wgt, bb * wgt
-    ar = srgb_decode(clip01(br * prm[FLOOR], prm), prm)
-    ag = srgb_decode(clip01(bg * prm[FLOOR], prm), prm)
-    ab = srgb_decode(clip01(bb * prm[FLOOR], prm), prm)
-    br_, bg_, bb_ = (srgb_decode(clip01(cr, prm), prm), srgb_decode(clip01(cg, prm), prm),
-                     srgb_decode(clip01(cb, prm), prm))
+            return PLANE, ar, ag, ab, z, z, z, z, z, z, z
+        return (PLANE, ar, ag, ab, prm[PLR] - ar, prm[PLG] - ag, prm[PLB] - ab, z, z, z,
+                prm[ONE])
+    tz = t * (dx * prm[FX] + dy * prm[FY] + dz * prm[FZ])  # the z-depth quirk
+    px, py, pz = ox + tz * dx, oy + tz * dy, oz + tz * dz
+    nx, ny, nz = sphere_normal(px, py, pz, prm)
+    sd = (prm[TNX] * (px - prm[CX]) + prm[TNY] * (py - prm[CY])
+          + prm[TNZ] * (pz - prm[CZ]) - prm[TOFF])
+    lit = sigmoid(prm[STEEP] * sd, prm)
+    wgt = (prm[ONE] - prm[FLOOR]) * lit + prm[FLOOR]
+    cr, cg, cb = prm[SR] * wgt, prm[SG] * wgt, prm[SB] * wgt
+    ndv = -(nx * dx + ny * dy + nz * dz)
+    rx, ry, rz = prm[TWO] * ndv * nx + dx, prm[TWO] * ndv * ny + dy, prm[TWO] * ndv * nz + dz
+    rn = math.sqrt(rx * rx + ry * ry + rz * rz)
+    lx, ly, lz = prm[LX] - px, prm[LY] - py, prm[LZ] - pz
+    ln = math.sqrt(lx * lx + ly * ly + lz * lz)
+    cosr = (lx * rx + ly * ry + lz * rz) / max(rn * ln, prm[EPS])
+    ar, ag, ab = prm[SAR], prm[SAG], prm[SAB]
+    br, bg, bb = (srgb_decode(clip01(cr, prm), prm), srgb_decode(clip01(cg, prm), prm),
+                  srgb_decode(clip01(cb, prm), prm))
+    if cosr <= 0.0:
+        return SPHERE, ar, ag, ab, br - ar, bg - ag, bb - ab, z, z, z, lit
+    hl = min(cosr ** prm[HPOW], prm[ONE])
     kr, kg, kb = (srgb_decode(clip01(cr + hl, prm), prm), srgb_decode(clip01(cg + hl, prm), prm),
                   srgb_decode(clip01(cb + hl, prm), prm))
-    return (region, ar, ag, ab, br_ - ar, bg_ - ag, bb_ - ab, kr - br_, kg - bg_, kb - bb_,
-            lit)
+    return SPHERE, ar, ag, ab, br - ar, bg - ag, bb - ab, kr - br, kg - bg, kb - bb, lit
 
 
 @njit(**SCALAR)

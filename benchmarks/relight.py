@@ -1,0 +1,107 @@
+"""Speed of `relight.relight`: ms per image, every component, each method and input kind.
+
+    python benchmarks/relight.py [--repeats 15] [--sizes 800 400]
+
+For each size (square images, k = 1, float32 rays of `core.cameras.Camera.rays`, analytic
+geometry and, for ``exact``, geometry from a depth map), numpy and torch (CPU) inputs: median
+and best of ``repeats`` calls after two warm-up calls (the first loads or compiles the
+kernel). Each call allocates its outputs, as a user's call does. Also prints the memory
+floor: bytes read and written per image over a measured single-threaded copy bandwidth.
+Timings on a machine shared with other work are noisy; the table says how many threads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core.cameras import Camera, look_at  # noqa: E402
+from core.scene import Scene  # noqa: E402
+
+EYE = (2.8, -2.0, 2.2)
+
+
+def timed(fn, repeats: int) -> tuple[float, float]:
+    fn()
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3)
+
+
+def bandwidth_gbs() -> float:
+    """Single-threaded copy bandwidth (GB/s, read + write) of a 64 MB buffer."""
+    a = np.ones(16 * 2 ** 20, np.float32)
+    b = np.empty_like(a)
+    _, best = timed(lambda: np.copyto(b, a), 5)
+    return 2 * a.nbytes / (best * 1e-3) / 1e9
+
+
+def main() -> None:
+    import numba
+    import torch
+
+    import relight
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[800, 400])
+    args = ap.parse_args()
+    scene = Scene()
+    print(f"# numba threads {numba.get_num_threads()}, torch {torch.__version__} (CPU)")
+    print(f"{'size':>5} {'method':8} {'geometry':8} {'input':6} {'median ms':>10} "
+          f"{'best ms':>8}")
+    for n in args.sizes:
+        cam = Camera(look_at(EYE), n, n)
+        o, d = cam.rays(1, dtype=np.float32)
+        depth = _depth(scene, o, d)
+        for method in ("exact", "approx", "stylized"):
+            geos = [("analytic", {}), ("depth", {"depth": depth})]
+            for geo, kw in geos:
+                for kind in ("numpy", "torch"):
+                    if kind == "torch":
+                        oo, dd = torch.from_numpy(o), torch.from_numpy(d)
+                        kk = {k: torch.from_numpy(v) for k, v in kw.items()}
+                    else:
+                        oo, dd, kk = o, d, kw
+                    med, best = timed(lambda oo=oo, dd=dd, kk=kk, m=method:
+                                      relight.relight(scene, oo, dd, method=m, **kk),
+                                      args.repeats)
+                    print(f"{n:5d} {method:8} {geo:8} {kind:6} {med:10.2f} {best:8.2f}")
+    bw = bandwidth_gbs()
+    for n in args.sizes:
+        px = n * n
+        read, write = px * 24, px * (13 * 4 + 1)
+        print(f"# floor {n}x{n}: {read / 1e6:.1f} MB read (rays) + {write / 1e6:.1f} MB written "
+              f"(13 float32 + 1 byte per pixel) at {bw:.1f} GB/s copy bandwidth "
+              f"= {(read + write) / (bw * 1e9) * 1e3:.2f} ms single-threaded")
+
+
+def _depth(scene: Scene, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Closed-form distance to the first hit (what an oracle render holds), 0 for none."""
+    import relight
+
+    out = relight.relight(scene, o, d)
+    c = np.asarray(scene.sphere.center, np.float64)
+    oc = o.astype(np.float64) - c
+    dd = d.astype(np.float64)
+    b = np.einsum("...i,...i", oc, dd)
+    q = oc - b[..., None] * dd
+    disc = scene.sphere.radius ** 2 - np.einsum("...i,...i", q, q)
+    ts = -b - np.sqrt(np.maximum(disc, 0.0))
+    tp = (scene.plane.height - oc[..., 2] - c[2]) / np.where(dd[..., 2] == 0, 1e-30, dd[..., 2])
+    t = np.where(out["mask"] == 1, ts, np.where(out["mask"] == 2, tp, 0.0))
+    return t.astype(np.float32)
+
+
+if __name__ == "__main__":
+    main()

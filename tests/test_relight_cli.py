@@ -1,0 +1,97 @@
+"""``python -m relight``: files written, values equal to the library's, and bad input refused.
+
+The written EXRs must equal `relight.relight` on the same rays (float32 round trip); oracle
+geometry (``oracle:DIR``) read from ``DIR/<frame>/depth.exr`` at sub-sample resolution must
+reproduce the analytic result; bad specs exit 2 with one line and write nothing.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import closed_form as cf
+import numpy as np
+import pytest
+
+import relight
+from core.cameras import Camera, look_at, write_cameras
+from core.imageio import read_exr, write_exr
+from core.scene import Scene
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENE = ROOT / "scenes" / "default.toml"
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "relight", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def cams(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("relight_cli")
+    cams = [Camera(look_at((2.8, -2.0, 2.2)), 24, 18, name="r_0"),
+            Camera(look_at((-1.0, 3.0, 2.5)), 24, 18, name="r_1")]
+    write_cameras(tmp / "cams.json", cams, ["./test/r_0", "./test/r_1"])
+    return tmp, cams
+
+
+def test_cli_writes_every_component(cams):
+    tmp, cameras = cams
+    out = tmp / "out"
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", "analytic", "--out", str(out), "--supersample", "3")
+    assert r.returncode == 0, r.stderr
+    for cam in cameras:
+        o, d = cam.rays(3, dtype=np.float32)
+        want = relight.relight(Scene(), o, d, supersample=3)
+        for c in relight.COMPONENTS:
+            np.testing.assert_array_equal(read_exr(out / cam.name / f"{c}.exr"), want[c])
+        assert (out / cam.name / "composite.png").is_file()
+    assert not list(tmp.glob(".out.*"))  # no staging folder left
+
+
+def test_cli_oracle_geometry_at_subsample_resolution(cams):
+    tmp, cameras = cams
+    scene = Scene()
+    oracle = tmp / "oracle"
+    for cam in cameras:  # what a reference render with the 2x camera holds
+        o, d = cam.scaled(2).rays(1)
+        write_exr(oracle / cam.name / "depth.exr", cf.shade_rays(scene, o, d)["depth"])
+    out = tmp / "out_oracle"
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", f"oracle:{oracle}", "--out", str(out), "--supersample", "2")
+    assert r.returncode == 0, r.stderr
+    for cam in cameras:
+        o, d = cam.rays(2, dtype=np.float32)
+        want = relight.relight(scene, o, d, supersample=2)["composite"]
+        np.testing.assert_allclose(read_exr(out / cam.name / "composite.exr"), want, atol=2e-6)
+    # the same folder at the wrong resolution is refused with a hint
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", f"oracle:{oracle}", "--out", str(tmp / "x"), "--supersample", "3")
+    assert r.returncode == 2 and "render" in r.stderr and len(r.stderr.splitlines()) == 1
+    assert not (tmp / "x").exists()
+
+
+def test_cli_warns_outside_the_domain(cams):
+    tmp, _ = cams
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "approx",
+            "--out", str(tmp / "out_approx"))
+    assert r.returncode == 0
+    assert "warning: approx: light not distant" in r.stderr
+
+
+@pytest.mark.parametrize(("geometry", "message"), [
+    ("oracle:", "geometry: bad spec 'oracle:'; expected one of analytic, oracle:DIR, nerf:CKPT"),
+    ("nerf:/no/such.ckpt", "geometry: NeRF checkpoint not found: /no/such.ckpt"),
+    ("mesh", "geometry: bad spec 'mesh'; expected one of analytic, oracle:DIR, nerf:CKPT"),
+])
+def test_cli_bad_geometry(cams, geometry, message):
+    tmp, _ = cams
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", geometry, "--out", str(tmp / "bad"))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"python -m relight: error: {message}"
+    assert not (tmp / "bad").exists()
