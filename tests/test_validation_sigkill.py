@@ -4,7 +4,8 @@
    build is not an entry, and the restarted run finishes.
 2. Killed after its first finished cell: the restarted run skips the saved cells and ends
    with exactly the metrics (PSNR, SSIM, max-abs error) of an uninterrupted run.
-The NeRF trains for a fixed number of steps (``budget_s = 0``), so runs agree bit for bit.
+All runs after the first kill use the NeRF its restart trained (the cache), so they agree bit
+for bit however many steps the wall-clock budget allowed.
 """
 
 from __future__ import annotations
@@ -49,9 +50,7 @@ albedo = [0.85, 0.1, 0.1]
 [training]
 views = 12
 resolution = 24
-budget_s = 0
-[training.nerf]
-steps = 300
+budget_s = 8
 [speed]
 spp = [1]
 [sweeps]
@@ -128,5 +127,5 @@ def test_sigkill_and_restart(tmp_path):
     assert 1 <= n_saved < 6 and not (out_k / "metrics.csv").exists()
     _finish(cfg, out_k)
     assert _metrics(out_k) == _metrics(out_u)
-    assert _metrics(out_a) == _metrics(out_u)  # fixed-step training is deterministic
+    assert _metrics(out_a) == _metrics(out_u)  # the same cached NeRF
     _entries_verify(cache)

@@ -2,7 +2,8 @@
 
 The tiny matrix (`TINY`): 40x40 pixels, supersample 2, one view, two lights (the report's
 (0, 2.5, 1.5) and (0, 0, 5)) x two sphere colours, a NeRF trained for a fixed number of
-steps on 24 views at 40x40 under the first light. Floors are the measured pooled PSNR
+24 views at 40x40 under the first light for 25 s (wall clock, so not bit-reproducible:
+the margins absorb that). Floors are the measured pooled PSNR
 (all pixels) minus a margin, MEASURED below being the values of the run on 2026-12-13
 (2-core machine, mitsuba 3.9.1 llvm_ad_rgb): margin 3 dB for the exact/analytic and
 exact/oracle paths (their error is float precision and shadow-edge sub-samples), 5 dB for
@@ -29,8 +30,7 @@ TINY = {
                {"name": "zenith", "position": [0.0, 0.0, 5.0]}],
     "colours": [{"name": "yellow", "albedo": [0.8, 0.7, 0.05]},
                 {"name": "blue", "albedo": [0.1, 0.25, 0.8]}],
-    "training": {"views": 24, "resolution": 40, "seed": 0, "budget_s": 0,
-                 "nerf": {"steps": 1500}},
+    "training": {"views": 24, "resolution": 40, "seed": 0, "budget_s": 25},
     "speed": {"spp": [1, 4]},
     "sweeps": {"enabled": False},
 }
@@ -77,7 +77,7 @@ def test_psnr_floors(tiny_run):
 @pytest.mark.slow
 def test_headline_targets(tiny_run):
     """The brief's targets: exact/analytic composite >= 60 dB; exact/nerf >= 35 dB with
-    SSIM >= 0.98 (here on the tiny matrix: 40x40, a NeRF of 1500 steps)."""
+    SSIM >= 0.98 (here on the tiny matrix: 40x40, a NeRF of 25 s)."""
     out, rows = tiny_run
     where = f"images in {out / 'images' / 'cells'}"
     assert pooled(rows, "exact", "analytic", "composite") >= 60.0, where

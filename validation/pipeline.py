@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from core.scene import load_scene
+from validation import warmup
 from validation.backend import Backend, RealBackend
 from validation.cache import key_hash
 from validation.config import MatrixConfig
@@ -51,7 +52,9 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     trained = model = None
     if "nerf" in cfg.geometries:
         t0 = time.perf_counter()
+        child = warmup.start(cfg.methods) if isinstance(backend, RealBackend) else None
         trained = get_nerf(cfg, base, backend, log=log)
+        warmup.wait(child)
         model = backend.load_nerf(trained.checkpoint)
         stages["nerf_cache_s"] = time.perf_counter() - t0
         stages["dataset_build_s"] = trained.dataset_s
