@@ -173,3 +173,10 @@ def test_failed_build_leaves_no_entry(tmp_path):
         c.get_or_build("kind", {"x": 2}, build)
     assert not c.path("kind", {"x": 2}).exists()
     assert list((tmp_path / "kind").iterdir()) == []
+
+
+def test_warmup_child_reports_why_it_failed():
+    from validation import warmup
+
+    why = warmup.wait(warmup.start(("magic",)))
+    assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")

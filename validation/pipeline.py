@@ -54,7 +54,8 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
         t0 = time.perf_counter()
         child = warmup.start(cfg.methods) if isinstance(backend, RealBackend) else None
         trained = get_nerf(cfg, base, backend, log=log)
-        warmup.wait(child)
+        if child is not None and (why := warmup.wait(child)):
+            log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")
         model = backend.load_nerf(trained.checkpoint)
         stages["nerf_cache_s"] = time.perf_counter() - t0
         stages["dataset_build_s"] = trained.dataset_s

@@ -32,20 +32,27 @@ def start(methods: tuple[str, ...]) -> subprocess.Popen | None:
     try:
         return subprocess.Popen([sys.executable, "-m", "validation.warmup", *methods],
                                 cwd=REPO_ROOT, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+                                stderr=subprocess.PIPE, text=True,
+                                preexec_fn=_die_with_parent)
     except OSError:
         return None
 
 
-def wait(child: subprocess.Popen | None, timeout: float = 600.0) -> None:
-    """Wait for the child; a failed or slow warm-up only means the matrix compiles itself."""
+def wait(child: subprocess.Popen | None, timeout: float = 600.0) -> str | None:
+    """Wait for the child; None if it compiled, else why not (a failed or slow warm-up only
+    means the matrix compiles the kernels itself)."""
     if child is None:
-        return
+        return "not started"
     try:
-        child.wait(timeout=timeout)
+        _, err = child.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         child.kill()
-        child.wait()
+        child.communicate()
+        return f"timed out after {timeout:g} s"
+    if child.returncode != 0:
+        tail = (err or "").strip().splitlines()[-1:] or ["no message"]
+        return f"exit {child.returncode}: {tail[0]}"
+    return None
 
 
 def compile_kernels(methods: list[str]) -> None:
