@@ -11,7 +11,18 @@ import math
 from numba import njit
 
 from relight.jit import SCALAR
-from relight.params import CX, CY, CZ, EPS, ONE, PE, PH, R
+from relight.params import CX, CY, CZ, EPS, ONE, PE, PH, UNIT_TOL, R
+
+
+@njit(**SCALAR)
+def unit(dx, dy, dz, prm):
+    """d normalised; left as it is when already unit to within UNIT_TOL (camera rays are),
+    which spares the per-ray square root and division (20% of the `exact` kernel)."""
+    n2 = dx * dx + dy * dy + dz * dz
+    if abs(n2 - prm[ONE]) <= prm[UNIT_TOL]:
+        return dx, dy, dz
+    inv = prm[ONE] / math.sqrt(n2)
+    return dx * inv, dy * inv, dz * inv
 
 
 @njit(**SCALAR)
@@ -53,13 +64,16 @@ def plane_t(ox, oy, oz, dx, dy, dz, prm):
 
 @njit(**SCALAR)
 def segment_blocked(px, py, pz, lx, ly, lz, dist, prm):
-    """True if the segment from p (outside the sphere) along unit l, length dist, meets it."""
+    """True if the segment from p along unit l, length dist, meets the sphere; p and the
+    segment's end (the light) both outside it.
+
+    With both ends outside, the segment meets the sphere iff the line does (r^2 > |q|^2, q
+    the offset of the closest approach) and the closest approach, at -b = (c - p).l, lies
+    strictly between the ends: no square root needed.
+    """
     ocx, ocy, ocz = px - prm[CX], py - prm[CY], pz - prm[CZ]
     b = ocx * lx + ocy * ly + ocz * lz
-    if b >= 0.0:  # heading away from the centre from outside: no hit
+    if b >= 0.0 or -b >= dist:
         return False
     qx, qy, qz = ocx - b * lx, ocy - b * ly, ocz - b * lz
-    disc = prm[R] * prm[R] - (qx * qx + qy * qy + qz * qz)
-    if disc <= 0.0:
-        return False
-    return -b - math.sqrt(disc) < dist
+    return prm[R] * prm[R] - (qx * qx + qy * qy + qz * qz) > 0.0

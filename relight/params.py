@@ -25,7 +25,8 @@ AR, AG, AB = 20, 21, 22  # ambient radiance A
 ZERO, ONE, HALF, TWO, INV_PI, PHONG = 23, 24, 25, 26, 27, 28  # PHONG = k_s (N+2)/(2 pi)
 EPS = 29  # smallest positive ray distance accepted as a hit
 INV_SAMPLES = 30  # 1/k^2, set per call by the method runner
-N_BASE = 31
+UNIT_TOL = 31  # |d|^2 within this of 1 counts as unit length (skips a sqrt and a division)
+N_BASE = 32
 
 
 def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.ndarray:
@@ -35,7 +36,7 @@ def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.
             pl.height, pl.extent, *pl.albedo,
             *li.position, *li.intensity, *am.radiance,
             0.0, 1.0, 0.5, 2.0, 1.0 / np.pi, sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi),
-            1e-6, 1.0]
+            1e-6, 1.0, 1e-6 if np.dtype(dtype) == np.float32 else 1e-12]
     assert len(base) == N_BASE
     vals = np.asarray(base, dtype=np.float64)
     if extra is not None:

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 from core.scene import Scene
-from relight.intersect import plane_t, sphere_t
+from relight.intersect import plane_t, sphere_t, unit
 from relight.jit import KERNEL, SCALAR
 from relight.methods.base import KernelMethod
 from relight.methods.store import add, store, store_sample
@@ -182,11 +182,10 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
 @njit(**SCALAR)
 def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
     """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
-    dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
-    nrm = prm[ONE] / math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx, dy, dz = unit(d[y, x, 0], d[y, x, 1], d[y, x, 2], prm)
     t_in = depth[y, x] if has_depth else prm[ZERO]
     a_in = opacity[y, x] if has_opacity else prm[ONE]
-    return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * nrm, dy * nrm, dz * nrm,
+    return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx, dy, dz,
                   has_depth, t_in, a_in, prm)
 
 
