@@ -1,11 +1,10 @@
 """`run_matrix.py` killed with SIGKILL and started again (slow).
 
-1. Killed while the NeRF trains (a fresh cache): every cache entry left verifies, the partial
-   build is not an entry, and the restarted run finishes.
-2. Killed after its first finished cell: the restarted run skips the saved cells and ends
-   with exactly the metrics (PSNR, SSIM, max-abs error) of an uninterrupted run.
-All runs after the first kill use the NeRF its restart trained (the cache), so they agree bit
-for bit however many steps the wall-clock budget allowed.
+One run is killed while its NeRF trains (a fresh cache: every entry left verifies, the partial
+build is no entry), started again and killed after its first finished cell, then started
+again to the end: it skips the saved cells and ends with exactly the metrics (PSNR, SSIM,
+max-abs error) of an uninterrupted run. Both use the NeRF the first restart trained (the
+cache), so they agree bit for bit however many steps the wall-clock budget allowed.
 """
 
 from __future__ import annotations
@@ -50,7 +49,7 @@ albedo = [0.85, 0.1, 0.1]
 [training]
 views = 12
 resolution = 24
-budget_s = 8
+budget_s = 5
 [speed]
 spp = [1]
 [sweeps]
@@ -105,27 +104,26 @@ def test_sigkill_and_restart(tmp_path):
     cache = tmp_path / "cache"
     cfg = tmp_path / "m.toml"
     cfg.write_text(CONFIG.format(cache=cache))
+    out_k, out_u = tmp_path / "killed", tmp_path / "uninterrupted"
 
-    # 1. kill during NeRF training
-    out_a = tmp_path / "a"
-    p = _start(cfg, out_a)
+    # 1. killed while the NeRF trains: no entry but verified ones, no half-built checkpoint
+    p = _start(cfg, out_k)
     killed = _kill_when(p, lambda: any((cache / "nerf").glob(".*.partial")))
     assert killed, "the run finished before it could be killed in training"
     _entries_verify(cache)
     assert not [e for e in (cache / "nerf").iterdir() if not e.name.startswith(".")]
-    _finish(cfg, out_a)
-    _entries_verify(cache)
-    assert not list((cache / "nerf").glob(".*.partial")), "stale partial build kept"
 
-    # 2. an uninterrupted run and a run killed after its first cell, restarted
-    out_u, out_k = tmp_path / "u", tmp_path / "k"
-    _finish(cfg, out_u)
+    # 2. restarted, killed again after its first finished cell
     p = _start(cfg, out_k)
     killed = _kill_when(p, lambda: len(list((out_k / "cells").glob("*.json"))) >= 1)
     assert killed, "the run finished before it could be killed after its first cell"
     n_saved = len(list((out_k / "cells").glob("*.json")))
     assert 1 <= n_saved < 6 and not (out_k / "metrics.csv").exists()
+    _entries_verify(cache)
+    assert not list((cache / "nerf").glob(".*.partial")), "stale partial build kept"
+
+    # 3. restarted to the end, against an uninterrupted run on the same (cached) NeRF
     _finish(cfg, out_k)
+    _finish(cfg, out_u)
     assert _metrics(out_k) == _metrics(out_u)
-    assert _metrics(out_a) == _metrics(out_u)  # the same cached NeRF
     _entries_verify(cache)

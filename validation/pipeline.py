@@ -36,7 +36,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     from validation.outputs import write_outputs
     from validation.speed import mitsuba_series
     from validation.sweeps import run_sweeps
-    from validation.training import get_nerf
+    from validation.training import get_nerf, is_cached
 
     backend = backend or RealBackend()
     out = Path(out)
@@ -52,7 +52,8 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     trained = model = None
     if "nerf" in cfg.geometries:
         t0 = time.perf_counter()
-        child = warmup.start(cfg.methods) if isinstance(backend, RealBackend) else None
+        child = (warmup.start(cfg.methods) if isinstance(backend, RealBackend)
+                 and not is_cached(cfg, base, backend) else None)
         trained = get_nerf(cfg, base, backend, log=log)
         if child is not None and (why := warmup.wait(child)):
             log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")

@@ -53,6 +53,11 @@ def nerf_key(cfg: MatrixConfig, scene: Scene, backend: Backend, budget_s: float 
             "nerf": t.nerf, "code": backend.source_digest(("core", "nerf"))}
 
 
+def is_cached(cfg: MatrixConfig, scene: Scene, backend: Backend) -> bool:
+    """True if the NeRF for ``cfg`` is in the cache and verifies (nothing to train)."""
+    return Cache(cfg.cache_path()).lookup("nerf", nerf_key(cfg, scene, backend)) is not None
+
+
 def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
              budget_s: float | None = None, log=print) -> TrainedNerf:
     """The cached (or freshly built) dataset and NeRF for ``cfg``."""
