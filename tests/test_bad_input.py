@@ -225,16 +225,20 @@ def _nerf_dataset(tmp: Path, transforms: str) -> Path:
 
 
 @pytest.mark.parametrize(("case", "message"), [
-    ("missing-data", "not found"),
-    ("malformed-json", "malformed JSON"),
-    ("nan-budget", "budget"),
-    ("negative-budget", "budget"),
+    ("missing-data", "data: not a folder: "),
+    ("missing-transforms", "dataset: missing transforms_train.json in "),
+    ("malformed-json", "dataset: malformed JSON in "),
+    ("nan-budget", "budget_s: expected a finite number of seconds > 0, got nan"),
+    ("negative-budget", "budget_s: expected a finite number of seconds > 0, got -5.0"),
 ])
 def test_nerf_cli_refuses(tmp_path, case, message):
     out = tmp_path / "out"
     ckpt = out / "model.ckpt"
     if case == "missing-data":
         data = tmp_path / "nope"
+    elif case == "missing-transforms":
+        data = tmp_path / "empty"
+        data.mkdir()
     else:
         text = '{"camera_angle_x": 0.7, "frames": [' if case == "malformed-json" else \
             json.dumps(GOOD_CAMERAS)

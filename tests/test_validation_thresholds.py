@@ -1,9 +1,9 @@
 """Image-error floors per method x geometry x component, from a tiny real matrix (slow).
 
 The tiny matrix (`TINY`): 40x40 pixels, supersample 2, one view, two lights (the report's
-(0, 2.5, 1.5) and (0, 0, 5)) x two sphere colours, a NeRF trained for a fixed number of
-24 views at 40x40 under the first light for 25 s (wall clock, so not bit-reproducible:
-the margins absorb that). Floors are the measured pooled PSNR
+(0, 2.5, 1.5) and (0, 0, 5)) x two sphere colours, a NeRF trained on 24 views at 40x40
+under the first light for 25 s (wall clock, so not bit-reproducible: the margins absorb
+that). Floors are the measured pooled PSNR
 (all pixels) minus a margin, MEASURED below being the values of the run on 2026-12-13
 (2-core machine, mitsuba 3.9.1 llvm_ad_rgb): margin 3 dB for the exact/analytic and
 exact/oracle paths (their error is float precision and shadow-edge sub-samples), 5 dB for
@@ -97,3 +97,15 @@ def test_every_combination_is_finite(tiny_run):
         for g in ("analytic", "oracle", "nerf")}
     assert all(int(r["nonfinite"]) == 0 for r in rows)
     assert all(not math.isnan(float(r["psnr"])) for r in rows if r["region"] == "all")
+
+
+@pytest.mark.slow
+def test_real_report_has_every_image(tiny_run):
+    import re
+
+    out, _ = tiny_run
+    for name in ("metrics.csv", "metrics.json", "report.html"):
+        assert (out / name).is_file()
+    srcs = re.findall(r'<img[^>]*src="([^"]+)"', (out / "report.html").read_text())
+    assert srcs and all((out / s).is_file() for s in srcs), \
+        [s for s in srcs if not (out / s).is_file()][:5]
