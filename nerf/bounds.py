@@ -46,13 +46,19 @@ class Box:
         return cls(tuple(d["lo"]), tuple(d["hi"]))
 
 
-def scene_bounds(scene: Scene, margin: float = 0.02) -> Box:
-    """The plane's square and the sphere, grown by ``margin`` x the largest half extent."""
+def scene_bounds(scene: Scene, margin: float = 0.02, below: float = 0.0) -> Box:
+    """The plane's square and the sphere, grown by ``margin`` x the largest half extent,
+    and by at least ``below`` (world units) under the plane.
+
+    Room under the plane matters: a grid builds a surface as a density ramp about a voxel
+    thick, and with no room below the plane the coarse grids put that ramp above it (the
+    plane comes out a coarse voxel too high, and stays there).
+    """
     sp, pl = scene.sphere, scene.plane
     c = np.asarray(sp.center)
     half = max(pl.extent, abs(c[0]) + sp.radius, abs(c[1]) + sp.radius)
     m = margin * half
-    lo = (-half - m, -half - m, pl.height - m)
+    lo = (-half - m, -half - m, pl.height - max(m, below))
     top = max(c[2] + sp.radius, pl.height + m)
     hi = (half + m, half + m, top + m)
     return Box(lo, hi)

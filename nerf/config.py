@@ -27,7 +27,7 @@ class NerfConfig:
     coarse_levels: int = 2          # start at res / 2**coarse_levels, double at upsample_at
     upsample_at: tuple[float, ...] = (0.12, 0.35)  # training progress of each doubling
     steps: int = 30000              # step cap (the time budget usually binds first)
-    batch_samples: int = 32768      # samples per step: the ray batch adapts to keep this
+    batch_samples: int = 8192       # samples per step: the ray batch adapts to keep this
     batch_rays: int = 4096          # most rays per step (and the first batch)
     min_batch_rays: int = 256
     lr_density: float = 0.3
@@ -35,15 +35,19 @@ class NerfConfig:
     lr_head: float = 3e-3
     lr_decay: float = 0.1           # final lr = lr * lr_decay (exponential in progress)
     step_ratio: float = 0.5         # ray-marching step in voxels
-    alpha_init: float = 1e-4        # opacity of one step at initialisation
+    alpha_init: float = 1e-6        # opacity of one step at initialisation
     occ_threshold: float = 1e-3     # a cell is occupied if its max one-step alpha exceeds this
     occ_every: int = 16             # steps between occupancy updates
-    occ_warmup: int = 32            # no pruning before this step (surfaces grow first)
+    occ_warmup: int = 200           # without coarse levels: no pruning before this step
+                                    # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
     mask_weight: float = 0.1        # weight of the opacity-vs-foreground-mask loss
+    distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
+    tv_weight: float = 1e-4         # weight of the density grid's total variation (squared)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # box margin, fraction of the largest half extent
+    below: float = 0.0              # extra room under the plane, world units
     eval_views: int = 3             # held-out views scored for the training curve
     eval_points: int = 10           # points on the training curve
 
@@ -66,7 +70,8 @@ class NerfConfig:
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
-        for name in ("weight_threshold", "mask_weight", "linear_weight", "sparsity_weight"):
+        for name in ("weight_threshold", "mask_weight", "linear_weight", "sparsity_weight",
+                     "tv_weight", "distortion_weight", "below"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):

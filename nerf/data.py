@@ -116,7 +116,7 @@ def load_split(root: Path, name: str) -> Split | None:
     return Split(cams, np.stack(images).astype(np.float32), mask_arr)
 
 
-def load_dataset(root: str | Path, *, margin: float = 0.02) -> Dataset:
+def load_dataset(root: str | Path, *, margin: float = 0.02, below: float = 0.0) -> Dataset:
     """Load every split present (train required) and derive the scene bounds."""
     root = Path(root)
     if not root.is_dir():
@@ -130,7 +130,7 @@ def load_dataset(root: str | Path, *, margin: float = 0.02) -> Dataset:
         raise DatasetError(f"dataset: missing transforms_train.json in {root}")
     scene_file = root / "scene.toml"
     if scene_file.is_file():
-        bounds, source = scene_bounds(load_scene(scene_file), margin), "scene.toml"
+        bounds, source = scene_bounds(load_scene(scene_file), margin, below), "scene.toml"
     else:
         cams = [c for s in splits.values() for c in s.cameras]
         bounds, source = camera_bounds(cams), "cameras"

@@ -9,7 +9,8 @@
 - colour: trilinear features [C] and the real-SH encoding of the view direction go through
   Linear -> ReLU -> Linear -> softplus, giving linear radiance >= 0 (highlights exceed 1).
 - occupancy: a cell is occupied when the largest one-step opacity of its 8 corners exceeds
-  ``occ_threshold``; ``coarse`` groups 4 x 4 x 4 cells and is dilated by one group, so a
+  ``occ_threshold`` (or the mean over cells, if that is lower: a field that has not grown
+  yet is not pruned away); ``coarse`` groups 4 x 4 x 4 cells and is dilated by one group, so a
   ray-marching segment of up to 4 voxels whose midpoint misses it crosses no occupied cell.
 
 All state is parameters and buffers: one ``.to(device)`` moves it.
@@ -100,7 +101,9 @@ class RadianceField(nn.Module):
         raw = self.density.detach().view(1, 1, *self.shape)
         corner_max = F.max_pool3d(raw, 2, stride=1)[0, 0]  # [nx-1, ny-1, nz-1]
         alpha = -torch.expm1(-activate(corner_max + self.shift) * self.config.step_ratio)
-        self.occ = alpha > self.config.occ_threshold
+        # never prune everything: below the threshold as a whole, keep the denser half
+        thr = min(self.config.occ_threshold, float(alpha.mean()))
+        self.occ = alpha > thr
         c = F.max_pool3d(self.occ[None, None].float(), COARSE, stride=COARSE, ceil_mode=True)
         self.occ_coarse = F.max_pool3d(c, 3, stride=1, padding=1)[0, 0] > 0
 
@@ -115,6 +118,12 @@ class RadianceField(nn.Module):
             resample(self.features.detach(), self.shape, self.voxel, shape, voxel))
         self.shape, self.voxel, self.res = shape, voxel, res
         self.update_occupancy()
+
+    def density_tv(self) -> Tensor:
+        """Mean squared difference of raw density between neighbouring grid points (scalar)."""
+        r = self.density.view(*self.shape)
+        return ((r[1:] - r[:-1]).square().mean() + (r[:, 1:] - r[:, :-1]).square().mean()
+                + (r[:, :, 1:] - r[:, :, :-1]).square().mean())
 
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

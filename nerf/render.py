@@ -21,15 +21,19 @@ from torch import Tensor
 from core.cameras import Camera
 from nerf.field import RadianceField
 from nerf.sampler import march
-from nerf.volrend import accumulate, render_weights
+from nerf.volrend import accumulate, distortion, render_weights
 
 DEPTH_MIN_OPACITY = 0.01
 CHUNK = 1 << 16
 
 
 def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3], unit dirs
-                *, offset: Tensor | None = None, normals: bool = False) -> dict[str, Tensor]:
-    """Render one batch (differentiable when grad is enabled). See the module docstring."""
+                *, offset: Tensor | None = None, normals: bool = False,
+                distortion_loss: bool = False) -> dict[str, Tensor]:
+    """Render one batch (differentiable when grad is enabled). See the module docstring.
+
+    With ``distortion_loss``, also ``distortion`` [N]: see `nerf.volrend.distortion`.
+    """
     n = rays_o.shape[0]
     s = march(field, rays_o, rays_d, offset=offset)
     cidx, cw = field.corners(s.u)
@@ -44,6 +48,8 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
     out = {"rgb": rgb, "opacity": opacity, "depth": depth, "n_samples": s.t.numel(),
            "alpha_sum": -torch.expm1(-tau).sum()}
+    if distortion_loss:
+        out["distortion"] = distortion(w, s.t, s.delta, s.ray_idx, n)
     if normals:
         out["normal"] = _normals(field, uh.detach(), wh.detach(), ri, n, fg)
     return out

@@ -10,7 +10,9 @@ Loss per batch: MSE of sRGB-encoded clipped colours (the metric's own space) plu
 ``mask_weight`` x MSE of opacity against the foreground mask (depth > 0 in the dataset),
 when the training split has masks, plus ``sparsity_weight`` x the per-ray sum of sample
 opacities (pushes fog in empty space below the occupancy threshold; it saturates on opaque
-surfaces, where 1 - exp(-tau) stops growing).
+surfaces, where 1 - exp(-tau) stops growing), plus ``distortion_weight`` x the mip-NeRF 360
+distortion loss (per ray, distances in world units): without it the plane, whose colour is
+smooth, is happy to be a thick fog and its depth comes out short.
 
 Determinism: weights and batches come from ``seed`` (``torch.manual_seed`` and a seeded
 generator). When the step cap binds (``budget_s=None``), two runs with the same seed on the
@@ -114,7 +116,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         raise ValueError(f"budget_s: expected a finite number of seconds > 0, got {budget_s!r}")
     threads = set_threads()
     device = best_device()
-    data = load_dataset(data_dir, margin=config.margin)
+    data = load_dataset(data_dir, margin=config.margin, below=config.below)
     torch.manual_seed(seed)
     gen = torch.Generator(device=device).manual_seed(seed)
     pix = _pixels(data, device)
@@ -144,12 +146,17 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             g["lr"] = g["base"] * config.lr_decay ** p
         idx = torch.randint(0, n_pix, (n_rays,), generator=gen, device=device)
         offset = torch.rand(n_rays, generator=gen, device=device)
-        out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset)
+        out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
+                          distortion_loss=config.distortion_weight > 0)
         loss = torch.mean((srgb_torch(out["rgb"]) - target_disp[idx]) ** 2)
         if config.linear_weight:
             loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
         if config.mask_weight and "mask" in pix:
             loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["mask"][idx]) ** 2)
+        if config.distortion_weight:
+            loss = loss + config.distortion_weight * out["distortion"].mean()
+        if config.tv_weight:
+            loss = loss + config.tv_weight * field.density_tv()
         if config.sparsity_weight:
             loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
         opt.zero_grad(set_to_none=True)
@@ -159,7 +166,8 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         spr = max(out["n_samples"], 1) / n_rays  # samples per ray: size the next batch
         n_rays = int(min(max(config.batch_samples / spr, config.min_batch_rays),
                          config.batch_rays))
-        if step % config.occ_every == 0 and step >= config.occ_warmup:
+        pruning = level > 0 if config.coarse_levels else step >= config.occ_warmup
+        if pruning and step % config.occ_every == 0:
             field.update_occupancy()
         seconds = time.perf_counter() - t_start
         p = prog(seconds)

@@ -55,3 +55,34 @@ def accumulate(values: Tensor | None,  # [S, C] or [S] or None (sum the weights)
         src = weights[:, None] * values
     out = torch.zeros((n_rays, *src.shape[1:]), dtype=src.dtype, device=src.device)
     return out.index_add(0, ray_idx, src)
+
+
+def _exclusive_segment_cumsum(x: Tensor, ray_idx: Tensor, n_rays: int) -> Tensor:
+    """[S] sum over the earlier samples of the same ray (float64 for the packed cumsum)."""
+    x64 = x.to(torch.float64)
+    excl = torch.cumsum(x64, 0) - x64
+    counts = torch.bincount(ray_idx, minlength=n_rays)
+    starts = torch.cumsum(counts, 0) - counts
+    present = counts > 0
+    offset = torch.zeros(n_rays, dtype=torch.float64, device=x.device)
+    offset[present] = excl[starts[present]]
+    return excl - offset[ray_idx]
+
+
+def distortion(weights: Tensor,  # [S]
+               t: Tensor,  # [S] sample distances (interval midpoints), sorted per ray
+               delta: float,  # interval length
+               ray_idx: Tensor,  # [S]
+               n_rays: int) -> Tensor:
+    """Per-ray distortion loss of mip-NeRF 360 (Barron et al. 2022, eq. 15): [n_rays].
+
+    sum_ij w_i w_j |t_i - t_j| + 1/3 sum_i w_i^2 delta. With samples sorted by t, the double
+    sum is 2 sum_i w_i (t_i W_i - U_i), W_i = sum_{j<i} w_j and U_i = sum_{j<i} w_j t_j
+    (the O(n) form of DVGO v2). Small when each ray's weight sits in one short interval.
+    """
+    w_before = _exclusive_segment_cumsum(weights, ray_idx, n_rays)
+    wt_before = _exclusive_segment_cumsum(weights * t, ray_idx, n_rays)
+    w64, t64 = weights.to(torch.float64), t.to(torch.float64)
+    per_sample = 2.0 * w64 * (t64 * w_before - wt_before) + w64 * w64 * (delta / 3.0)
+    out = torch.zeros(n_rays, dtype=torch.float64, device=weights.device)
+    return out.index_add(0, ray_idx, per_sample).to(weights.dtype)

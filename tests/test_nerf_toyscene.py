@@ -1,0 +1,108 @@
+"""A stand-in for ``python -m reference dataset``: a tiny numpy ray tracer of the contract's
+scene (Lambert + normalised Phong sphere on a square Lambertian plane, one point light, hard
+shadow, ambient, black background), written as a NeRF-synthetic dataset. The NeRF tests train
+on it so they need neither Mitsuba nor minutes. Its own closed-form checks are below.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from core.atomic import atomic_write_text
+from core.cameras import Camera, hemisphere_views, write_cameras
+from core.imageio import write_exr, write_png
+from core.scene import Scene
+
+
+def _sphere_t(o: np.ndarray, d: np.ndarray, c, r: float) -> np.ndarray:
+    """Nearest positive hit distance of unit rays on a sphere, inf on a miss. [...]"""
+    oc = o - np.asarray(c)
+    b = np.sum(oc * d, -1)
+    disc = b * b - (np.sum(oc * oc, -1) - r * r)
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t = np.where(-b - sq > 1e-9, -b - sq, -b + sq)
+    return np.where((disc > 0) & (t > 1e-9), t, np.inf)
+
+
+def trace(scene: Scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
+    """Composite radiance [..., 3] and Euclidean depth [...] (0 on background)."""
+    sp, pl, li = scene.sphere, scene.plane, scene.light
+    ts = _sphere_t(o, d, sp.center, sp.radius)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tp = (pl.height - o[..., 2]) / d[..., 2]
+    hit_p = o + tp[..., None] * d
+    tp = np.where((tp > 1e-9) & (np.abs(hit_p[..., 0]) <= pl.extent)
+                  & (np.abs(hit_p[..., 1]) <= pl.extent), tp, np.inf)
+    on_sphere = ts < tp
+    t = np.minimum(ts, tp)
+    hit = np.isfinite(t)
+    t0 = np.where(hit, t, 0.0)
+    x = o + t0[..., None] * d
+    n = np.where(on_sphere[..., None], (x - np.asarray(sp.center)) / sp.radius,
+                 np.array([0.0, 0.0, 1.0]))
+    rho = np.where(on_sphere[..., None], np.asarray(sp.albedo), np.asarray(pl.albedo))
+    to_l = np.asarray(li.position) - x
+    dist = np.linalg.norm(to_l, axis=-1)
+    l = to_l / dist[..., None]
+    nl = np.sum(n * l, -1)
+    blocked = _sphere_t(x + 1e-6 * n, l, sp.center, sp.radius) < dist
+    e = np.asarray(li.intensity) * (np.maximum(nl, 0.0) * ~blocked / dist ** 2)[..., None]
+    r = 2.0 * nl[..., None] * n - l
+    rv = np.maximum(np.sum(r * -d, -1), 0.0)
+    lobe = sp.specular * (sp.shininess + 2) / (2 * math.pi) * rv ** sp.shininess
+    spec = np.where(on_sphere, lobe, 0.0)[..., None] * e
+    rgb = rho * np.asarray(scene.ambient.radiance) + rho / math.pi * e + spec
+    return {"rgb": np.where(hit[..., None], rgb, 0.0), "depth": t0}
+
+
+def write_toy_dataset(out: str | Path, *, scene: Scene | None = None, res: int = 32,
+                      views: int = 16, seed: int = 0) -> Path:
+    """A NeRF-synthetic dataset like the reference's: 2 val and 2 test views, the rest train."""
+    out = Path(out)
+    scene = scene or Scene()
+    mats = hemisphere_views(views, seed=seed)
+    splits = {"train": mats[:views - 4], "val": mats[views - 4:views - 2],
+              "test": mats[views - 2:]}
+    for split, ms in splits.items():
+        cams = [Camera(m, res, res, name=f"r_{i}") for i, m in enumerate(ms)]
+        for cam in cams:
+            o, d = cam.rays()
+            img = trace(scene, o, d)
+            stem = out / split / cam.name
+            write_exr(stem.with_suffix(".exr"), img["rgb"])
+            write_png(stem.with_suffix(".png"), img["rgb"])
+            write_exr(stem.parent / f"{cam.name}_depth.exr", img["depth"])
+        write_cameras(out / f"transforms_{split}.json", cams,
+                      [f"./{split}/{c.name}" for c in cams])
+    atomic_write_text(out / "scene.toml", scene.to_toml())
+    return out
+
+
+def test_toy_tracer_closed_forms():
+    scene = Scene()
+    # Straight down through the sphere's top from z = 4: hits at z = 1, depth 3.
+    o = np.array([[0.0, 0.0, 4.0]])
+    d = np.array([[0.0, 0.0, -1.0]])
+    img = trace(scene, o, d)
+    assert np.isclose(img["depth"][0], 3.0)
+    # Plane point (2, -2, 0) seen from above: lit, n.l = 1.5 / |L - x|, no highlight.
+    x = np.array([2.0, -2.0, 0.0])
+    img = trace(scene, x[None] + [[0, 0, 3.0]], d)
+    lx = np.array(scene.light.position) - x
+    dist = np.linalg.norm(lx)
+    e = 8.0 * (lx[2] / dist) / dist ** 2
+    expect = 0.8 * 0.05 + 0.8 / math.pi * e
+    assert np.allclose(img["rgb"][0], expect)
+    # Plane point right behind the sphere from the light: in shadow, ambient only.
+    # The segment to the light (0, 2.5, 1.5) passes 0.19 from the centre (< radius 0.5).
+    shadow = np.array([0.0, -0.6, 0.0])
+    o2 = shadow + np.array([0.0, -3.0, 3.0])
+    d2 = (shadow - o2) / np.linalg.norm(shadow - o2)
+    img = trace(scene, o2[None], d2[None])
+    assert np.allclose(img["rgb"][0], 0.8 * 0.05)
+    # Missing everything: black, depth 0.
+    img = trace(scene, np.array([[0.0, 0.0, 4.0]]), np.array([[0.0, 0.0, 1.0]]))
+    assert img["depth"][0] == 0 and np.all(img["rgb"][0] == 0)

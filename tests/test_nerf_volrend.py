@@ -1,0 +1,109 @@
+"""Closed-form checks of the NeRF's building blocks: compositing, distortion, SH, grids,
+ray-box intervals and occupancy-skipping sampling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from nerf.bounds import Box
+from nerf.config import ConfigError, NerfConfig
+from nerf.field import RadianceField
+from nerf.grid import trilinear
+from nerf.sampler import box_interval, march
+from nerf.sh import sh_encode
+from nerf.volrend import accumulate, distortion, render_weights
+
+
+def test_render_weights_hand_worked():
+    # Ray 0: tau = [ln 2, ln 2, ln 4] -> alpha = 1 - exp(-tau) = [1/2, 1/2, 3/4];
+    #   T = exp(-sum of earlier tau) = [1, 1/2, 1/4]; w = T * alpha = [1/2, 1/4, 3/16];
+    #   opacity = sum w = 15/16 = 1 - exp(-(ln 2 + ln 2 + ln 4)) = 1 - 1/16.
+    # Ray 1: no samples (opacity 0). Ray 2: tau = [ln 10] -> alpha = w = 9/10, T = [1].
+    tau = torch.tensor([math.log(2), math.log(2), math.log(4), math.log(10)])
+    ray = torch.tensor([0, 0, 0, 2])
+    w, trans = render_weights(tau, ray, 3)
+    assert torch.allclose(w, torch.tensor([0.5, 0.25, 0.1875, 0.9]))
+    assert torch.allclose(trans, torch.tensor([1.0, 0.5, 0.25, 1.0]))
+    opacity = accumulate(None, w, ray, 3)
+    assert torch.allclose(opacity, torch.tensor([15 / 16, 0.0, 0.9]))
+    # Expected depth of ray 0 with samples at t = [1, 2, 3]: (1/2 + 2/4 + 3 * 3/16) / (15/16)
+    depth = accumulate(torch.tensor([1.0, 2.0, 3.0, 5.0]), w, ray, 3)
+    assert torch.allclose(depth[0] / opacity[0], torch.tensor((0.5 + 0.5 + 9 / 16) * 16 / 15))
+
+
+def test_render_weights_rejects_mismatched_shapes():
+    with pytest.raises(ValueError, match="tau and ray_idx: expected equal 1-d shapes"):
+        render_weights(torch.zeros(3), torch.zeros(2, dtype=torch.long), 1)
+
+
+def test_distortion_hand_worked():
+    # Two samples of weight 1/2 at t = 1 and t = 2, interval 0.1:
+    #   sum_ij w_i w_j |t_i - t_j| = 2 * 1/4 * 1 = 1/2;  1/3 sum w_i^2 delta = 1/3 * 1/2 * 0.1
+    w = torch.tensor([0.5, 0.5, 1.0])
+    t = torch.tensor([1.0, 2.0, 7.0])
+    ray = torch.tensor([0, 0, 1])
+    got = distortion(w, t, 0.1, ray, 2)
+    # ray 1: one sample, only the 1/3 w^2 delta term
+    assert torch.allclose(got, torch.tensor([0.5 + 0.1 / 6, 0.1 / 3]))
+
+
+def test_sh_basis_is_orthonormal():
+    # Real SH are orthonormal on the sphere: integral Y_i Y_j = delta_ij. A Fibonacci
+    # lattice of 20000 points integrates these degree <= 6 products to ~1e-4.
+    n = 20000
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = math.pi * (1 + 5 ** 0.5) * k
+    d = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], -1)
+    y = sh_encode(torch.tensor(d, dtype=torch.float64), 3)
+    gram = (y.T @ y) * (4 * math.pi / n)
+    assert torch.allclose(gram, torch.eye(16, dtype=torch.float64), atol=2e-3)
+    assert math.isclose(float(y[0, 0]), 0.5 / math.sqrt(math.pi))
+
+
+def test_trilinear_is_exact_for_affine_functions():
+    shape = (4, 5, 3)
+    g = torch.stack(torch.meshgrid(*[torch.arange(s, dtype=torch.float64) for s in shape],
+                                   indexing="ij"), -1).reshape(-1, 3)
+    values = (g @ torch.tensor([1.5, -2.0, 0.25], dtype=torch.float64) + 3.0)[:, None]
+    u = torch.tensor([[0.3, 1.7, 0.2], [2.99, 4.0, 2.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    expect = u @ torch.tensor([1.5, -2.0, 0.25], dtype=torch.float64) + 3.0
+    assert torch.allclose(trilinear(values, shape, u)[:, 0], expect)
+
+
+def test_box_interval_closed_form():
+    o = torch.tensor([[-1.0, 0.5, 0.5], [0.5, 0.5, 0.5], [-1.0, 5.0, 0.5]])
+    d = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    t0, t1 = box_interval(o, d, torch.tensor([2.0, 1.0, 1.0]))
+    assert torch.allclose(t0[:2], torch.tensor([1.0, 0.0]))  # enters at x = 0; starts inside
+    assert torch.allclose(t1[:2], torch.tensor([3.0, 0.5]))  # leaves at x = 2; at z = 1
+    assert t1[2] < t0[2]  # misses the box
+
+
+def test_march_samples_the_whole_occupied_box_at_the_step():
+    box = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    field = RadianceField(box, NerfConfig(res=33, coarse_levels=0, upsample_at=()))
+    # voxel = 2 / 32, step = voxel / 2: a ray along z through the box has 2 / step samples
+    o = torch.tensor([[0.01, 0.02, 3.0]])
+    d = torch.tensor([[0.0, 0.0, -1.0]])
+    s = march(field, o, d)
+    assert s.t.numel() == round(2.0 / field.step) == 64
+    assert torch.allclose(s.t[:2], torch.tensor([2.0 + 0.5 * field.step, 2.0 + 1.5 * field.step]))
+    # an empty field (nothing occupied) gives no samples at all
+    with torch.no_grad():
+        field.density.fill_(-30.0)
+    field.update_occupancy()
+    assert march(field, o, d).t.numel() == 0
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ConfigError, match=r"config\.colour: unknown key"):
+        NerfConfig.from_dict({"colour": 1})
+    with pytest.raises(ConfigError, match=r"config\.res: expected an integer >= 16"):
+        NerfConfig(res=4)
+    with pytest.raises(ConfigError, match=r"config\.upsample_at: expected 2 increasing"):
+        NerfConfig(upsample_at=(0.5, 0.2))
