@@ -47,12 +47,15 @@ def versions() -> dict[str, str]:
 
 
 def machine() -> dict[str, Any]:
+    import sys
+
     from core.mitsuba_env import cuda_available
 
+    mi = sys.modules.get("mitsuba")
+    variant = mi.variant() if mi is not None and hasattr(mi, "variant") else None
     return {"platform": platform.platform(), "processor": platform.processor(),
             "cpus": os.cpu_count(), "gpu": cuda_available(),
-            "mitsuba_variant": os.environ.get("MI_VARIANT") or (
-                "cuda_ad_rgb" if cuda_available() else "llvm_ad_rgb")}
+            "mitsuba_variant": variant or "not loaded"}
 
 
 def write_outputs(results: dict[str, Any], cfg: MatrixConfig, out: Path,
