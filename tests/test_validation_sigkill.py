@@ -50,6 +50,10 @@ albedo = [0.85, 0.1, 0.1]
 views = 12
 resolution = 24
 budget_s = 5
+[training.nerf]
+res = 32
+coarse_levels = 1
+upsample_at = [0.3]
 [speed]
 spp = [1]
 [sweeps]
