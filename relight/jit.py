@@ -1,9 +1,51 @@
 """Numba options shared by every compiled function of `relight`, set in one place.
 
-Scalar helpers are compiled with ``fastmath`` and cached on disk (``__pycache__``), and
-left to LLVM to inline into the per-pixel kernels; kernels add ``parallel`` (one ``prange``
-over image rows). Compiling a kernel costs seconds once per dtype; later processes load it.
+Scalar helpers are inlined (at Numba's level: LLVM does not inline across separately
+compiled functions, and without it the kernels run 6x slower) into per-pixel kernels that
+run one ``prange`` over image rows. Everything is compiled with ``fastmath`` and
+``error_model = "numpy"`` (no zero-division checks) and cached on disk, in each package
+folder's ``__pycache__``: compiling costs seconds once per kernel and dtype, later processes
+load it in well under a second.
+
+Numba keys a cached kernel on its own file only, not on the helpers inlined into it, so
+`invalidate_stale_cache` (run on import) drops `relight`'s cached kernels whenever any of its
+source files changed since they were written.
 """
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+from pathlib import Path
 
 SCALAR = {"inline": "always", "fastmath": True, "error_model": "numpy", "cache": True}
 KERNEL = {"parallel": True, "fastmath": True, "error_model": "numpy", "cache": True}
+
+_ROOT = Path(__file__).resolve().parent
+
+
+def source_digest() -> str:
+    """Hash of every ``relight`` source file (names and contents)."""
+    h = hashlib.sha256()
+    for p in sorted(_ROOT.rglob("*.py")):
+        h.update(str(p.relative_to(_ROOT)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def invalidate_stale_cache() -> None:
+    """Delete relight's numba cache files if the sources changed since they were made."""
+    digest = source_digest()
+    stamp = _ROOT / "__pycache__" / "numba_sources.txt"
+    with contextlib.suppress(OSError):
+        if stamp.read_text() == digest:
+            return
+    for p in _ROOT.rglob("__pycache__/*.nb[ic]"):
+        with contextlib.suppress(OSError):
+            p.unlink()
+    with contextlib.suppress(OSError):
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+
+
+invalidate_stale_cache()

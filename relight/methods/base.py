@@ -1,10 +1,13 @@
 """What a relighting method is: one compiled kernel behind one signature.
 
-A method shades (H*k, W*k) sub-sample rays into (H, W) box-averaged components. Its kernel
-has the signature of `relight.methods.exact.kernel`; ``params(scene, dtype, rays_d)`` packs the
-scene (plus whatever the method precomputes, e.g. the shadow ellipse) into the flat array
-the kernel reads; ``domain_warnings(scene)`` says, one line each, where the scene leaves the
-method's validity domain (empty: valid). Output is always finite, valid or not.
+A method shades (H*k, W*k) sub-sample rays into (H, W) box-averaged components. Its
+``kernel`` (any k) and ``kernel1`` (k = 1) have the signatures of `relight.methods.exact`'s;
+``params(scene, dtype, rays_d)`` packs the scene (plus whatever the method precomputes, e.g.
+the shadow ellipse) into the flat array the kernels read; ``domain_warnings(scene)`` says,
+one line each, where the scene leaves the method's validity domain (empty: valid). Output
+is always finite, valid or not.
+The packed scene reaches the kernel as a tuple: its values are then plain registers to LLVM,
+never reloaded after the kernel's stores (an array could alias the outputs).
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from relight.params import INV_SAMPLES
 @dataclass(frozen=True)
 class KernelMethod:
     name: str
-    kernel: Callable[..., None]
+    kernel: Callable[..., None]  # any k
+    kernel1: Callable[..., None]  # k = 1 (no accumulation; compiled only if used)
     params: Callable[[Scene, type, np.ndarray], np.ndarray]
     domain_warnings: Callable[[Scene], list[str]]
     summary: str = ""
@@ -38,6 +42,10 @@ class KernelMethod:
         dummy = np.zeros((1, 1), d.dtype)
         dep = dummy if depth is None else depth
         opa = dummy if opacity is None else opacity
-        self.kernel(o, d, dep, opa, depth is not None, opacity is not None, k, prm,
-                    out["ambient"], out["diffuse"], out["specular"], out["composite"],
-                    out["shadow"], out["mask"])
+        outs = (out["ambient"], out["diffuse"], out["specular"], out["composite"],
+                out["shadow"], out["mask"])
+        flags = (depth is not None, opacity is not None)
+        if k == 1:
+            self.kernel1(o, d, dep, opa, *flags, tuple(prm), *outs)
+        else:
+            self.kernel(o, d, dep, opa, *flags, k, tuple(prm), *outs)

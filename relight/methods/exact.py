@@ -91,20 +91,28 @@ def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
 
 
 @njit(**KERNEL)
+def kernel1(o, d, depth, opacity, has_depth, has_opacity, prm,
+            amb, dif, spe, com, shd, mask):
+    """k = 1: o, d (H, W, 3); depth, opacity (H, W) or (1, 1) dummies (``has_depth``,
+    ``has_opacity`` say which are real); outputs amb, dif, spe, com (H, W, 3), shd (H, W),
+    mask (H, W) uint8, written in place."""
+    h, w = shd.shape
+    for i in prange(h):
+        for j in range(w):
+            s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
+            store_sample(s, i, j, amb, dif, spe, com, shd, mask)
+
+
+@njit(**KERNEL)
 def kernel(o, d, depth, opacity, has_depth, has_opacity, k, prm,
            amb, dif, spe, com, shd, mask):
-    """Shade and box-average: o, d (H*k, W*k, 3); depth, opacity (H*k, W*k) or (1, 1) dummies
-    (``has_depth``, ``has_opacity`` say which are real);
-    outputs amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8, written in place."""
+    """Shade k x k sub-samples per pixel and box-average: as `kernel1` with o, d
+    (H*k, W*k, 3) and depth, opacity (H*k, W*k); the mask is the (k//2, k//2) sub-sample's."""
     h, w = shd.shape
     mid = k // 2
     z = prm[ZERO]
     for i in prange(h):
         for j in range(w):
-            if k == 1:  # the common case, without the accumulation
-                s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
-                store_sample(s, i, j, amb, dif, spe, com, shd, mask)
-                continue
             acc = (z, z, z, z, z, z, z, z, z, z)
             reg = 0
             for a in range(k):
@@ -123,6 +131,7 @@ def domain_warnings(scene: Scene) -> list[str]:
 
 
 METHOD = KernelMethod(
+    kernel1=kernel1,
     name="exact",
     kernel=kernel,
     params=lambda scene, dtype, rays_d: pack(scene, dtype),
