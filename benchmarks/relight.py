@@ -7,7 +7,8 @@ geometry and, for ``exact``, geometry from a depth map), numpy and torch (CPU) i
 and best of ``repeats`` calls after two warm-up calls (the first loads or compiles the
 kernel). Each call allocates its outputs, as a user's call does. Also prints the memory
 floor: bytes read and written per image over a measured single-threaded copy bandwidth.
-Timings on a machine shared with other work are noisy; the table says how many threads.
+Timings on a machine shared with other work are noisy; the table says how many threads, and
+a CPU column (process time summed over threads) that other load hardly moves.
 """
 
 from __future__ import annotations
@@ -27,22 +28,25 @@ from core.scene import Scene  # noqa: E402
 EYE = (2.8, -2.0, 2.2)
 
 
-def timed(fn, repeats: int) -> tuple[float, float]:
+def timed(fn, repeats: int) -> tuple[float, float, float]:
+    """(median wall ms, best wall ms, best process CPU ms summed over threads)."""
     fn()
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
+        c = time.process_time()
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
-    return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3)
+        cs.append(time.process_time() - c)
+    return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3), float(np.min(cs) * 1e3)
 
 
 def bandwidth_gbs() -> float:
     """Single-threaded copy bandwidth (GB/s, read + write) of a 64 MB buffer."""
     a = np.ones(16 * 2 ** 20, np.float32)
     b = np.empty_like(a)
-    _, best = timed(lambda: np.copyto(b, a), 5)
+    _, best, _ = timed(lambda: np.copyto(b, a), 5)
     return 2 * a.nbytes / (best * 1e-3) / 1e9
 
 
@@ -55,11 +59,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--sizes", type=int, nargs="+", default=[800, 400])
+    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: all)")
     args = ap.parse_args()
+    if args.threads:
+        numba.set_num_threads(args.threads)
     scene = Scene()
-    print(f"# numba threads {numba.get_num_threads()}, torch {torch.__version__} (CPU)")
+    print(f"# numba threads {numba.get_num_threads()}, torch {torch.__version__} (CPU); "
+          f"CPU ms = process time summed over threads (robust to other load)")
     print(f"{'size':>5} {'method':8} {'geometry':8} {'input':6} {'median ms':>10} "
-          f"{'best ms':>8}")
+          f"{'best ms':>8} {'CPU ms':>7}")
     for n in args.sizes:
         cam = Camera(look_at(EYE), n, n)
         o, d = cam.rays(1, dtype=np.float32)
@@ -73,10 +81,11 @@ def main() -> None:
                         kk = {k: torch.from_numpy(v) for k, v in kw.items()}
                     else:
                         oo, dd, kk = o, d, kw
-                    med, best = timed(lambda oo=oo, dd=dd, kk=kk, m=method:
+                    med, best, cpu = timed(lambda oo=oo, dd=dd, kk=kk, m=method:
                                       relight.relight(scene, oo, dd, method=m, **kk),
                                       args.repeats)
-                    print(f"{n:5d} {method:8} {geo:8} {kind:6} {med:10.2f} {best:8.2f}")
+                    print(f"{n:5d} {method:8} {geo:8} {kind:6} {med:10.2f} {best:8.2f} "
+                          f"{cpu:7.2f}")
     bw = bandwidth_gbs()
     for n in args.sizes:
         px = n * n
