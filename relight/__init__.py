@@ -2,13 +2,30 @@
 
     >>> import relight
     >>> scene = relight.load_scene("scenes/default.toml")
-    >>> rays_o, rays_d = camera.rays(3)
+    >>> rays_o, rays_d = camera.rays(3)                       # (h*3, w*3, 3)
     >>> out = relight.relight(scene, rays_o, rays_d, method="exact", supersample=3)
-    >>> out["composite"].shape   # (h, w, 3)
-    >>> relight.methods.get("approx").domain_warnings(scene)   # [] inside its domain
+    >>> out["composite"].shape                                # (h, w, 3)
+    >>> relight.methods.get("approx").domain_warnings(scene)  # [] inside its domain
 
-Methods (`relight.methods`): ``exact``, ``approx``, ``stylized``. Geometry sources
-(`relight.geometry`): ``analytic``, ``oracle:DIR``, ``nerf:CKPT``.
+API: `relight.relight` (contract in `relight.api`), `relight.load_scene`
+(= `core.scene.load_scene`), `relight.methods` (registry: ``get``, ``names``, ``register``),
+`relight.geometry.parse_geometry` (``analytic``, ``oracle:DIR``, ``nerf:CKPT``) and the
+command ``python -m relight`` (`relight.cli`).
+
+Modules, one idea each: `params` (the scene packed for kernels), `intersect` (ray-sphere,
+ray-plane, shadow segment), `shading` (the contract's Lambert + normalised Phong), `tricks`
+(the 2022 report's view cone, terminator plane, shadow ellipse), `methods.exact`,
+`methods.approx`, `methods.stylized` (one kernel each), `methods.store` (accumulate and store
+a pixel), `arrays` (numpy/torch at the edge), `jit` (numba options, cache invalidation).
+
+Speed. Each method is one fused numba kernel over pixels (``prange`` over rows, float32 when
+the rays are float32): one read of the rays (and depth), one write of the 13 float32 + 1 byte
+of outputs per pixel, no temporaries. At 800 x 800 that is 15.4 MB read + 33.9 MB written,
+about 2.1-2.4 ms at this machine's single-thread copy bandwidth (`benchmarks/relight.py`
+prints it); the kernels are compute bound instead (about 100 flops and 3 square roots or
+divisions per ray, scalar: the branchy per-ray code does not vectorise, and a branch-free
+variant that would was slower), 18.7 ms (``exact``) / 18.0 ms (``approx``) of one core per
+800 x 800 image. Torch CPU tensors are viewed, not copied; CUDA tensors go through the CPU.
 """
 
 from core.scene import load_scene

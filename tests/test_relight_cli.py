@@ -95,3 +95,39 @@ def test_cli_bad_geometry(cams, geometry, message):
     assert r.returncode == 2
     assert r.stderr.strip() == f"python -m relight: error: {message}"
     assert not (tmp / "bad").exists()
+
+
+def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
+    """``nerf:CKPT`` loads the checkpoint once (lazily) and asks `nerf.render_camera` for
+    depth and opacity at sub-sample resolution; a stand-in module records the calls."""
+    import types
+
+    from relight.geometry import parse_geometry
+
+    calls = []
+    scene = Scene()
+
+    def render_camera(model, camera, k=1):
+        calls.append(("render", model, camera.name, k))
+        o, d = camera.rays(k)
+        depth = cf.shade_rays(scene, o, d)["depth"].astype(np.float32)
+        return {"rgb": np.zeros((*depth.shape, 3), np.float32), "depth": depth,
+                "opacity": (depth > 0).astype(np.float32)}
+
+    fake = types.ModuleType("nerf")
+    fake.load_checkpoint = lambda path: calls.append(("load", str(path))) or "model"
+    fake.render_camera = render_camera
+    monkeypatch.setitem(sys.modules, "nerf", fake)
+    ckpt = tmp_path / "nerf.pt"
+    ckpt.write_bytes(b"")
+    src = parse_geometry(f"nerf:{ckpt}")
+    cam = Camera(look_at((2.8, -2.0, 2.2)), 16, 12, name="r_0")
+    for _ in range(2):
+        maps = src.maps(cam, 2)
+        assert maps["depth"].shape == maps["opacity"].shape == (24, 32)
+    assert calls == [("load", str(ckpt)), ("render", "model", "r_0", 2),
+                     ("render", "model", "r_0", 2)]
+    o, d = cam.rays(2)
+    got = relight.relight(scene, o, d, supersample=2, **maps)
+    want = relight.relight(scene, o, d, supersample=2)
+    np.testing.assert_allclose(got["composite"], want["composite"], atol=1e-5)
