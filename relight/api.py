@@ -13,7 +13,9 @@ Kinds and dtypes: numpy in, numpy out; torch in, torch out on the input's device
 tensor's memory is shared, nothing is copied; another device round-trips through the CPU).
 float64 rays compute and return float64; anything else computes and returns float32.
 ``rays_d`` need not be unit length (it is normalised); depth is the Euclidean distance along
-the unit ray, 0 where nothing was hit.
+the unit ray, 0 where nothing was hit. Depth and opacity are checked (finite, depth >= 0);
+rays are not checked for NaN (that would be one more pass over the largest input): a NaN ray
+gives unspecified, but no crashing, output for its pixel.
 """
 
 from __future__ import annotations
@@ -108,7 +110,7 @@ def relight(scene: Scene, rays_o, rays_d, *, depth=None, opacity=None,
     out = allocate(h, w, d.dtype)
     m.run(scene, o, d, dep, opa, k, out)
     if k == 1 and len(lead) != 2:
-        out = {c: a.reshape(*lead, *a.shape[2:]) for c, a in out.items()}
+        out = {c: a.reshape((*lead, *a.shape[2:])) for c, a in out.items()}
     return {c: kind.wrap(a) for c, a in out.items()}
 
 

@@ -212,6 +212,9 @@ def test_output_shapes_follow_the_input():
     out = relight.relight(scene, o[0, 0], batch)  # one (3,) origin broadcasts
     assert out["composite"].shape == (2, 3, 4, 3) and out["shadow"].shape == (2, 3, 4)
     assert out["mask"].dtype == np.uint8
+    single = relight.relight(scene, o[0, 0], d[0, 0])  # one (3,) ray: () and (3,) outputs
+    assert single["composite"].shape == (3,) and single["shadow"].shape == ()
+    assert relight.relight(scene, np.zeros((0, 3)), np.zeros((0, 3)))["composite"].shape == (0, 3)
 
 
 # -- the contract's bad inputs --------------------------------------------------------------
