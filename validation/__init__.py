@@ -6,5 +6,5 @@ PSNR/SSIM, speed against accuracy, stability sweeps and an HTML report.
 Modules: `config` (the matrix TOML), `metrics` (PSNR/SSIM per component and region),
 `backend` (the only place that calls reference/relight/nerf), `cache` (verified build
 products), `store` (resumable per-cell results), `training`, `matrix`, `speed`, `sweeps`,
-`pipeline` (the whole run), `outputs`, `summary`, `figures`, `images`, `report`.
+`pipeline` (the whole run), `warmup`, `outputs`, `summary`, `figures`, `images`, `report`.
 """

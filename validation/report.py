@@ -21,6 +21,9 @@ from validation.outputs import all_rows, machine, versions
 from validation.summary import aggregate, fmt, fmt_db, per_image_seconds
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+# exact is at float precision (> 100 dB), so "more than 3 dB below exact" is measured against
+# exact capped here: the accuracy the mission asks of the NeRF path (DESIGN: aim 40 dB).
+CEILING_DB = 40.0
 GRID_COMPONENTS = ("composite", "shadow", "diffuse", "specular")
 
 # Why each method's failure region is where it is (the boundary, in one sentence each).
@@ -54,8 +57,9 @@ def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[flo
     fails, n = info["fail"], info["n"]
     if method == "exact":
         return (WHY["exact"] + f"; the maps call a method failed where it is more than "
-                f"{figures.FAIL_DB:g} dB below exact capped at {ceiling:.1f} dB, the accuracy "
-                f"of exact on the mission's NeRF geometry (or 40 dB without a NeRF).")
+                f"{figures.FAIL_DB:g} dB below exact capped at {ceiling:.0f} dB, the accuracy "
+                f"the mission aims for on the NeRF path (uncapped, every approximation would "
+                f"fail everywhere).")
     if not fails:
         return (f"{method} stays within {figures.FAIL_DB:g} dB of exact at all {n} light "
                 f"positions of this map; " + WHY.get(method, "") + ".")
@@ -156,8 +160,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
                       "d_nerf": d(p.get("oracle", math.nan), p.get("nerf", math.nan)),
                       "d_model": d(ex, p.get("analytic", math.nan)) if m != "exact" else "-"})
 
-    nerf_db = agg.get(("exact", "nerf", "composite", "all"), {}).get("psnr", math.nan)
-    ceiling = nerf_db if math.isfinite(nerf_db) else 40.0
+    ceiling = CEILING_DB
     (out / "images").mkdir(parents=True, exist_ok=True)
     speed = results.get("speed") or []
     points = {(m, g): (1e3 * secs[(m, g)], agg[(m, g, "composite", "all")]["psnr"])
