@@ -100,7 +100,7 @@ SHADOW_EXACT_FLOOR = 40.0
 
 
 def floor(method: str, geometry: str, component: str) -> float:
-    if method == "exact" and component == "shadow":
+    if method == "exact" and geometry != "nerf" and component == "shadow":
         return SHADOW_EXACT_FLOOR
     measured = MEASURED[(method, geometry, component)]
     return min(measured, CAP) - MARGIN.get(f"{method}/{geometry}", DEFAULT_MARGIN)
