@@ -101,7 +101,11 @@ def failure_maps(path: Path, rows: list[dict[str, Any]], methods: tuple[str, ...
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
                                            edgecolor="red", lw=1.5))
                 fails.append((els[i], ds[j]))
-        info[m] = {"fail": fails, "n": int(np.isfinite(g).sum())}
+        flagged = {(r["elevation_deg"], r["distance_r"]) for r in rs
+                   if r["method"] == m and r["out_of_domain"]}
+        info[m] = {"fail": fails, "n": int(np.isfinite(g).sum()),
+                   "flagged_fail": len(flagged & set(fails)),
+                   "flagged_pass": len(flagged - set(fails))}
         ax.set_xticks(range(len(ds)), [f"{d:.3g}" for d in ds], fontsize=7, rotation=45)
         ax.set_yticks(range(len(els)), [f"{e:.0f}" for e in els], fontsize=7)
         ax.set_xlabel("light distance (sphere radii)")

@@ -69,8 +69,9 @@ def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[flo
     return (f"{method} falls more than {figures.FAIL_DB:g} dB below exact at {len(fails)} of "
             f"{n} light positions (elevations {min(els):g} to {max(els):g} deg, distances "
             f"{min(ds):g} to {max(ds):g} sphere radii; {below} of them with the light at or "
-            f"below the sphere's top; within it at the other {n - len(fails)}): "
-            + WHY.get(method, "") + ".")
+            f"below the sphere's top; within it at the other {n - len(fails)}; its own "
+            f"domain check flagged {info['flagged_fail']} of the failing and "
+            f"{info['flagged_pass']} of the other positions): " + WHY.get(method, "") + ".")
 
 
 def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, ceiling: float
