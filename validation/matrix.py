@@ -126,6 +126,7 @@ def run_cell(cell: Cell, cfg: MatrixConfig, base: Scene, backend: Backend, ref: 
     rows: list[dict[str, Any]] = []
     relit_all: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     stages = {"reference_s": ref_s, "relight_s": {}, "metrics_s": 0.0}
+    truth_cache: dict = {}  # the truth's display values, shared by every method x geometry
     for method in cfg.methods:
         ood = bool(backend.domain_warnings(scene, method))
         for geometry in cfg.geometries:
@@ -134,7 +135,7 @@ def run_cell(cell: Cell, cfg: MatrixConfig, base: Scene, backend: Backend, ref: 
             sec = time.perf_counter() - t0
             stages["relight_s"][f"{method}/{geometry}"] = sec
             t0 = time.perf_counter()
-            meas = measure(truth, relit, truth["mask"], COMPONENTS)
+            meas = measure(truth, relit, truth["mask"], COMPONENTS, truth_cache)
             stages["metrics_s"] += time.perf_counter() - t0
             geo_s = float(maps.get(f"{geometry}_s", 0.0)) if geometry != "analytic" else 0.0
             for m in meas:

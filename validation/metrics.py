@@ -74,12 +74,16 @@ def mse(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
 
 
 def ssim_map(truth: np.ndarray, test: np.ndarray) -> np.ndarray:
-    """scikit-image's SSIM map (h, w), averaged over channels; images (h, w[, 3]) >= 7x7."""
+    """scikit-image's SSIM map (h, w), averaged over channels; images (h, w[, 3]) >= 7x7.
+
+    Computed in float32 (twice as fast; SSIM moves by ~1e-8), reduced in float64.
+    """
     from skimage.metrics import structural_similarity
 
     channel_axis = -1 if truth.ndim == 3 else None
-    _, s = structural_similarity(truth, test, data_range=1.0, channel_axis=channel_axis,
-                                 full=True)
+    _, s = structural_similarity(truth.astype(np.float32), test.astype(np.float32),
+                                 data_range=1.0, channel_axis=channel_axis, full=True)
+    s = s.astype(np.float64)
     return s.mean(axis=-1) if s.ndim == 3 else s
 
 
@@ -95,23 +99,32 @@ class Measurement:
 
 
 def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.ndarray,
-            components: tuple[str, ...] = COMPONENTS) -> list[Measurement]:
+            components: tuple[str, ...] = COMPONENTS, cache: dict | None = None
+            ) -> list[Measurement]:
     """One `Measurement` per component x region.
 
     ``truth``/``test``: {component: (h, w, 3) linear RGB or (h, w) shadow}; ``mask``: (h, w).
+    ``cache``: a dict kept across calls with the same ``truth`` and ``mask`` (one cell's
+    methods x geometries), so the truth's display values and regions are computed once.
     """
-    regions = region_masks(mask)
+    cache = {} if cache is None else cache
+    if "regions" not in cache:
+        cache["regions"] = region_masks(mask)
+    regions = cache["regions"]
     out = []
     for c in components:
         if c not in truth or c not in test:
             raise ValueError(f"component {c!r}: missing from the "
                              f"{'truth' if c not in truth else 'image under test'}")
-        t_lin, _ = finite(truth[c])
+        if c not in cache:
+            t_lin, _ = finite(truth[c])
+            cache[c] = (t_lin, display(t_lin, c))
+        t_lin, t_d = cache[c]
         x_lin, _ = finite(test[c])
         if t_lin.shape != x_lin.shape:
             raise ValueError(f"component {c!r}: shape {x_lin.shape} does not match the "
                              f"truth's {t_lin.shape}")
-        t_d, x_d = display(t_lin, c), display(x_lin, c)
+        x_d = display(x_lin, c)
         smap = ssim_map(t_d, x_d)
         err = np.abs(t_lin - x_lin)
         if err.ndim == 3:

@@ -146,12 +146,14 @@ def evaluate(case: SweepCase, backend: Backend, ref: Any, methods: tuple[str, ..
     truth = backend.reference_render(ref, case.scene, case.camera, case.k)
     truth = {n: np.asarray(v) for n, v in truth.items()}
     rows = []
+    truth_cache: dict = {}
     for method in methods:
         warns = backend.domain_warnings(case.scene, method)
         t0 = time.perf_counter()
         relit = backend.relight(case.scene, case.camera, case.k, method, geometry)
         sec = time.perf_counter() - t0
-        meas = {(m.component, m.region): m for m in measure(truth, relit, truth["mask"])}
+        meas = {(m.component, m.region): m
+                for m in measure(truth, relit, truth["mask"], cache=truth_cache)}
         row: dict[str, Any] = {"sweep": case.sweep, "label": case.label, **case.params,
                                "method": method, "seconds": sec}
         for comp in COMPONENTS:
