@@ -119,13 +119,13 @@ def _finish(cfg: Path, out: Path) -> None:
     assert p.returncode == 0, err[-2000:]
 
 
-def _kill_when(p: subprocess.Popen, ready, timeout: float = 300.0) -> bool:
-    """SIGKILL ``p`` as soon as ``ready()``; False if it ended first."""
+def _kill_when(p: subprocess.Popen, ready, timeout: float = 300.0) -> bool | str:
+    """SIGKILL ``p`` as soon as ``ready()``: True; if it ended first, what it said."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if p.poll() is not None:
-            p.communicate()
-            return False
+            _, err = p.communicate()
+            return f"exit {p.returncode}: {err.strip()[-600:]}"
         if ready():
             os.kill(p.pid, signal.SIGKILL)
             p.communicate()
@@ -186,7 +186,8 @@ def runs(tmp_path_factory):
 @pytest.mark.slow
 def test_sigkill_leaves_no_corrupt_cache_entry(runs):
     _, _, seen = runs
-    assert seen["killed_in_training"], "the run finished before it could be killed in training"
+    assert seen["killed_in_training"] is True, \
+        f"the run ended before it could be killed in training: {seen['killed_in_training']}"
     assert seen["bad_after_training_kill"] == []
     assert seen["nerf_entries_after_training_kill"] == []  # the partial build is no entry
     assert seen["bad_after_cell_kill"] == [] and seen["bad_at_end"] == []
@@ -196,7 +197,8 @@ def test_sigkill_leaves_no_corrupt_cache_entry(runs):
 @pytest.mark.slow
 def test_sigkill_restart_gives_the_uninterrupted_metrics(runs):
     out_k, out_u, seen = runs
-    assert seen["killed_after_cell"], "the run finished before it could be killed after a cell"
+    assert seen["killed_after_cell"] is True, \
+        f"the run ended before it could be killed after a cell: {seen['killed_after_cell']}"
     assert 1 <= seen["cells_saved"] < 6 and not seen["csv_after_kill"]
     assert _metrics(out_k) == _metrics(out_u)
 
