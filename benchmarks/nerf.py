@@ -32,7 +32,7 @@ from nerf.data import load_dataset  # noqa: E402
 from nerf.metrics import depth_error, psnr_display  # noqa: E402
 
 SCENE = ROOT / "benchmarks" / "nerf_scene.toml"
-SWEEP = [(res, feat) for res in (96, 160, 224) for feat in (4, 8, 12)]
+SWEEP = [(res, feat) for res in (96, 160, 224) for feat in (4, 8)]
 
 
 def dataset(views: int, res: int) -> Path:
@@ -45,7 +45,7 @@ def dataset(views: int, res: int) -> Path:
     return out
 
 
-def score(ckpt: Path, data_dir: Path) -> dict:
+def score(ckpt: Path, data_dir: Path, big_render: bool = True) -> dict:
     field = nerf.load_checkpoint(ckpt)
     split = load_dataset(data_dir).splits["test"]
     psnrs, derr = [], []
@@ -55,16 +55,19 @@ def score(ckpt: Path, data_dir: Path) -> dict:
         psnrs.append(psnr_display(maps["rgb"], img))
         derr.append(depth_error(maps["depth"], gt_depth))
     big = split.cameras[0].scaled(max(1, 800 // split.cameras[0].w))
-    t0 = time.perf_counter()
-    nerf.render_camera(field, big)
-    render_s = time.perf_counter() - t0
+    render_s = float("nan")
+    if big_render:
+        t0 = time.perf_counter()
+        nerf.render_camera(field, big)
+        render_s = time.perf_counter() - t0
     return {"psnr": float(np.mean(psnrs)), "depth": float(np.median(derr)),
             "render_s": render_s, "render_px": f"{big.w}x{big.h}"}
 
 
-def run_one(data_dir: Path, out: Path, budget: float, config: dict | None) -> dict:
+def run_one(data_dir: Path, out: Path, budget: float, config: dict | None,
+            big_render: bool = True) -> dict:
     stats = nerf.train(data_dir, out, budget_s=budget, seed=0, config=config, progress=False)
-    return stats | score(out, data_dir)
+    return stats | score(out, data_dir, big_render)
 
 
 def main(argv=None) -> int:
@@ -92,13 +95,13 @@ def main(argv=None) -> int:
 
     if args.sweep:
         print(f"\nsweep, {args.sweep_budget_s:.0f} s each:")
-        print("\n| res | features | params | steps | test PSNR dB | depth err | render 800 s |")
-        print("|----:|---------:|-------:|------:|-------------:|----------:|-------------:|")
+        print("\n| res | features | params | steps | train s | test PSNR dB | depth err |")
+        print("|----:|---------:|-------:|------:|--------:|-------------:|----------:|")
         for res, feat in SWEEP:
             s = run_one(data_dir, args.out / f"sweep_{res}_{feat}.pt", args.sweep_budget_s,
-                        {"res": res, "features": feat})
-            print(f"| {res} | {feat} | {s['params']:,} | {s['steps']} | {s['psnr']:.2f} | "
-                  f"{s['depth']:.4f} | {s['render_s']:.2f} |", flush=True)
+                        {"res": res, "features": feat}, big_render=False)
+            print(f"| {res} | {feat} | {s['params']:,} | {s['steps']} | {s['seconds']:.0f} | "
+                  f"{s['psnr']:.2f} | {s['depth']:.4f} |", flush=True)
     return 0
 
 

@@ -43,7 +43,8 @@ class NerfConfig:
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
     mask_weight: float = 0.1        # weight of the opacity-vs-foreground-mask loss
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
-    tv_weight: float = 1e-4         # weight of the density grid's total variation (squared)
+    tv_density: float = 0.0         # weight of the raw density TV (sampled cells)
+    tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # box margin, fraction of the largest half extent
@@ -71,7 +72,7 @@ class NerfConfig:
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
         for name in ("weight_threshold", "mask_weight", "linear_weight", "sparsity_weight",
-                     "tv_weight", "distortion_weight", "below"):
+                     "tv_density", "tv_features", "distortion_weight", "below"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):

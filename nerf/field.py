@@ -40,6 +40,22 @@ def activate(x: Tensor) -> Tensor:
     return torch.exp(torch.clamp(x, max=MAX_LOG))
 
 
+# Pairs of cell corners (index a*4 + b*2 + c for offset (a, b, c)) along the 12 cell edges.
+_EDGES = torch.tensor([(i, i + 4) for i in range(4)] + [(i, i + 2) for i in (0, 1, 4, 5)]
+                      + [(i, i + 1) for i in (0, 2, 4, 6)])
+
+
+def cell_tv(corner: Tensor) -> Tensor:
+    """Mean squared difference along the 12 edges of each sampled cell: [S, 8, ...] -> [S].
+
+    Total variation where the samples are (so, mostly, near surfaces), at the cost of the
+    values the interpolation already fetched; a dense TV would touch every grid point.
+    """
+    e = _EDGES.to(corner.device)
+    d = corner[:, e[:, 0]] - corner[:, e[:, 1]]
+    return d.square().flatten(1).mean(-1)
+
+
 class RadianceField(nn.Module):
     def __init__(self, box: Box, config: NerfConfig, res: int | None = None) -> None:
         super().__init__()
@@ -76,16 +92,20 @@ class RadianceField(nn.Module):
     def raw_density(self, u: Tensor) -> Tensor:  # [S, 3] voxel coords -> [S]
         return trilinear(self.density, self.shape, u)[:, 0]
 
-    def sigma(self, idx: Tensor, w: Tensor) -> Tensor:
-        """[S] density per world unit from `corners` ``idx``, ``w`` [S, 8]."""
-        raw = (self.density[idx][..., 0] * w).sum(-1)
-        return activate(raw + self.shift) / self.voxel
+    def sigma(self, idx: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
+        """Density per world unit [S] from `corners` ``idx``, ``w`` [S, 8], and the local
+        total variation of the raw density over those cells [S] (see `cell_tv`)."""
+        corner = self.density[idx][..., 0]
+        raw = (corner * w).sum(-1)
+        return activate(raw + self.shift) / self.voxel, cell_tv(corner)
 
-    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor) -> Tensor:
-        """[S, 3] linear radiance from `corners` ``idx``, ``w`` [S, 8] along ``dirs`` [S, 3]."""
-        f = (self.features[idx] * w[..., None]).sum(1)
+    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor) -> tuple[Tensor, Tensor]:
+        """Linear radiance [S, 3] from `corners` ``idx``, ``w`` [S, 8] along ``dirs``
+        [S, 3], and the local total variation of the features [S]."""
+        corner = self.features[idx]
+        f = (corner * w[..., None]).sum(1)
         x = torch.cat([f, sh_encode(dirs, self.config.sh_degree)], -1)
-        return F.softplus(self.head(x))
+        return F.softplus(self.head(x)), cell_tv(corner)
 
     # -- occupancy and coarse-to-fine ------------------------------------------------------
     @torch.no_grad()
@@ -118,12 +138,6 @@ class RadianceField(nn.Module):
             resample(self.features.detach(), self.shape, self.voxel, shape, voxel))
         self.shape, self.voxel, self.res = shape, voxel, res
         self.update_occupancy()
-
-    def density_tv(self) -> Tensor:
-        """Mean squared difference of raw density between neighbouring grid points (scalar)."""
-        r = self.density.view(*self.shape)
-        return ((r[1:] - r[:-1]).square().mean() + (r[:, 1:] - r[:, :-1]).square().mean()
-                + (r[:, :, 1:] - r[:, :, :-1]).square().mean())
 
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

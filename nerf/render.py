@@ -37,17 +37,21 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     n = rays_o.shape[0]
     s = march(field, rays_o, rays_d, offset=offset)
     cidx, cw = field.corners(s.u)
-    tau = field.sigma(cidx, cw) * s.delta
+    sigma, tv_density = field.sigma(cidx, cw)
+    tau = sigma * s.delta
     w, _ = render_weights(tau, s.ray_idx, n)
     heavy = w.detach() > field.config.weight_threshold
     ri, wh, uh = s.ray_idx[heavy], w[heavy], s.u[heavy]
-    rgb = accumulate(field.colour(cidx[heavy], cw[heavy], rays_d[ri]), wh, ri, n)
+    colour, tv_features = field.colour(cidx[heavy], cw[heavy], rays_d[ri])
+    rgb = accumulate(colour, wh, ri, n)
     opacity = accumulate(None, w, s.ray_idx, n)
     dsum = accumulate(s.t, w, s.ray_idx, n)
     fg = opacity > DEPTH_MIN_OPACITY
     depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
     out = {"rgb": rgb, "opacity": opacity, "depth": depth, "n_samples": s.t.numel(),
-           "alpha_sum": -torch.expm1(-tau).sum()}
+           "alpha_sum": -torch.expm1(-tau).sum(),
+           "tv_density": tv_density.mean() if tv_density.numel() else tau.new_zeros(()),
+           "tv_features": tv_features.mean() if tv_features.numel() else tau.new_zeros(())}
     if distortion_loss:
         out["distortion"] = distortion(w, s.t, s.delta, s.ray_idx, n)
     if normals:

@@ -11,8 +11,9 @@ Loss per batch: MSE of sRGB-encoded clipped colours (the metric's own space) plu
 when the training split has masks, plus ``sparsity_weight`` x the per-ray sum of sample
 opacities (pushes fog in empty space below the occupancy threshold; it saturates on opaque
 surfaces, where 1 - exp(-tau) stops growing), plus ``distortion_weight`` x the mip-NeRF 360
-distortion loss (per ray, distances in world units): without it the plane, whose colour is
-smooth, is happy to be a thick fog and its depth comes out short.
+distortion loss (per ray, distances in world units), plus ``tv_density`` and
+``tv_features`` x the total variation of the grids over the cells the batch sampled (the
+plane's colour is smooth, so without these it is happy to be a blotchy fog).
 
 Determinism: weights and batches come from ``seed`` (``torch.manual_seed`` and a seeded
 generator). When the step cap binds (``budget_s=None``), two runs with the same seed on the
@@ -49,15 +50,15 @@ def srgb_torch(x: Tensor) -> Tensor:
 
 
 def set_threads(threads: int | None = None) -> int:
-    """Set torch's CPU threads: ``threads``, else $NERF_THREADS, else every core we may use."""
+    """Set torch's CPU threads: ``threads``, else $NERF_THREADS, else 1.
+
+    Why 1 on the project's 2-core machine: a training step is many small ops, and 2 threads
+    were no faster (0.29 vs 0.30 s a step, machine quiet) but up to 8x slower while other
+    processes used the cores (OpenMP threads wait on each other). Set NERF_THREADS to change.
+    """
     if threads is None and os.environ.get("NERF_THREADS"):
         threads = int(os.environ["NERF_THREADS"])
-    if threads is None:
-        try:
-            threads = len(os.sched_getaffinity(0))
-        except AttributeError:  # not Linux
-            threads = os.cpu_count() or 1
-    torch.set_num_threads(max(1, threads))
+    torch.set_num_threads(max(1, threads or 1))
     return torch.get_num_threads()
 
 
@@ -155,8 +156,10 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["mask"][idx]) ** 2)
         if config.distortion_weight:
             loss = loss + config.distortion_weight * out["distortion"].mean()
-        if config.tv_weight:
-            loss = loss + config.tv_weight * field.density_tv()
+        if config.tv_density:
+            loss = loss + config.tv_density * out["tv_density"]
+        if config.tv_features:
+            loss = loss + config.tv_features * out["tv_features"]
         if config.sparsity_weight:
             loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
         opt.zero_grad(set_to_none=True)

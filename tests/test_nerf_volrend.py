@@ -11,7 +11,7 @@ import torch
 
 from nerf.bounds import Box
 from nerf.config import ConfigError, NerfConfig
-from nerf.field import RadianceField
+from nerf.field import RadianceField, cell_tv
 from nerf.grid import trilinear
 from nerf.sampler import box_interval, march
 from nerf.sh import sh_encode
@@ -93,11 +93,16 @@ def test_march_samples_the_whole_occupied_box_at_the_step():
     s = march(field, o, d)
     assert s.t.numel() == round(2.0 / field.step) == 64
     assert torch.allclose(s.t[:2], torch.tensor([2.0 + 0.5 * field.step, 2.0 + 1.5 * field.step]))
-    # an empty field (nothing occupied) gives no samples at all
+    # empty space is skipped: only a dense blob in the corner x, y < -0.5 stays occupied
+    # (occupancy is dilated by one 4-cell coarse block for the segment test, not further)
     with torch.no_grad():
-        field.density.fill_(-30.0)
+        raw = field.density.view(*field.shape)
+        raw.fill_(-30.0)
+        raw[:4, :4, :] = 10.0
     field.update_occupancy()
     assert march(field, o, d).t.numel() == 0
+    corner = march(field, torch.tensor([[-0.95, -0.95, 3.0]]), d)
+    assert corner.t.numel() > 0
 
 
 def test_config_errors_name_the_field():
@@ -107,3 +112,10 @@ def test_config_errors_name_the_field():
         NerfConfig(res=4)
     with pytest.raises(ConfigError, match=r"config\.upsample_at: expected 2 increasing"):
         NerfConfig(upsample_at=(0.5, 0.2))
+
+
+def test_cell_tv_hand_worked():
+    # Corner values 0..7 (index a*4 + b*2 + c): the 4 x-edges differ by 4, the 4 y-edges by
+    # 2, the 4 z-edges by 1, so the mean squared edge difference is (4*16 + 4*4 + 4*1) / 12.
+    assert torch.allclose(cell_tv(torch.arange(8.0)[None]), torch.tensor([7.0]))
+    assert cell_tv(torch.zeros(0, 8, 3)).shape == (0,)
