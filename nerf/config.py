@@ -1,9 +1,13 @@
 """Training and model configuration: one frozen, validated dataclass.
 
-The defaults are the model the sphere-on-a-plane scene needs (see ``benchmarks/nerf.py`` for
-the sweep behind them): a dense density grid and a dense feature grid of ``res`` points along
-the longest box side, ``features`` channels, decoded with a one-hidden-layer colour head that
-also sees the view direction (the Phong lobe is the only view-dependent part of the scene).
+The defaults are the model the sphere-on-a-plane scene needs (``benchmarks/nerf.py --sweep``
+is the evidence): a dense density grid and a dense feature grid of ``res`` = 96 points along
+the longest box side (voxel 0.086 on the 8.16-wide box), ``features`` = 4 channels, decoded
+with a one-hidden-layer colour head that also sees the view direction (the Phong lobe is the
+only view-dependent part of the scene). On the 100 x 100, 48-view benchmark dataset bigger
+grids scored worse on held-out views for the same seconds (res 224 x 8 features, 180 s:
+test PSNR 23.3 dB; res 96 x 4, 30 s: 29.2 dB; 180 s: 32.5 dB): the images do not constrain
+more voxels, and fewer voxels train more steps a second.
 """
 
 from __future__ import annotations
@@ -20,8 +24,8 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class NerfConfig:
-    res: int = 224                  # grid points along the longest side of the box (final stage)
-    features: int = 8               # feature channels per grid point
+    res: int = 96                   # grid points along the longest side of the box (final stage)
+    features: int = 4               # feature channels per grid point
     hidden: int = 64                # width of the colour head's hidden layer
     sh_degree: int = 3              # view-direction encoding: real SH up to this degree (<= 3)
     coarse_levels: int = 2          # start at res / 2**coarse_levels, double at upsample_at
