@@ -14,7 +14,7 @@ from core.imageio import read_exr
 from nerf.__main__ import PROG, main
 
 # A small model for a few seconds of training (the defaults are sized for minutes).
-SMALL = {"res": 33, "coarse_levels": 1, "upsample_at": [0.3], "steps": 150,
+SMALL = {"res": 33, "features": 8, "coarse_levels": 1, "upsample_at": [0.3], "steps": 150,
          "alpha_init": 1e-4, "eval_points": 3, "eval_views": 2}
 
 
