@@ -14,7 +14,7 @@ from core.imageio import read_exr
 from nerf.__main__ import PROG, main
 
 # A small model for a few seconds of training (the defaults are sized for minutes).
-SMALL = {"res": 33, "features": 8, "coarse_levels": 1, "upsample_at": [0.3], "steps": 150,
+SMALL = {"res": 33, "features": 8, "coarse_levels": 1, "upsample_at": [0.3], "steps": 300,
          "alpha_init": 1e-4, "eval_points": 3, "eval_views": 2}
 
 
@@ -31,11 +31,12 @@ def trained(tmp_path_factory):
 def test_short_training_raises_psnr(trained):
     _, _, stats = trained
     curve = stats["curve"]
-    assert stats["steps"] == 150 and len(curve) == 3
-    # The first point (50 steps) is a blurry coarse grid; 100 more steps must add >= 3 dB
-    # and reach 20 dB on held-out views (an untrained field renders black: ~9 dB here).
-    assert curve[-1]["psnr"] >= curve[0]["psnr"] + 3.0, curve
-    assert curve[-1]["psnr"] >= 20.0, curve
+    assert stats["steps"] == 300 and len(curve) == 3
+    # The first point (100 steps) is a blurry grid; 200 more steps must add >= 2 dB and
+    # reach 21 dB on held-out views (an untrained field renders black: ~9 dB here; this run
+    # measured 19.7 -> 22.7 dB on the project machine).
+    assert curve[-1]["psnr"] >= curve[0]["psnr"] + 2.0, curve
+    assert curve[-1]["psnr"] >= 21.0, curve
     assert [c["seconds"] for c in curve] == sorted(c["seconds"] for c in curve)
 
 
