@@ -3,6 +3,8 @@
 Keys: ``format`` (``FORMAT``), ``version`` (``VERSION``), ``config`` (NerfConfig as a dict),
 ``bounds`` ({lo, hi}), ``res`` (final grid resolution), ``state`` (the field's state dict),
 ``curve`` (list of {seconds, step, psnr}), ``stats`` (training summary).
+Version 2 added ``depth_weight`` and ``depth_huber`` to the config; version 1 files still
+load (the missing config keys take their defaults, which only matter for training).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from nerf.config import NerfConfig
 from nerf.field import RadianceField
 
 FORMAT = "nerf-relight-grid"
-VERSION = 1
+VERSION = 2
+READABLE = (1, 2)  # versions this code loads
 
 
 class CheckpointError(ValueError):
@@ -52,9 +55,9 @@ def read_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"checkpoint: cannot read {path}: {msg}") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise CheckpointError(f"checkpoint: {path} is not a {FORMAT} checkpoint")
-    if blob.get("version") != VERSION:
+    if blob.get("version") not in READABLE:
         raise CheckpointError(f"checkpoint: {path} has version {blob.get('version')!r}; "
-                              f"this code reads version {VERSION}")
+                              f"this code reads versions {', '.join(map(str, READABLE))}")
     for key in ("config", "bounds", "res", "state", "curve", "stats"):
         if key not in blob:
             raise CheckpointError(f"checkpoint: {path} lacks {key!r}")

@@ -46,6 +46,12 @@ class NerfConfig:
                                     # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
     mask_weight: float = 0.1        # weight of the opacity-vs-foreground-mask loss
+    depth_weight: float = 0.1       # weight of the depth-supervision loss (DS-NeRF style):
+                                    # Huber of rendered vs dataset depth on foreground rays;
+                                    # the dataset depth is the renders' own depth maps
+                                    # (``<frame>_depth.exr``), like the Blender depth maps of
+                                    # the 2022 report; off when the dataset has none
+    depth_huber: float = 0.02       # Huber transition (world units): L2 below, L1 above
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
     tv_density: float = 0.0         # weight of the raw density TV (sampled cells)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
@@ -69,14 +75,14 @@ class NerfConfig:
             if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not lo <= v <= hi:
                 raise ConfigError(f"config.{name}: expected an integer in [{lo}, {hi}], got {v!r}")
         positive = ("lr_density", "lr_features", "lr_head", "lr_decay", "step_ratio", "alpha_init",
-                    "occ_threshold", "margin")
+                    "occ_threshold", "margin", "depth_huber")
         for name in positive:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
-        for name in ("weight_threshold", "mask_weight", "linear_weight", "sparsity_weight",
-                     "tv_density", "tv_features", "distortion_weight", "below"):
+        for name in ("weight_threshold", "mask_weight", "depth_weight", "linear_weight",
+                     "sparsity_weight", "tv_density", "tv_features", "distortion_weight", "below"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):

@@ -1,9 +1,12 @@
 """Read and check a NeRF-synthetic dataset (``transforms_{train,val,test}.json``).
 
 Images: the linear composite ``<file_path>.exr`` when present (what the reference writes),
-else the sRGB ``<file_path>.png`` decoded to linear. Foreground masks come from
-``<file_path>_depth.exr`` (depth > 0: the alpha channel NeRF-synthetic PNGs carry); without
-one, a split has no masks. Every problem is a `DatasetError` naming the file and the fix.
+else the sRGB ``<file_path>.png`` decoded to linear. Foreground masks and depth maps come
+from ``<file_path>_depth.exr`` (Euclidean distance along the unit ray, 0 on background; the
+mask is depth > 0, the alpha channel NeRF-synthetic PNGs carry); without one for every
+frame, a split has no masks and no depths. These are the renders' own depth maps, like the
+Blender depth maps of the 2022 report; training uses them for depth supervision. Every
+problem is a `DatasetError` naming the file and the fix.
 """
 
 from __future__ import annotations
@@ -28,11 +31,13 @@ class DatasetError(ValueError):
 
 @dataclass
 class Split:
-    """One split. ``images``: (n, h, w, 3) float32 linear; ``masks``: (n, h, w) bool or None."""
+    """One split. ``images``: (n, h, w, 3) float32 linear; ``masks``: (n, h, w) bool or None;
+    ``depths``: (n, h, w) float32 ray distance (0 on background) or None, with the masks."""
 
     cameras: list[Camera]
     images: np.ndarray
     masks: np.ndarray | None
+    depths: np.ndarray | None = None
 
 
 @dataclass
@@ -80,7 +85,7 @@ def _read_image(stem: Path, w: int, h: int) -> np.ndarray:
     return img
 
 
-def _read_mask(stem: Path, w: int, h: int) -> np.ndarray | None:
+def _read_depth(stem: Path, w: int, h: int) -> np.ndarray | None:
     path = stem.parent / f"{stem.name}_depth.exr"
     if not path.is_file():
         return None
@@ -90,7 +95,8 @@ def _read_mask(stem: Path, w: int, h: int) -> np.ndarray | None:
     if depth.shape != (h, w):
         raise DatasetError(f"depth: {path} is {depth.shape[1]}x{depth.shape[0]}; expected "
                            f"{w}x{h}")
-    return depth > 0
+    # non-finite (a miss written as inf) counts as background, like 0
+    return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
 
 
 def load_split(root: Path, name: str) -> Split | None:
@@ -105,15 +111,15 @@ def load_split(root: Path, name: str) -> Split | None:
         cams = cameras_from_dict(meta)
     except CameraError as e:
         raise DatasetError(f"dataset: {path.name}: {e}") from None
-    images, masks = [], []
+    images, depths = [], []
     for cam, frame in zip(cams, meta["frames"], strict=True):
         stem = root / str(frame["file_path"])
         stem = stem.with_suffix("") if stem.suffix in (".png", ".exr") else stem
         images.append(_read_image(stem, cam.w, cam.h))
-        masks.append(_read_mask(stem, cam.w, cam.h))
-    have = [m is not None for m in masks]
-    mask_arr = np.stack(masks) if all(have) else None
-    return Split(cams, np.stack(images).astype(np.float32), mask_arr)
+        depths.append(_read_depth(stem, cam.w, cam.h))
+    depth_arr = np.stack(depths) if all(d is not None for d in depths) else None
+    mask_arr = depth_arr > 0 if depth_arr is not None else None
+    return Split(cams, np.stack(images).astype(np.float32), mask_arr, depth_arr)
 
 
 def load_dataset(root: str | Path, *, margin: float = 0.02, below: float = 0.0) -> Dataset:

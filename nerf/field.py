@@ -92,20 +92,22 @@ class RadianceField(nn.Module):
     def raw_density(self, u: Tensor) -> Tensor:  # [S, 3] voxel coords -> [S]
         return trilinear(self.density, self.shape, u)[:, 0]
 
-    def sigma(self, idx: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
+    def sigma(self, idx: Tensor, w: Tensor, tv: bool = True) -> tuple[Tensor, Tensor]:
         """Density per world unit [S] from `corners` ``idx``, ``w`` [S, 8], and the local
-        total variation of the raw density over those cells [S] (see `cell_tv`)."""
+        total variation of the raw density over those cells [S] (see `cell_tv`; empty when
+        not ``tv``)."""
         corner = self.density[idx][..., 0]
         raw = (corner * w).sum(-1)
-        return activate(raw + self.shift) / self.voxel, cell_tv(corner)
+        return activate(raw + self.shift) / self.voxel, cell_tv(corner) if tv else raw[:0]
 
-    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor) -> tuple[Tensor, Tensor]:
+    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor,
+               tv: bool = True) -> tuple[Tensor, Tensor]:
         """Linear radiance [S, 3] from `corners` ``idx``, ``w`` [S, 8] along ``dirs``
-        [S, 3], and the local total variation of the features [S]."""
+        [S, 3], and the local total variation of the features [S] (empty when not ``tv``)."""
         corner = self.features[idx]
         f = (corner * w[..., None]).sum(1)
         x = torch.cat([f, sh_encode(dirs, self.config.sh_degree)], -1)
-        return F.softplus(self.head(x)), cell_tv(corner)
+        return F.softplus(self.head(x)), cell_tv(corner) if tv else f[:0, 0]
 
     # -- occupancy and coarse-to-fine ------------------------------------------------------
     @torch.no_grad()
@@ -117,15 +119,22 @@ class RadianceField(nn.Module):
                                      dtype=torch.bool, device=self.density.device)
 
     @torch.no_grad()
-    def update_occupancy(self) -> None:
+    def occupancy(self, threshold: float | None = None) -> tuple[Tensor, Tensor]:
+        """Fine and dilated coarse occupancy grids for ``threshold`` (default
+        ``config.occ_threshold``) on the largest one-step opacity of each cell's corners."""
         raw = self.density.detach().view(1, 1, *self.shape)
         corner_max = F.max_pool3d(raw, 2, stride=1)[0, 0]  # [nx-1, ny-1, nz-1]
         alpha = -torch.expm1(-activate(corner_max + self.shift) * self.config.step_ratio)
         # never prune everything: below the threshold as a whole, keep the denser half
-        thr = min(self.config.occ_threshold, float(alpha.mean()))
-        self.occ = alpha > thr
-        c = F.max_pool3d(self.occ[None, None].float(), COARSE, stride=COARSE, ceil_mode=True)
-        self.occ_coarse = F.max_pool3d(c, 3, stride=1, padding=1)[0, 0] > 0
+        thr = threshold if threshold is not None else self.config.occ_threshold
+        thr = min(thr, float(alpha.mean()))
+        occ = alpha > thr
+        c = F.max_pool3d(occ[None, None].float(), COARSE, stride=COARSE, ceil_mode=True)
+        return occ, F.max_pool3d(c, 3, stride=1, padding=1)[0, 0] > 0
+
+    @torch.no_grad()
+    def update_occupancy(self) -> None:
+        self.occ, self.occ_coarse = self.occupancy()
 
     @torch.no_grad()
     def upsample(self, res: int) -> None:

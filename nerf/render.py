@@ -10,6 +10,11 @@ Outputs per ray:
   of the density field, renormalised; 0 where opacity < ``DEPTH_MIN_OPACITY``.
 Samples lighter than ``weight_threshold`` get no colour (nor normal) evaluation: their
 contribution is below the threshold, and skipping them is most of the speed.
+
+Inference (`render_flat`, `render_camera`) marches front to back in windows of
+``WINDOW_SEGMENTS`` coarse segments and stops a ray once its transmittance is below
+``TERMINATE_T`` (early ray termination: what is left could add at most that much weight),
+with ``RENDER_THREADS`` torch threads. Training renders whole rays (`render_rays`).
 """
 
 from __future__ import annotations
@@ -25,6 +30,11 @@ from nerf.volrend import accumulate, distortion, render_weights
 
 DEPTH_MIN_OPACITY = 0.01
 CHUNK = 1 << 16
+RENDER_WEIGHT_THRESHOLD = 1e-3
+RENDER_OCC_THRESHOLD = 1e-2
+TERMINATE_T = 1e-3    # early ray termination: stop where transmittance falls below this
+WINDOW_SEGMENTS = 4   # coarse segments (4 voxels each) marched per front-to-back window
+RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine has 2 cores)
 
 
 def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3], unit dirs
@@ -72,6 +82,68 @@ def _normals(field: RadianceField, u: Tensor, w: Tensor, ri: Tensor, n: int,
 
 
 @torch.no_grad()
+def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor, *,
+                            normals: bool = True, t_stop: float = TERMINATE_T,
+                            window: int = WINDOW_SEGMENTS,
+                            weight_threshold: float | None = None) -> dict[str, Tensor]:
+    """`render_rays` without gradients, front to back with early ray termination.
+
+    Same samples and weights as `render_rays` (midpoints); a ray stops after the window in
+    which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
+    (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
+    normal. Returns rgb, opacity, depth (and normal).
+    """
+    n, dev = rays_o.shape[0], rays_o.device
+    rgb = torch.zeros(n, 3, device=dev)
+    opacity = torch.zeros(n, device=dev)
+    dsum = torch.zeros(n, device=dev)
+    nsum = torch.zeros(n, 3, device=dev)
+    tau_sum = torch.zeros(n, dtype=torch.float64, device=dev)
+    alive = torch.arange(n, device=dev)
+    lo, n_seg = 0, None
+    thr = (max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
+           if weight_threshold is None else weight_threshold)
+    while alive.numel() and (n_seg is None or lo < n_seg):
+        m = alive.numel()
+        s = march(field, rays_o[alive], rays_d[alive], segments=(lo, lo + window))
+        n_seg = s.n_seg_max
+        lo += window
+        if s.t.numel():
+            cidx, cw = field.corners(s.u)
+            sigma, _ = field.sigma(cidx, cw, tv=False)
+            tau = sigma * s.delta
+            w_local, _ = render_weights(tau, s.ray_idx, m)
+            w = w_local * torch.exp(-tau_sum[alive][s.ray_idx]).to(w_local.dtype)
+            gi = alive[s.ray_idx]  # global ray index of each sample
+            heavy = w > thr
+            if bool(heavy.any()):
+                colour, _ = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]], tv=False)
+                rgb.index_add_(0, gi[heavy], w[heavy, None] * colour)
+                if normals:
+                    nsum.index_add_(0, gi[heavy], w[heavy, None] * _unit_normals(
+                        field, s.u[heavy]))
+            opacity.index_add_(0, gi, w)
+            dsum.index_add_(0, gi, w * s.t)
+            tau_sum.index_add_(0, gi, tau.to(torch.float64))
+        alive = alive[torch.exp(-tau_sum[alive]) >= t_stop]
+    fg = opacity > DEPTH_MIN_OPACITY
+    depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
+    out = {"rgb": rgb, "opacity": opacity, "depth": depth}
+    if normals:
+        nrm = nsum / nsum.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+        out["normal"] = torch.where(fg[:, None], nrm, torch.zeros_like(nrm))
+    return out
+
+
+def _unit_normals(field: RadianceField, u: Tensor) -> Tensor:
+    """[S, 3] unit -grad(raw density) at voxel coords ``u`` (gradient in voxel units)."""
+    with torch.enable_grad():
+        u = u.clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(field.raw_density(u).sum(), u)
+    return -g / g.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+
+
+@torch.no_grad()
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 rays_d: np.ndarray | Tensor, *, normals: bool = True,
                 chunk: int = CHUNK) -> dict[str, Tensor]:
@@ -80,11 +152,18 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
     parts: dict[str, list[Tensor]] = {}
-    for i in range(0, o.shape[0], chunk):
-        r = render_rays(field, o[i:i + chunk], d[i:i + chunk], normals=normals)
-        for k, v in r.items():
-            if isinstance(v, Tensor) and v.ndim > 0:
-                parts.setdefault(k, []).append(v)
+    saved = field.occ, field.occ_coarse
+    if RENDER_OCC_THRESHOLD > field.config.occ_threshold:
+        field.occ, field.occ_coarse = field.occupancy(RENDER_OCC_THRESHOLD)
+    try:
+        for i in range(0, o.shape[0], chunk):
+            r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
+                                        normals=normals)
+            for k, v in r.items():
+                if isinstance(v, Tensor) and v.ndim > 0:
+                    parts.setdefault(k, []).append(v)
+    finally:
+        field.occ, field.occ_coarse = saved
     return {k: torch.cat(v, 0) for k, v in parts.items()}
 
 
@@ -98,7 +177,12 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1) -> dict[str,
     """
     rays_o, rays_d = camera.rays(k)
     hk, wk = rays_o.shape[:2]
-    out = render_flat(field, rays_o, rays_d, normals=True)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(RENDER_THREADS)
+    try:
+        out = render_flat(field, rays_o, rays_d, normals=True)
+    finally:
+        torch.set_num_threads(threads)
     shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "opacity": (hk, wk),
               "normal": (hk, wk, 3)}
     return {key: out[key].reshape(shp).cpu().numpy().astype(np.float32)

@@ -27,6 +27,7 @@ class Samples:
     t: Tensor
     u: Tensor
     delta: float
+    n_seg_max: int = 0  # most segments of any ray (all of them, not only the marched range)
 
 
 def box_interval(o: Tensor, d: Tensor,  # [N, 3] voxel-space origins and directions
@@ -46,8 +47,13 @@ def _cells(u: Tensor, shape) -> Tensor:  # [..., 3] voxel coords -> [..., 3] cla
 
 
 def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world, unit dirs
-          *, offset: Tensor | None = None) -> Samples:  # [N] in [0, 1), or None (midpoints)
-    """Samples of ``field``'s occupied cells along the rays."""
+          *, offset: Tensor | None = None,  # [N] in [0, 1), or None (midpoints)
+          segments: tuple[int, int] | None = None) -> Samples:
+    """Samples of ``field``'s occupied cells along the rays.
+
+    ``segments`` = (a, b): only the coarse segments a <= j < b of each ray (the samples are
+    where the full march puts them), for front-to-back rendering with early termination.
+    """
     n = rays_o.shape[0]
     dev = rays_o.device
     vox = field.voxel
@@ -62,11 +68,14 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     n_max = int(n_seg.max()) if n > 0 else 0
     empty = Samples(torch.zeros(0, dtype=torch.long, device=dev),
                     torch.zeros(0, device=dev), torch.zeros(0, 3, device=dev), step)
-    if n_max == 0:
+    empty.n_seg_max = n_max
+    a, b = (0, n_max) if segments is None else (max(0, segments[0]), min(n_max, segments[1]))
+    if a >= b:
         return empty
-    j = torch.arange(n_max, device=dev)
-    valid = j[None, :] < n_seg[:, None]  # [N, n_max]
+    j = torch.arange(a, b, device=dev)
+    valid = j[None, :] < n_seg[:, None]  # [N, b - a]
     rr, jj = valid.nonzero(as_tuple=True)
+    jj = jj + a
     tm = t0[rr] + (jj.to(o.dtype) + 0.5) * seg
     uc = o[rr] + tm[:, None] * d[rr]
     cc = _cells(uc, field.occ.shape) // COARSE
@@ -87,4 +96,4 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     u = o[rr] + t[:, None] * d[rr]
     c = _cells(u, field.occ.shape)
     keep = field.occ[c[:, 0], c[:, 1], c[:, 2]]
-    return Samples(rr[keep], t[keep], u[keep], step)
+    return Samples(rr[keep], t[keep], u[keep], step, n_max)

@@ -8,7 +8,12 @@ short budget still runs the whole coarse-to-fine schedule, only with fewer steps
 Loss per batch: MSE of sRGB-encoded clipped colours (the metric's own space) plus
 ``linear_weight`` x MSE of linear radiance (keeps highlights above 1 honest) plus
 ``mask_weight`` x MSE of opacity against the foreground mask (depth > 0 in the dataset),
-when the training split has masks, plus ``sparsity_weight`` x the per-ray sum of sample
+when the training split has masks, plus ``depth_weight`` x the depth-supervision loss
+(`depth_loss`: DS-NeRF style Huber between the rendered expected depth and the dataset depth
+on foreground rays; the dataset depth is the renders' own depth maps, ``<frame>_depth.exr``,
+like the Blender depth maps of the 2022 report; off when the dataset has none; it pins the
+plane where it is instead of a thick layer lifted by about one coarse voxel), plus
+``sparsity_weight`` x the per-ray sum of sample
 opacities (pushes fog in empty space below the occupancy threshold; it saturates on opaque
 surfaces, where 1 - exp(-tau) stops growing), plus ``distortion_weight`` x the mip-NeRF 360
 distortion loss (per ray, distances in world units), plus ``tv_density`` and
@@ -47,6 +52,16 @@ def srgb_torch(x: Tensor) -> Tensor:
     x = x.clamp(0.0, 1.0)
     return torch.where(x <= 0.0031308, 12.92 * x,
                        1.055 * x.clamp(min=0.0031308) ** (1.0 / 2.4) - 0.055)
+
+
+def depth_loss(depth: Tensor, target: Tensor, huber: float) -> Tensor:
+    """Mean smooth-L1 loss (Huber / ``huber``: quadratic below ``huber``, slope 1 above) of
+    ``depth`` vs ``target`` [N] over the rays with ``target`` > 0 (foreground); 0 when there
+    are none. Depths are distances along the unit ray, world units."""
+    fg = target > 0
+    if not bool(fg.any()):
+        return depth.new_zeros(())
+    return torch.nn.functional.smooth_l1_loss(depth[fg], target[fg], beta=huber)
 
 
 def set_threads(threads: int | None = None) -> int:
@@ -98,6 +113,9 @@ def _pixels(data: Dataset, device: torch.device) -> dict[str, Tensor]:
     if split.masks is not None:
         out["mask"] = torch.as_tensor(split.masks.reshape(-1), dtype=torch.float32,
                                       device=device)
+    if split.depths is not None:
+        out["depth"] = torch.as_tensor(split.depths.reshape(-1), dtype=torch.float32,
+                                       device=device)
     return out
 
 
@@ -154,6 +172,9 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
         if config.mask_weight and "mask" in pix:
             loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["mask"][idx]) ** 2)
+        if config.depth_weight and "depth" in pix:
+            loss = loss + config.depth_weight * depth_loss(out["depth"], pix["depth"][idx],
+                                                           config.depth_huber)
         if config.distortion_weight:
             loss = loss + config.distortion_weight * out["distortion"].mean()
         if config.tv_density:

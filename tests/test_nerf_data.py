@@ -36,6 +36,8 @@ def test_loads_splits_masks_and_bounds(toy):
     assert set(data.splits) == {"train", "val", "test"}
     tr = data.splits["train"]
     assert tr.images.shape == (2, 12, 12, 3) and tr.masks.shape == (2, 12, 12)
+    assert tr.depths.shape == (2, 12, 12) and np.array_equal(tr.masks, tr.depths > 0)
+    assert np.all(tr.depths[tr.masks] > 0)
     # scene.toml: the square plane of half side 4 grown by 2% of 4, z from -0.08 to 1.08
     assert data.bounds_source == "scene.toml"
     assert np.allclose(data.bounds.lo, (-4.08, -4.08, -0.08))
@@ -94,7 +96,7 @@ def test_bad_checkpoints(tmp_path):
     with pytest.raises(CheckpointError, match="is not a nerf-relight-grid checkpoint"):
         load_checkpoint(p)
     torch.save({"format": "nerf-relight-grid", "version": 99}, p)
-    with pytest.raises(CheckpointError, match="has version 99; this code reads version 1"):
+    with pytest.raises(CheckpointError, match="has version 99; this code reads versions 1, 2"):
         load_checkpoint(p)
     with pytest.raises(CheckpointError, match="checkpoint: file not found"):
         load_checkpoint(tmp_path / "absent.pt")

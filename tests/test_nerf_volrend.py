@@ -119,3 +119,59 @@ def test_cell_tv_hand_worked():
     # 2, the 4 z-edges by 1, so the mean squared edge difference is (4*16 + 4*4 + 4*1) / 12.
     assert torch.allclose(cell_tv(torch.arange(8.0)[None]), torch.tensor([7.0]))
     assert cell_tv(torch.zeros(0, 8, 3)).shape == (0,)
+
+
+def test_depth_loss_is_zero_for_a_perfect_depth_and_positive_otherwise():
+    from nerf.train import depth_loss
+
+    target = torch.tensor([2.0, 0.0, 3.5, 4.0])  # ray 1 is background: not supervised
+    assert float(depth_loss(target.clone(), target, 0.02)) == 0.0
+    assert float(depth_loss(torch.tensor([2.0, 9.0, 3.5, 4.0]), target, 0.02)) == 0.0
+    off = torch.tensor([2.5, 0.0, 3.5, 4.0], requires_grad=True)
+    loss = depth_loss(off, target, 0.02)
+    # smooth L1: |0.5| > beta, so 0.5 - beta / 2, averaged over the 3 foreground rays
+    assert math.isclose(float(loss.detach()), (0.5 - 0.01) / 3, rel_tol=1e-6)
+    loss.backward()
+    assert off.grad[0] > 0 and off.grad[1] == 0
+    assert float(depth_loss(torch.ones(3), torch.zeros(3), 0.02)) == 0.0  # no foreground
+
+
+def _blob_field():
+    box = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    field = RadianceField(box, NerfConfig(res=33, coarse_levels=0, upsample_at=()))
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        raw = field.density.view(*field.shape)
+        raw.copy_(torch.randn(raw.shape, generator=g) * 2.0 + 6.0)  # fog: alpha ~ 4e-4
+        raw[8:24, 8:24, 8:20] += 12.0  # an opaque block in the fog
+        field.features.copy_(torch.randn(field.features.shape, generator=g))
+    field.update_occupancy()
+    o = torch.randn(64, 3, generator=g) * 0.3 + torch.tensor([0.0, 0.0, 3.0])
+    d = torch.tensor([0.0, 0.0, -3.0]) + torch.randn(64, 3, generator=g) * 0.3 - o * 0.3
+    return field, o, d / d.norm(dim=-1, keepdim=True)
+
+
+def test_march_windows_together_give_the_full_march():
+    field, o, d = _blob_field()
+    full = march(field, o, d)
+    parts = [march(field, o, d, segments=(a, a + 3)) for a in range(0, full.n_seg_max, 3)]
+    assert all(p.n_seg_max == full.n_seg_max for p in parts)
+    key = torch.cat([p.ray_idx.double() * 1e3 + p.t.double() for p in parts]).sort().values
+    want = (full.ray_idx.double() * 1e3 + full.t.double()).sort().values
+    assert torch.equal(key, want)
+
+
+def test_terminating_render_matches_the_full_render():
+    from nerf.render import render_rays, render_rays_terminating
+
+    field, o, d = _blob_field()
+    with torch.no_grad():
+        full = render_rays(field, o, d, normals=True)
+    exact = render_rays_terminating(field, o, d, normals=True, t_stop=0.0,
+                                    weight_threshold=field.config.weight_threshold)
+    for k in ("rgb", "opacity", "depth", "normal"):
+        assert torch.allclose(exact[k], full[k], atol=1e-4), k
+    assert float(full["opacity"].max()) > 0.99  # some rays do terminate early
+    early = render_rays_terminating(field, o, d, normals=True)
+    assert torch.allclose(early["opacity"], full["opacity"], atol=2e-3)
+    assert torch.allclose(early["rgb"], full["rgb"], atol=2e-2)
