@@ -74,6 +74,7 @@ class RadianceField(nn.Module):
         self.register_buffer("lo", torch.tensor(box.lo, dtype=torch.float32))
         self.register_buffer("occ", torch.ones(1, dtype=torch.bool))
         self.register_buffer("occ_coarse", torch.ones(1, dtype=torch.bool))
+        self.occ_block = COARSE  # fine cells per coarse occupancy cell (render may lower it)
         self.fill_occupancy()
 
     # -- geometry -------------------------------------------------------------------------
@@ -119,9 +120,11 @@ class RadianceField(nn.Module):
                                      dtype=torch.bool, device=self.density.device)
 
     @torch.no_grad()
-    def occupancy(self, threshold: float | None = None) -> tuple[Tensor, Tensor]:
+    def occupancy(self, threshold: float | None = None,
+                  block: int = COARSE) -> tuple[Tensor, Tensor]:
         """Fine and dilated coarse occupancy grids for ``threshold`` (default
-        ``config.occ_threshold``) on the largest one-step opacity of each cell's corners."""
+        ``config.occ_threshold``) on the largest one-step opacity of each cell's corners;
+        the coarse grid groups ``block`` cells per axis (the march reads ``occ_block``)."""
         raw = self.density.detach().view(1, 1, *self.shape)
         corner_max = F.max_pool3d(raw, 2, stride=1)[0, 0]  # [nx-1, ny-1, nz-1]
         alpha = -torch.expm1(-activate(corner_max + self.shift) * self.config.step_ratio)
@@ -129,7 +132,7 @@ class RadianceField(nn.Module):
         thr = threshold if threshold is not None else self.config.occ_threshold
         thr = min(thr, float(alpha.mean()))
         occ = alpha > thr
-        c = F.max_pool3d(occ[None, None].float(), COARSE, stride=COARSE, ceil_mode=True)
+        c = F.max_pool3d(occ[None, None].float(), block, stride=block, ceil_mode=True)
         return occ, F.max_pool3d(c, 3, stride=1, padding=1)[0, 0] > 0
 
     @torch.no_grad()

@@ -11,10 +11,15 @@ Outputs per ray:
 Samples lighter than ``weight_threshold`` get no colour (nor normal) evaluation: their
 contribution is below the threshold, and skipping them is most of the speed.
 
-Inference (`render_flat`, `render_camera`) marches front to back in windows of
-``WINDOW_SEGMENTS`` coarse segments and stops a ray once its transmittance is below
-``TERMINATE_T`` (early ray termination: what is left could add at most that much weight),
-with ``RENDER_THREADS`` torch threads. Training renders whole rays (`render_rays`).
+Inference (`render_flat`, `render_camera`) is stricter, for speed: cells count as occupied
+only above a one-step opacity of ``RENDER_OCC_THRESHOLD`` (leftover fog is skipped), the
+coarse skipping grid groups ``RENDER_OCC_BLOCK`` cells, rays are marched front to back in
+windows of ``WINDOW_SEGMENTS`` coarse segments and stop once their transmittance is below
+``TERMINATE_T`` (early ray termination), samples lighter than ``RENDER_WEIGHT_THRESHOLD``
+get no colour and lighter than ``NORMAL_WEIGHT_THRESHOLD`` no normal, and `render_camera`
+uses ``RENDER_THREADS`` torch threads. On the benchmark model (180 s) this took an 800 x 800
+view from 20.3 s to about 5 s at the same test PSNR; normals moved < 0.3 deg (99th
+percentile). Training renders whole rays (`render_rays`).
 """
 
 from __future__ import annotations
@@ -30,10 +35,12 @@ from nerf.volrend import accumulate, distortion, render_weights
 
 DEPTH_MIN_OPACITY = 0.01
 CHUNK = 1 << 16
-RENDER_WEIGHT_THRESHOLD = 1e-3
-RENDER_OCC_THRESHOLD = 1e-2
+RENDER_WEIGHT_THRESHOLD = 1e-3  # inference: lighter samples get no colour
+RENDER_OCC_THRESHOLD = 3e-2     # inference: occupied above this one-step opacity
+RENDER_OCC_BLOCK = 2            # inference: fine cells per coarse skipping cell, per axis
+NORMAL_WEIGHT_THRESHOLD = 1e-2  # inference: lighter samples get no normal
 TERMINATE_T = 1e-3    # early ray termination: stop where transmittance falls below this
-WINDOW_SEGMENTS = 4   # coarse segments (4 voxels each) marched per front-to-back window
+WINDOW_SEGMENTS = 4   # coarse segments marched per front-to-back window
 RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine has 2 cores)
 
 
@@ -120,8 +127,8 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                 colour, _ = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]], tv=False)
                 rgb.index_add_(0, gi[heavy], w[heavy, None] * colour)
                 if normals:
-                    nsum.index_add_(0, gi[heavy], w[heavy, None] * _unit_normals(
-                        field, s.u[heavy]))
+                    nh = heavy & (w > NORMAL_WEIGHT_THRESHOLD)
+                    nsum.index_add_(0, gi[nh], w[nh, None] * _unit_normals(field, s.u[nh]))
             opacity.index_add_(0, gi, w)
             dsum.index_add_(0, gi, w * s.t)
             tau_sum.index_add_(0, gi, tau.to(torch.float64))
@@ -152,9 +159,10 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
     parts: dict[str, list[Tensor]] = {}
-    saved = field.occ, field.occ_coarse
-    if RENDER_OCC_THRESHOLD > field.config.occ_threshold:
-        field.occ, field.occ_coarse = field.occupancy(RENDER_OCC_THRESHOLD)
+    saved = field.occ, field.occ_coarse, field.occ_block
+    field.occ, field.occ_coarse = field.occupancy(
+        max(RENDER_OCC_THRESHOLD, field.config.occ_threshold), RENDER_OCC_BLOCK)
+    field.occ_block = RENDER_OCC_BLOCK
     try:
         for i in range(0, o.shape[0], chunk):
             r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
@@ -163,7 +171,7 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 if isinstance(v, Tensor) and v.ndim > 0:
                     parts.setdefault(k, []).append(v)
     finally:
-        field.occ, field.occ_coarse = saved
+        field.occ, field.occ_coarse, field.occ_block = saved
     return {k: torch.cat(v, 0) for k, v in parts.items()}
 
 

@@ -62,7 +62,8 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     hi = torch.tensor([s - 1 for s in field.shape], dtype=o.dtype, device=dev)
     t0, t1 = box_interval(o, d, hi)  # world distances (d carries the scale)
     step = field.step
-    m = max(1, round(COARSE / field.config.step_ratio))  # steps per coarse segment
+    block = getattr(field, "occ_block", COARSE)
+    m = max(1, round(block / field.config.step_ratio))  # steps per coarse segment
     seg = m * step
     n_seg = torch.clamp(torch.ceil((t1 - t0) / seg), min=0).long()
     n_max = int(n_seg.max()) if n > 0 else 0
@@ -78,7 +79,7 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     jj = jj + a
     tm = t0[rr] + (jj.to(o.dtype) + 0.5) * seg
     uc = o[rr] + tm[:, None] * d[rr]
-    cc = _cells(uc, field.occ.shape) // COARSE
+    cc = _cells(uc, field.occ.shape) // block
     occ_c = field.occ_coarse
     cc = torch.minimum(cc, torch.tensor(occ_c.shape, device=dev) - 1)
     keep = occ_c[cc[:, 0], cc[:, 1], cc[:, 2]]

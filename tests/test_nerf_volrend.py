@@ -161,10 +161,12 @@ def test_march_windows_together_give_the_full_march():
     assert torch.equal(key, want)
 
 
-def test_terminating_render_matches_the_full_render():
+def test_terminating_render_matches_the_full_render(monkeypatch):
+    import nerf.render
     from nerf.render import render_rays, render_rays_terminating
 
     field, o, d = _blob_field()
+    monkeypatch.setattr(nerf.render, "NORMAL_WEIGHT_THRESHOLD", 0.0)
     with torch.no_grad():
         full = render_rays(field, o, d, normals=True)
     exact = render_rays_terminating(field, o, d, normals=True, t_stop=0.0,
