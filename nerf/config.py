@@ -7,7 +7,11 @@ with a one-hidden-layer colour head that also sees the view direction (the Phong
 only view-dependent part of the scene). On the 100 x 100, 48-view benchmark dataset bigger
 grids scored worse on held-out views for the same seconds (res 224 x 8 features, 180 s:
 test PSNR 23.3 dB; res 96 x 4, 30 s: 29.2 dB; 180 s: 32.5 dB): the images do not constrain
-more voxels, and fewer voxels train more steps a second.
+more voxels, and fewer voxels train more steps a second. Those numbers predate the depth
+loss (``depth_weight``), which trains against the renders' own depth maps, like the Blender
+depth maps of the 2022 report. With it, ``benchmarks/nerf.py`` (180 s) scored test PSNR
+34.97 dB and a median foreground depth error of 0.0096 (was 0.216: without it, the plane was
+a thick layer lifted by about one coarse voxel).
 """
 
 from __future__ import annotations
