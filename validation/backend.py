@@ -53,8 +53,9 @@ def source_digest(packages: tuple[str, ...], root: Path = REPO_ROOT) -> str:
 class RealBackend:
     """Forwards to `reference.renderer`, `relight` and `nerf`."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, progress: bool = True) -> None:
         self._ref = None
+        self.progress = progress  # the NeRF trainer's progress bar
 
     # -- reference -------------------------------------------------------------------------
     def reference(self, scene: Scene):
@@ -108,7 +109,7 @@ class RealBackend:
         import nerf
 
         return _jsonable(nerf.train(data_dir, out_path, budget_s=budget_s or None, seed=seed,
-                                    config=config))
+                                    config=config, progress=self.progress))
 
     def load_nerf(self, path: Path):
         import nerf

@@ -38,7 +38,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     from validation.sweeps import run_sweeps
     from validation.training import get_nerf, is_cached
 
-    backend = backend or RealBackend()
+    backend = backend or RealBackend(progress=progress)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_run = time.perf_counter()
