@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import math
 import numbers
-import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
+
+from core.tomlfile import read_toml
 
 Vec3 = tuple[float, float, float]
 
@@ -194,15 +195,4 @@ class Scene:
 
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene TOML file. Raises `SceneError` with a one-line message."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise SceneError(f"scene: file not found: {path}") from None
-    except OSError as e:
-        raise SceneError(f"scene: cannot read {path}: {e.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"scene: malformed TOML in {path}: {e}") from None
-    return Scene.from_dict(data)
+    return Scene.from_dict(read_toml(path, what="scene", error=SceneError))

@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import sys
 import time
-import tomllib
 from collections.abc import Sequence
-from pathlib import Path
 
 from core.cli import ArgumentParser, UserError, run
+from core.tomlfile import read_toml
 
 PROG = "python -m nerf"
 
@@ -43,12 +42,7 @@ def _parser() -> ArgumentParser:
 def _config(path: str | None) -> dict | None:
     if path is None:
         return None
-    try:
-        return tomllib.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise UserError(f"config: file not found: {path}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise UserError(f"config: malformed TOML in {path}: {e}") from None
+    return read_toml(path, what="config", error=UserError)
 
 
 def _train(args) -> int:

@@ -24,10 +24,11 @@ from __future__ import annotations
 
 import math
 import numbers
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from core.tomlfile import read_toml
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
@@ -336,18 +337,8 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
 
 def load_config(path: str | Path) -> MatrixConfig:
     """Read and validate a matrix TOML file. Raises `ConfigError` with one line."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"config: file not found: {path}") from None
-    except OSError as e:
-        raise ConfigError(f"config: cannot read {path}: {e.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"config: malformed TOML in {path}: {e}") from None
-    return config_from_dict(data, source=str(path))
+    data = read_toml(path, what="config", error=ConfigError)
+    return config_from_dict(data, source=str(Path(path)))
 
 
 def preset_names() -> list[str]:
