@@ -1,7 +1,7 @@
 """The scene: a sphere resting on a square ground plane, lit by one point light.
 
 One frozen, validated description used by `reference`, `relight`, `nerf` and `validation`.
-It is read from the TOML file of the contract (``../shared/DESIGN.md``); every key shown
+It is read from the TOML file of the contract (``docs/DESIGN.md``); every key shown
 there is accepted with its default, every other key is an error naming it. Importing this
 module imports neither Mitsuba nor torch.
 

@@ -1,4 +1,4 @@
-"""PSNR on display values, as the project measures it (``../shared/DESIGN.md``, Metrics)."""
+"""PSNR on display values, as the project measures it (``docs/DESIGN.md``, Metrics)."""
 
 from __future__ import annotations
 

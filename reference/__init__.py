@@ -1,4 +1,4 @@
-"""Mitsuba 3 ground truth for the sphere-on-a-plane scene (see ``../shared/DESIGN.md``).
+"""Mitsuba 3 ground truth for the sphere-on-a-plane scene (see ``docs/DESIGN.md``).
 
 Modules, one idea each:
 

@@ -1,6 +1,6 @@
 """A normalised Phong BSDF for Mitsuba 3 (a Python plugin, ``type = "normalised_phong"``).
 
-The lobe of the contract (``../shared/DESIGN.md``, "The shading model")::
+The lobe of the contract (``docs/DESIGN.md``, "The shading model")::
 
     f(wi, wo) = rho / pi  +  k_s (N + 2) / (2 pi) * max(0, r . wi)^N
 

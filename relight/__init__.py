@@ -1,4 +1,4 @@
-"""Analytic relighting of the sphere-on-a-plane scene (issue 3).
+"""Analytic relighting of the sphere-on-a-plane scene.
 
     >>> import relight
     >>> scene = relight.load_scene("scenes/default.toml")

@@ -1,4 +1,4 @@
-"""An independent numpy closed form of the shading model of ``../shared/DESIGN.md``.
+"""An independent numpy closed form of the shading model of ``docs/DESIGN.md``.
 
 For tests only: written from the formulas of the contract, sharing no code with
 `reference` (only the camera rays of `core.cameras`, which are the contract's convention).

@@ -1,8 +1,8 @@
 """Mitsuba ground truth (`reference`) against the independent closed form (`closed_form`).
 
-Expected values: ``tests/closed_form.py``, the shading model of ``../shared/DESIGN.md``
+Expected values: ``tests/closed_form.py``, the shading model of ``docs/DESIGN.md``
 evaluated in float64 numpy from its formulas (ray-sphere, ray-plane, shadow ray against the
-sphere, box-averaged over k x k sub-samples). Thresholds from the brief: >= 60 dB PSNR on
+sphere, box-averaged over k x k sub-samples). Thresholds: >= 60 dB PSNR on
 ``composite`` and >= 50 dB on every other component at k = 3, PSNR on display values
 (sRGB-encoded, clipped to [0, 1], data_range 1), ``shadow`` as it is. Depth within 1e-4 of
 the analytic distance; normal and mask exact (normal to float32 rounding) where the

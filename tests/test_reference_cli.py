@@ -1,7 +1,7 @@
 """``python -m reference render|dataset``: outputs, and refusals of bad input.
 
 Every invalid scene is refused by both commands with exit code 2, one line on stderr naming
-the field (the names of ``../shared/DESIGN.md``), and nothing written to ``--out``.
+the field (the names of ``docs/DESIGN.md``), and nothing written to ``--out``.
 """
 
 from __future__ import annotations

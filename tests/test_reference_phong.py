@@ -1,6 +1,6 @@
 """The normalised Phong BSDF plugin (`reference.phong`) against its closed form.
 
-Expected values: the lobe of ``../shared/DESIGN.md``, f cos = (rho / pi + k_s (N + 2)/(2 pi)
+Expected values: the lobe of ``docs/DESIGN.md``, f cos = (rho / pi + k_s (N + 2)/(2 pi)
 max(0, r.v)^N) cos(theta_o) with r the mirror direction of the light direction, written out
 in numpy here; and the normalisation of the lobe: at normal incidence
 int (N + 2)/(2 pi) cos^N(theta) cos(theta) d omega = 1, so the glossy albedo is k_s.

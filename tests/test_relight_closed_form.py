@@ -1,7 +1,7 @@
 """`relight` against closed forms worked by hand, and its input contract.
 
 Expected values are derived in the comments from the shading model of
-``../shared/DESIGN.md``: E = I max(0, n.l)/d^2 V, diffuse = rho/pi E, specular =
+``docs/DESIGN.md``: E = I max(0, n.l)/d^2 V, diffuse = rho/pi E, specular =
 k_s (N+2)/(2 pi) max(0, r.v)^N E, ambient = rho A. Whole images are compared with
 ``tests/closed_form.py``, an independent float64 numpy evaluation of the same model.
 """

@@ -1,6 +1,6 @@
 """What distinguishes ``approx`` and ``stylized``: their tricks, their domain, their look.
 
-Expected values come from the report's formulas (``../shared/seed``; DESIGN.md): the view-
+Expected values come from the report's formulas (the 2022 report, docs/DESIGN.md): the view-
 cone test, the terminator plane n_L.(x - c) = r^2/|p_L - c| softened by sigmoid(20 dist),
 the shadow ellipse, the display colours 0.8 and 0.2 x 0.8 of the plane and the sphere's
 shadow weight (1 - 0.2) sigmoid(20 dist) + 0.2.

@@ -1,6 +1,6 @@
 """`relight`'s ``exact`` method against the Mitsuba ground truth (`reference`).
 
-Thresholds from the brief: at k = 3, ``exact`` from analytic geometry >= 60 dB PSNR on
+Thresholds: at k = 3, ``exact`` from analytic geometry >= 60 dB PSNR on
 ``composite`` and >= 50 dB on every other component; from the reference's own depth at
 sub-sample resolution (a render k times larger, DESIGN.md) >= 50 dB on every component.
 PSNR on display values (sRGB-encoded, clipped to [0, 1], data_range 1), ``shadow`` as it

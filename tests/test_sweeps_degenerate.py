@@ -1,4 +1,4 @@
-"""Degenerate but valid scenes give finite images for every method (issue 6).
+"""Degenerate but valid scenes give finite images for every method.
 
 The cases are `validation.sweeps.degenerate_cases`: the light straight above the centre, at
 the height of the sphere's top, below it, very far, just outside the sphere; a tiny sphere;

@@ -225,7 +225,7 @@ def test_psnr_floors(runs):
 
 @pytest.mark.slow
 def test_exact_analytic_target(runs):
-    """The brief's target for the closed form: exact/analytic composite >= 60 dB."""
+    """The closed form's target: exact/analytic composite >= 60 dB."""
     _, out, _ = runs
     rows = _rows(out)
     where = f"images in {out / 'images' / 'cells'}"

@@ -27,7 +27,7 @@ from validation.sweeps import light_cases, other_cases
 
 
 # -- config ---------------------------------------------------------------------------------
-def test_presets_load_and_full_meets_its_brief():
+def test_presets_load_and_full_meets_its_size():
     assert set(preset_names()) >= {"quick", "full"}
     quick, full = load_preset("quick"), load_preset("full")
     assert quick.methods == ("exact", "approx", "stylized")
@@ -38,7 +38,7 @@ def test_presets_load_and_full_meets_its_brief():
     base = load_scene(full.scene_path())
     lights, invalid = light_cases(full, base)
     n_valid = len(lights) + len(list(other_cases(full, base)))
-    assert n_valid >= 500  # issue 6: at least 500 valid swept configurations (651 now)
+    assert n_valid >= 500  # at least 500 valid swept configurations (651 now)
     assert full.sweeps.nerf_budgets_s and not quick.sweeps.nerf_budgets_s
 
 

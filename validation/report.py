@@ -22,7 +22,7 @@ from validation.summary import aggregate, fmt, fmt_db, per_image_seconds
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 # exact is at float precision (> 100 dB), so "more than 3 dB below exact" is measured against
-# exact capped here: the accuracy the mission asks of the NeRF path (DESIGN: aim 40 dB).
+# exact capped here: a practical accuracy target for the NeRF path (40 dB).
 CEILING_DB = 40.0
 GRID_COMPONENTS = ("composite", "shadow", "diffuse", "specular")
 
@@ -58,7 +58,7 @@ def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[flo
     if method == "exact":
         return (WHY["exact"] + f"; the maps call a method failed where it is more than "
                 f"{figures.FAIL_DB:g} dB below exact capped at {ceiling:.0f} dB, the accuracy "
-                f"the mission aims for on the NeRF path (uncapped, every approximation would "
+                f"targeted on the NeRF path (uncapped, every approximation would "
                 f"fail everywhere).")
     if not fails:
         return (f"{method} stays within {figures.FAIL_DB:g} dB of exact at all {n} light "

@@ -1,4 +1,4 @@
-"""Stability sweeps (issue 6): where each method stays finite and accurate, and where it fails.
+"""Stability sweeps: where each method stays finite and accurate, and where it fails.
 
 Every case is one scene and camera at small resolution, rendered by the reference (the
 truth; ``set_scene`` per case, so the light grid needs no recompilation) and relit by every
