@@ -32,13 +32,15 @@ def _parser() -> ArgumentParser:
     r.add_argument("--supersample", type=int, default=DEFAULT_K, metavar="K",
                    help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
     d = sub.add_parser(
-        "dataset", help="write a NeRF-synthetic dataset (nerfstudio / instant-ngp readable)",
+        "dataset", help="write a NeRF-synthetic dataset as Blender writes one (RGBA PNGs)",
         description="N views on the upper hemisphere (radius 4.03, camera_angle_x "
         "0.7494921684265137, R x R pixels), split in order: 10% val and 10% test (rounded, "
-        "at least 1 each), the rest train (N >= 3). Writes transforms_{train,val,test}.json, "
-        "<split>/r_<i>.png (sRGB composite), <split>/r_<i>.exr (linear composite), "
-        "<split>/r_<i>_depth.exr, r_<i>_normal.exr, r_<i>_mask.exr (pixel-centre geometry) "
-        "and scene.toml.")
+        "at least 1 each), the rest train (N >= 3). Writes transforms_{train,val,test}.json "
+        "and <split>/r_<i>.png: 8-bit RGBA, alpha = coverage of the K x K sub-samples, colour "
+        "straight so that compositing over black gives the sRGB composite. Extras (no reader "
+        "needs them; --no-extras leaves them out): <split>/r_<i>.exr (linear composite), "
+        "r_<i>_depth.exr, r_<i>_normal.exr, r_<i>_mask.exr (pixel-centre geometry), "
+        "r_<i>_label.png (8-bit object ids: 0 none, 1 sphere, 2 plane) and scene.toml.")
     d.add_argument("--scene", required=True, help="scene TOML file")
     d.add_argument("--views", type=int, required=True, metavar="N", help="number of views")
     d.add_argument("--res", type=int, required=True, metavar="R", help="image side in pixels")
@@ -47,6 +49,8 @@ def _parser() -> ArgumentParser:
                    help="seed of the view directions (default 0)")
     d.add_argument("--supersample", type=int, default=DEFAULT_K, metavar="K",
                    help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
+    d.add_argument("--no-extras", action="store_true",
+                   help="write only the transforms and the RGBA PNGs")
     return p
 
 
@@ -110,7 +114,7 @@ def _dataset(args) -> int:
 
     with staged_dir(args.out) as stage:
         counts = write_dataset(scene, stage, views=args.views, res=args.res, seed=args.seed, k=k,
-                               progress=_progress(args.views, "view"))
+                               extras=not args.no_extras, progress=_progress(args.views, "view"))
     print(f"wrote {sum(counts.values())} views ({counts['train']} train, {counts['val']} val, "
           f"{counts['test']} test) to {args.out}")
     return 0

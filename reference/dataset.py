@@ -1,14 +1,17 @@
-"""A NeRF-synthetic dataset of reference renders (nerfstudio / instant-ngp readable).
+"""A NeRF-synthetic dataset of reference renders, as Blender writes one.
 
 Layout under the output folder::
 
     transforms_train.json, transforms_val.json, transforms_test.json
         camera_angle_x, w, h, frames[] {file_path: "./train/r_0", transform_matrix}
-    train/r_0.png          sRGB 8-bit composite (black background, RGB)
-    train/r_0.exr          linear float32 composite (to train on linear values)
+    train/r_0.png          8-bit RGBA: alpha = coverage (the fraction of the k x k
+                           sub-samples that hit the scene), colour straight (see `rgba_u8`)
+    extras (no reader needs them; ``extras=False`` leaves them out):
+    train/r_0.exr          linear float32 composite (k x k box-averaged)
     train/r_0_depth.exr    pixel-centre Euclidean depth, 0 where nothing is hit
-    train/r_0_normal.exr   pixel-centre world normal
-    train/r_0_mask.exr     0 none, 1 sphere, 2 plane
+    train/r_0_normal.exr   pixel-centre world normal (0 where nothing is hit)
+    train/r_0_mask.exr     pixel-centre object id as float (0 none, 1 sphere, 2 plane, ...)
+    train/r_0_label.png    the same object ids as an 8-bit single-channel PNG
     scene.toml             the scene rendered
 
 Views: `core.cameras.hemisphere_views` (radius 4.03, seed ``seed``), split in order as
@@ -19,13 +22,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from core.atomic import atomic_write_text
-from core.cameras import DEFAULT_ANGLE_X, DEFAULT_RADIUS, Camera, hemisphere_views, write_cameras
-from core.imageio import write_exr, write_png
+import numpy as np
+
+from core.atomic import atomic_write_bytes, atomic_write_text
+from core.cameras import (DEFAULT_ANGLE_X, DEFAULT_RADIUS, Camera, box_downsample,
+                          hemisphere_views, write_cameras)
+from core.imageio import srgb_encode, to_png_bytes, write_exr
 from core.scene import Scene
 
 SPLITS = ("train", "val", "test")
 MIN_VIEWS = 3
+EXTRAS = ("exr", "depth", "normal", "mask", "label")  # what ``extras`` adds per frame
 
 
 def split_counts(n: int) -> dict[str, int]:
@@ -55,10 +62,44 @@ def dataset_cameras(n: int, res: int, seed: int = 0) -> dict[str, list[Camera]]:
     return out
 
 
+def rgba_u8(composite: np.ndarray, coverage: np.ndarray) -> np.ndarray:
+    """(h, w, 4) uint8 RGBA of a linear composite (h, w, 3) over black and its coverage
+    (h, w) in [0, 1].
+
+    Alpha is the coverage rounded to 8 bits; the colour is stored straight, chosen for that
+    8-bit alpha so that a loader's ``rgb * a + 0 * (1 - a)`` gives the sRGB-encoded
+    composite to within half a step (0.5/255) wherever that is representable, i.e. where the
+    sRGB value is at most the alpha (every fully covered pixel; at a partly covered pixel
+    brighter than its coverage the colour saturates at 255). Empty pixels are (0, 0, 0, 0).
+    """
+    s = srgb_encode(composite)  # (h, w, 3) in [0, 1]
+    a8 = np.round(np.clip(coverage, 0.0, 1.0) * 255.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        straight = np.where(a8[..., None] > 0, s * 255.0 * 255.0 / a8[..., None], 0.0)
+    rgb8 = np.clip(np.round(straight), 0, 255)
+    return np.concatenate([rgb8, a8[..., None]], -1).astype(np.uint8)
+
+
+def render_frame(renderer, camera: Camera, k: int) -> dict[str, np.ndarray]:
+    """The images of one frame: ``rgba`` (h, w, 4) uint8, ``composite`` (h, w, 3) linear,
+    ``depth`` (h, w), ``normal`` (h, w, 3), ``mask`` (h, w) float ids of the pixel-centre ray.
+
+    Coverage comes from the object ids at the k x k sub-samples (the pixel-centre rays of
+    ``camera.scaled(k)``), box-averaged: the same sub-samples the composite averages.
+    """
+    img = renderer.render(camera, k=k, components=("composite", "depth", "normal", "mask"))
+    sub = img["mask"] if k == 1 else renderer.render(camera.scaled(k), k=1,
+                                                      components=("mask",))["mask"]
+    coverage = box_downsample((sub > 0).astype(np.float64), k)
+    return img | {"rgba": rgba_u8(img["composite"], coverage)}
+
+
 def write_dataset(scene: Scene, out_dir: str | Path, *, views: int, res: int, seed: int = 0,
-                  k: int = 3, renderer=None, progress=None) -> dict[str, int]:
+                  k: int = 3, extras: bool = True, renderer=None,
+                  progress=None) -> dict[str, int]:
     """Render and write the dataset into ``out_dir`` (which should be a fresh staging
-    folder: see `core.atomic.staged_dir`). Returns the split counts."""
+    folder: see `core.atomic.staged_dir`). Returns the split counts. Without ``extras``
+    only the transforms and the RGBA PNGs are written (what a capture gives)."""
     from reference.renderer import ReferenceRenderer
 
     cams = dataset_cameras(views, res, seed)
@@ -67,15 +108,19 @@ def write_dataset(scene: Scene, out_dir: str | Path, *, views: int, res: int, se
     out_dir = Path(out_dir)
     for split in SPLITS:
         for cam in cams[split]:
-            img = r.render(cam, k=k, components=("composite", "depth", "normal", "mask"))
+            img = render_frame(r, cam, k)
             stem = out_dir / split / cam.name
-            write_png(stem.with_suffix(".png"), img["composite"])
-            write_exr(stem.with_suffix(".exr"), img["composite"])
-            for g in ("depth", "normal", "mask"):
-                write_exr(stem.parent / f"{cam.name}_{g}.exr", img[g])
+            atomic_write_bytes(stem.with_suffix(".png"), to_png_bytes(img["rgba"]))
+            if extras:
+                write_exr(stem.with_suffix(".exr"), img["composite"])
+                for g in ("depth", "normal", "mask"):
+                    write_exr(stem.parent / f"{cam.name}_{g}.exr", img[g])
+                labels = np.rint(img["mask"]).astype(np.uint8)
+                atomic_write_bytes(stem.parent / f"{cam.name}_label.png", to_png_bytes(labels))
             if progress is not None:
                 progress(split, cam.name)
         write_cameras(out_dir / f"transforms_{split}.json", cams[split],
                       [f"./{split}/{c.name}" for c in cams[split]])
-    atomic_write_text(out_dir / "scene.toml", scene.to_toml())
+    if extras:
+        atomic_write_text(out_dir / "scene.toml", scene.to_toml())
     return {s: len(c) for s, c in cams.items()}

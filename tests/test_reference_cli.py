@@ -138,7 +138,8 @@ def test_dataset_layout(tmp_path):
             stem = out / split / f"r_{i}"
             import imageio.v3 as iio
 
-            assert iio.imread(stem.with_suffix(".png")).shape == (12, 12, 3)
+            assert iio.imread(stem.with_suffix(".png")).shape == (12, 12, 4)  # RGBA
+            assert iio.imread(stem.parent / f"r_{i}_label.png").shape == (12, 12)
             assert read_exr(stem.with_suffix(".exr")).shape == (12, 12, 3)
             assert read_exr(stem.parent / f"r_{i}_depth.exr").shape == (12, 12)
             assert read_exr(stem.parent / f"r_{i}_normal.exr").shape == (12, 12, 3)
