@@ -1,27 +1,30 @@
-"""Scene bounds: the axis-aligned box the radiance field lives in.
+"""Scene bounds: the axis-aligned box the radiance field lives in, from the cameras alone.
 
-From the scene file when the dataset has one (the square plane and the sphere, plus a margin
-so the density can build a surface on both sides of the plane); otherwise from the cameras
-(a cube around the point all optical axes pass closest to, big enough to fill every view).
+A capture gives cameras, not shapes: the box is a cube around the point all optical axes
+pass closest to (what the cameras look at), with half side the largest camera distance to
+it, so it holds everything the rig surrounds (for a ground plane reaching out to the
+cameras, all of it); a configured box replaces it. ``near``: samples start this far along
+each ray, half the smallest camera distance to that point (the Blender sets' near 2 for
+cameras at radius 4), so no density can sit on or just before a camera.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.cameras import Camera
-from core.scene import Scene
 
 
 @dataclass(frozen=True)
 class Box:
-    """Axis-aligned box: ``lo``, ``hi`` (3,) tuples of floats, world units."""
+    """Axis-aligned box: ``lo``, ``hi`` (3,) tuples of floats, world units; ``near`` >= 0,
+    the distance along every ray before which nothing is sampled."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
+    near: float = 0.0
 
     def __post_init__(self) -> None:
         lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
@@ -29,47 +32,28 @@ class Box:
                 np.isfinite(hi)) or np.any(hi <= lo):
             raise ValueError(f"bounds: expected finite lo < hi, 3 numbers each, got "
                              f"{self.lo!r}, {self.hi!r}")
+        if not (np.isfinite(self.near) and self.near >= 0):
+            raise ValueError(f"bounds.near: expected a finite number >= 0, got {self.near!r}")
         object.__setattr__(self, "lo", tuple(float(x) for x in lo))
         object.__setattr__(self, "hi", tuple(float(x) for x in hi))
+        object.__setattr__(self, "near", float(self.near))
 
     @property
     def size(self) -> np.ndarray:
         return np.subtract(self.hi, self.lo)
 
-    def to_dict(self) -> dict[str, list[float]]:
-        return {"lo": list(self.lo), "hi": list(self.hi)}
+    def to_dict(self) -> dict:
+        return {"lo": list(self.lo), "hi": list(self.hi), "near": self.near}
 
     @classmethod
     def from_dict(cls, d) -> Box:
         if not isinstance(d, dict) or "lo" not in d or "hi" not in d:
             raise ValueError("bounds: expected a mapping with lo and hi")
-        return cls(tuple(d["lo"]), tuple(d["hi"]))
+        return cls(tuple(d["lo"]), tuple(d["hi"]), float(d.get("near", 0.0)))
 
 
-def scene_bounds(scene: Scene, margin: float = 0.02, below: float = 0.0) -> Box:
-    """The plane's square and the sphere, grown by ``margin`` x the largest half extent,
-    and by at least ``below`` (world units) under the plane.
-
-    Room under the plane matters: a grid builds a surface as a density ramp about a voxel
-    thick, and with no room below the plane the coarse grids put that ramp above it (the
-    plane comes out a coarse voxel too high, and stays there).
-    """
-    sp, pl = scene.sphere, scene.plane
-    c = np.asarray(sp.center)
-    half = max(pl.extent, abs(c[0]) + sp.radius, abs(c[1]) + sp.radius)
-    m = margin * half
-    lo = (-half - m, -half - m, pl.height - max(m, below))
-    top = max(c[2] + sp.radius, pl.height + m)
-    hi = (half + m, half + m, top + m)
-    return Box(lo, hi)
-
-
-def camera_bounds(cameras: list[Camera]) -> Box:
-    """A cube around the least-squares point nearest every optical axis.
-
-    Half side = the mean camera distance to it times tan(camera_angle_x / 2) times sqrt(2),
-    so the cube covers what the cameras frame around that point.
-    """
+def look_at_point(cameras: list[Camera]) -> np.ndarray:
+    """(3,) the least-squares point nearest every optical axis."""
     a = np.zeros((3, 3))
     b = np.zeros(3)
     for cam in cameras:
@@ -77,7 +61,29 @@ def camera_bounds(cameras: list[Camera]) -> Box:
         p = np.eye(3) - np.outer(d, d)
         a += p
         b += p @ o
-    centre = np.linalg.lstsq(a, b, rcond=None)[0]
-    dist = np.mean([np.linalg.norm(c.origin - centre) for c in cameras])
-    half = dist * math.tan(0.5 * cameras[0].camera_angle_x) * math.sqrt(2.0)
-    return Box(tuple(centre - half), tuple(centre + half))
+    return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+def camera_bounds(cameras: list[Camera], margin: float = 0.02,
+                  near_fraction: float = 0.5) -> Box:
+    """The cube centred at `look_at_point` with half side the largest camera distance to it
+    times (1 + ``margin``); ``near`` = ``near_fraction`` x the smallest camera distance."""
+    if not cameras:
+        raise ValueError("bounds: no cameras to derive them from")
+    centre = look_at_point(cameras)
+    dist = np.array([np.linalg.norm(c.origin - centre) for c in cameras])
+    half = float(dist.max()) * (1.0 + margin)
+    return Box(tuple(centre - half), tuple(centre + half), near_fraction * float(dist.min()))
+
+
+def configured_box(values, cameras: list[Camera], near_fraction: float = 0.5) -> Box:
+    """A box from 6 numbers (lo x, y, z, hi x, y, z); ``near`` still from the cameras."""
+    vals = [float(v) for v in values]
+    if len(vals) != 6:
+        raise ValueError(f"config.box: expected 6 numbers (lo x y z, hi x y z), got {values!r}")
+    centre = look_at_point(cameras)
+    near = near_fraction * min(float(np.linalg.norm(c.origin - centre)) for c in cameras)
+    try:
+        return Box(tuple(vals[:3]), tuple(vals[3:]), near)
+    except ValueError as e:
+        raise ValueError(f"config.box: {e}") from None

@@ -2,14 +2,18 @@
 
 Keys: ``format`` (``FORMAT``), ``version`` (``VERSION``), ``config`` (NerfConfig as a dict),
 ``bounds`` ({lo, hi}), ``res`` (final grid resolution), ``state`` (the field's state dict),
-``curve`` (list of {seconds, step, psnr}), ``stats`` (training summary).
-Version 2 added ``depth_weight`` and ``depth_huber`` to the config; version 1 files still
-load (the missing config keys take their defaults, which only matter for training).
+``curve`` (list of {seconds, step, psnr}), ``stats`` (training summary), and from version 3
+``inputs`` (what training read: {"rgba": true, "depth": bool, "labels": bool}),
+``n_labels`` (ids of the label head, 0 without one) and ``bounds.near``.
+Version 2 added ``depth_weight`` and ``depth_huber`` to the config. Older files still load:
+missing config keys take their defaults (they only matter for training), keys this code no
+longer has are dropped, and there is no label head.
 """
 
 from __future__ import annotations
 
 import io
+from dataclasses import fields
 from pathlib import Path
 
 import torch
@@ -20,8 +24,8 @@ from nerf.config import NerfConfig
 from nerf.field import RadianceField
 
 FORMAT = "nerf-relight-grid"
-VERSION = 2
-READABLE = (1, 2)  # versions this code loads
+VERSION = 3
+READABLE = (1, 2, 3)  # versions this code loads
 
 
 class CheckpointError(ValueError):
@@ -33,11 +37,12 @@ def best_device() -> torch.device:
 
 
 def save_checkpoint(path: str | Path, field: RadianceField, *, curve: list[dict],
-                    stats: dict) -> None:
+                    stats: dict, inputs: dict[str, bool]) -> None:
     state = {k: v.detach().cpu() for k, v in field.state_dict().items()}
     blob = {"format": FORMAT, "version": VERSION, "config": field.config.to_dict(),
             "bounds": field.box.to_dict(), "res": field.res, "state": state,
-            "curve": curve, "stats": stats}
+            "curve": curve, "stats": stats, "inputs": dict(inputs),
+            "n_labels": field.n_labels}
     buf = io.BytesIO()
     torch.save(blob, buf)
     atomic_write_bytes(path, buf.getvalue())
@@ -68,17 +73,21 @@ def load_checkpoint(path: str | Path, device: str | torch.device | None = None
                     ) -> RadianceField:
     """The trained field, in eval mode, on ``device`` (default: CUDA when present, else CPU).
 
-    The checkpoint's ``curve`` and ``stats`` are attached as ``field.curve``/``field.stats``.
+    The checkpoint's ``curve``, ``stats`` and ``inputs`` are attached as ``field.curve``,
+    ``field.stats``, ``field.inputs`` (older files: inputs unknown, None).
     """
     blob = read_checkpoint(path)
     try:
-        config = NerfConfig.from_dict(blob["config"] | {"upsample_at": tuple(
-            blob["config"]["upsample_at"])})
-        field = RadianceField(Box.from_dict(blob["bounds"]), config, res=int(blob["res"]))
+        known = {f.name for f in fields(NerfConfig)}
+        cfg = {k: v for k, v in blob["config"].items() if k in known}
+        config = NerfConfig.from_dict(cfg | {"upsample_at": tuple(cfg["upsample_at"])})
+        field = RadianceField(Box.from_dict(blob["bounds"]), config, res=int(blob["res"]),
+                              n_labels=int(blob.get("n_labels", 0)))
         field.load_state_dict(blob["state"])
     except (ValueError, RuntimeError, KeyError, TypeError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise CheckpointError(f"checkpoint: {path} does not match this model: {msg}") from None
     field.curve = blob["curve"]
     field.stats = blob["stats"]
+    field.inputs = blob.get("inputs")
     return field.to(device or best_device()).eval()

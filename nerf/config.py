@@ -34,7 +34,9 @@ class NerfConfig:
     sh_degree: int = 3              # view-direction encoding: real SH up to this degree (<= 3)
     coarse_levels: int = 2          # start at res / 2**coarse_levels, double at upsample_at
     upsample_at: tuple[float, ...] = (0.12, 0.35)  # training progress of each doubling
-    steps: int = 30000              # step cap (the time budget usually binds first)
+    steps: int = 0                  # fixed step count: the schedule runs over it (reproducible;
+                                    # the time budget is then only a cap); 0: the time budget
+                                    # drives the schedule
     batch_samples: int = 8192       # samples per step: the ray batch adapts to keep this
     batch_rays: int = 4096          # most rays per step (and the first batch)
     min_batch_rays: int = 256
@@ -49,25 +51,29 @@ class NerfConfig:
     occ_warmup: int = 200           # without coarse levels: no pruning before this step
                                     # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
-    mask_weight: float = 0.1        # weight of the opacity-vs-foreground-mask loss
-    depth_weight: float = 0.1       # weight of the depth-supervision loss (DS-NeRF style):
-                                    # Huber of rendered vs dataset depth on foreground rays;
-                                    # the dataset depth is the renders' own depth maps
-                                    # (``<frame>_depth.exr``), like the Blender depth maps of
-                                    # the 2022 report; off when the dataset has none
+    mask_weight: float = 0.1        # weight of the opacity-vs-PNG-alpha loss (the alpha a
+                                    # capture gives: Blender's coverage)
+    depth_weight: float = 0.0       # opt in: weight of the depth-supervision loss (DS-NeRF
+                                    # style): Huber of rendered vs dataset depth on foreground
+                                    # rays, from ``<frame>_depth.exr`` (the renders' own depth)
+    labels: bool = True             # train the label head when the dataset has label PNGs
+    label_weight: float = 0.05      # weight of the label cross-entropy
+    label_hidden: int = 32          # width of the label head's hidden layer
     depth_huber: float = 0.02       # Huber transition (world units): L2 below, L1 above
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
     tv_density: float = 0.0         # weight of the raw density TV (sampled cells)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
-    margin: float = 0.02            # box margin, fraction of the largest half extent
-    below: float = 0.0              # extra room under the plane, world units
+    margin: float = 0.02            # camera box: half side = largest camera distance x (1 + margin)
+    box: tuple[float, ...] = ()     # a configured box (lo x y z, hi x y z) instead of the cameras'
+    near_fraction: float = 0.5      # samples start at this x the smallest camera distance
     eval_views: int = 3             # held-out views scored for the training curve
     eval_points: int = 10           # points on the training curve
 
     def __post_init__(self) -> None:
-        ints = {"res": 16, "features": 1, "hidden": 1, "steps": 1, "batch_rays": 1,
+        ints = {"res": 16, "features": 1, "hidden": 1, "steps": 0, "batch_rays": 1,
+                "label_hidden": 1,
                 "batch_samples": 1, "min_batch_rays": 1,
                 "occ_every": 1, "occ_warmup": 0, "eval_views": 1, "eval_points": 1}
         for name, lo in ints.items():
@@ -86,7 +92,8 @@ class NerfConfig:
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
         for name in ("weight_threshold", "mask_weight", "depth_weight", "linear_weight",
-                     "sparsity_weight", "tv_density", "tv_features", "distortion_weight", "below"):
+                     "sparsity_weight", "tv_density", "tv_features", "distortion_weight",
+                     "label_weight", "near_fraction"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):
@@ -94,6 +101,17 @@ class NerfConfig:
         if self.alpha_init >= 1:
             raise ConfigError(f"config.alpha_init: expected a number in (0, 1), got "
                               f"{self.alpha_init!r}")
+        if not isinstance(self.labels, bool):
+            raise ConfigError(f"config.labels: expected true or false, got {self.labels!r}")
+        try:
+            box = tuple(float(x) for x in self.box)
+        except (TypeError, ValueError):
+            box = None
+        if box is None or len(box) not in (0, 6) or not all(map(math.isfinite, box)) or (
+                box and any(h <= lo for lo, h in zip(box[:3], box[3:], strict=True))):
+            raise ConfigError(f"config.box: expected [] (from the cameras) or 6 finite numbers "
+                              f"lo x, y, z < hi x, y, z, got {self.box!r}")
+        object.__setattr__(self, "box", box)
         ups = tuple(float(x) for x in self.upsample_at)
         if len(ups) != self.coarse_levels or any(not 0 <= x < 1 for x in ups) or list(
                 ups) != sorted(ups):
@@ -123,4 +141,5 @@ class NerfConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["upsample_at"] = list(self.upsample_at)
+        d["box"] = list(self.box)
         return d

@@ -8,6 +8,10 @@
   steps (softplus would need hundreds).
 - colour: trilinear features [C] and the real-SH encoding of the view direction go through
   Linear -> ReLU -> Linear -> softplus, giving linear radiance >= 0 (highlights exceed 1).
+- labels (optional, ``n_labels`` > 0 ids, semantic-NeRF style): the same trilinear features
+  through Linear -> ReLU -> Linear give logits over the objects 1 .. n_labels - 1; their
+  softmax, composited with the weights, plus the ray's transmittance for id 0 (nothing), is a
+  per-ray distribution over the ids.
 - occupancy: a cell is occupied when the largest one-step opacity of its 8 corners exceeds
   ``occ_threshold`` (or the mean over cells, if that is lower: a field that has not grown
   yet is not pruned away); ``coarse`` groups 4 x 4 x 4 cells and is dilated by one group, so a
@@ -57,8 +61,13 @@ def cell_tv(corner: Tensor) -> Tensor:
 
 
 class RadianceField(nn.Module):
-    def __init__(self, box: Box, config: NerfConfig, res: int | None = None) -> None:
+    def __init__(self, box: Box, config: NerfConfig, res: int | None = None,
+                 n_labels: int = 0) -> None:
         super().__init__()
+        if n_labels == 1 or n_labels < 0:
+            raise ValueError(f"labels: expected 0 (no label head) or at least 2 ids, "
+                             f"got {n_labels}")
+        self.n_labels = int(n_labels)
         self.box = box
         self.config = config
         self.res = res or config.res
@@ -71,6 +80,10 @@ class RadianceField(nn.Module):
         n_dir = (config.sh_degree + 1) ** 2
         self.head = nn.Sequential(nn.Linear(config.features + n_dir, config.hidden), nn.ReLU(),
                                   nn.Linear(config.hidden, 3))
+        self.label_head = (nn.Sequential(nn.Linear(config.features, config.label_hidden),
+                                         nn.ReLU(), nn.Linear(config.label_hidden,
+                                                              self.n_labels - 1))
+                           if self.n_labels else None)
         self.register_buffer("lo", torch.tensor(box.lo, dtype=torch.float32))
         self.register_buffer("occ", torch.ones(1, dtype=torch.bool))
         self.register_buffer("occ_coarse", torch.ones(1, dtype=torch.bool))
@@ -78,6 +91,16 @@ class RadianceField(nn.Module):
         self.fill_occupancy()
 
     # -- geometry -------------------------------------------------------------------------
+    @property
+    def has_labels(self) -> bool:
+        """Whether the field has a label head (trained on label maps)."""
+        return self.label_head is not None
+
+    @property
+    def near(self) -> float:
+        """Distance along every ray before which nothing is sampled (world units)."""
+        return self.box.near
+
     @property
     def step(self) -> float:
         """Ray-marching step in world units."""
@@ -101,14 +124,19 @@ class RadianceField(nn.Module):
         raw = (corner * w).sum(-1)
         return activate(raw + self.shift) / self.voxel, cell_tv(corner) if tv else raw[:0]
 
-    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor,
-               tv: bool = True) -> tuple[Tensor, Tensor]:
+    def colour(self, idx: Tensor, w: Tensor, dirs: Tensor, tv: bool = True,
+               labels: bool = False) -> tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor]:
         """Linear radiance [S, 3] from `corners` ``idx``, ``w`` [S, 8] along ``dirs``
-        [S, 3], and the local total variation of the features [S] (empty when not ``tv``)."""
+        [S, 3], and the local total variation of the features [S] (empty when not ``tv``);
+        with ``labels`` (a field with a label head) also the object probabilities
+        [S, n_labels - 1] (ids 1 ..)."""
         corner = self.features[idx]
         f = (corner * w[..., None]).sum(1)
         x = torch.cat([f, sh_encode(dirs, self.config.sh_degree)], -1)
-        return F.softplus(self.head(x)), cell_tv(corner) if tv else f[:0, 0]
+        rgb, t = F.softplus(self.head(x)), cell_tv(corner) if tv else f[:0, 0]
+        if labels:
+            return rgb, t, torch.softmax(self.label_head(f), -1)
+        return rgb, t
 
     # -- occupancy and coarse-to-fine ------------------------------------------------------
     @torch.no_grad()

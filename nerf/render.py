@@ -8,6 +8,10 @@ Outputs per ray:
   sum_i w_i t_i / opacity, and 0 where opacity < ``DEPTH_MIN_OPACITY`` (background);
 - ``normal`` [N, 3] (on request): the weight-averaged unit normals -grad(sigma)/|grad(sigma)|
   of the density field, renormalised; 0 where opacity < ``DEPTH_MIN_OPACITY``.
+- ``label_probs`` [N, n_labels] (fields with a label head, on request): per-ray
+  distribution over object ids, id 0 = 1 - opacity, ids 1.. the composited softmax of the
+  label head; `render_camera` gives ``labels``, its argmax as uint8, 0 where the opacity is
+  below ``LABEL_MIN_OPACITY``.
 Samples lighter than ``weight_threshold`` get no colour (nor normal) evaluation: their
 contribution is below the threshold, and skipping them is most of the speed.
 
@@ -41,12 +45,13 @@ RENDER_OCC_BLOCK = 2            # inference: fine cells per coarse skipping cell
 NORMAL_WEIGHT_THRESHOLD = 1e-2  # inference: lighter samples get no normal
 TERMINATE_T = 1e-3    # early ray termination: stop where transmittance falls below this
 WINDOW_SEGMENTS = 4   # coarse segments marched per front-to-back window
+LABEL_MIN_OPACITY = 0.5  # render_camera: label 0 (nothing) below this opacity
 RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine has 2 cores)
 
 
 def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3], unit dirs
                 *, offset: Tensor | None = None, normals: bool = False,
-                distortion_loss: bool = False) -> dict[str, Tensor]:
+                distortion_loss: bool = False, labels: bool = False) -> dict[str, Tensor]:
     """Render one batch (differentiable when grad is enabled). See the module docstring.
 
     With ``distortion_loss``, also ``distortion`` [N]: see `nerf.volrend.distortion`.
@@ -59,7 +64,9 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     w, _ = render_weights(tau, s.ray_idx, n)
     heavy = w.detach() > field.config.weight_threshold
     ri, wh, uh = s.ray_idx[heavy], w[heavy], s.u[heavy]
-    colour, tv_features = field.colour(cidx[heavy], cw[heavy], rays_d[ri])
+    labels = labels and field.has_labels
+    colour, tv_features, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[ri],
+                                               labels=labels)
     rgb = accumulate(colour, wh, ri, n)
     opacity = accumulate(None, w, s.ray_idx, n)
     dsum = accumulate(s.t, w, s.ray_idx, n)
@@ -69,6 +76,9 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
            "alpha_sum": -torch.expm1(-tau).sum(),
            "tv_density": tv_density.mean() if tv_density.numel() else tau.new_zeros(()),
            "tv_features": tv_features.mean() if tv_features.numel() else tau.new_zeros(())}
+    if labels:
+        objects = accumulate(probs[0], wh, ri, n)
+        out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], objects], -1)
     if distortion_loss:
         out["distortion"] = distortion(w, s.t, s.delta, s.ray_idx, n)
     if normals:
@@ -92,19 +102,23 @@ def _normals(field: RadianceField, u: Tensor, w: Tensor, ri: Tensor, n: int,
 def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor, *,
                             normals: bool = True, t_stop: float = TERMINATE_T,
                             window: int = WINDOW_SEGMENTS,
-                            weight_threshold: float | None = None) -> dict[str, Tensor]:
+                            weight_threshold: float | None = None,
+                            labels: bool = True) -> dict[str, Tensor]:
     """`render_rays` without gradients, front to back with early ray termination.
 
     Same samples and weights as `render_rays` (midpoints); a ray stops after the window in
     which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
     (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
-    normal. Returns rgb, opacity, depth (and normal).
+    normal. Returns rgb, opacity, depth (and normal; and ``label_probs`` for a field with
+    a label head when ``labels``).
     """
+    labels = labels and field.has_labels
     n, dev = rays_o.shape[0], rays_o.device
     rgb = torch.zeros(n, 3, device=dev)
     opacity = torch.zeros(n, device=dev)
     dsum = torch.zeros(n, device=dev)
     nsum = torch.zeros(n, 3, device=dev)
+    lsum = torch.zeros(n, max(field.n_labels - 1, 0), device=dev)
     tau_sum = torch.zeros(n, dtype=torch.float64, device=dev)
     alive = torch.arange(n, device=dev)
     lo, n_seg = 0, None
@@ -124,8 +138,11 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
             gi = alive[s.ray_idx]  # global ray index of each sample
             heavy = w > thr
             if bool(heavy.any()):
-                colour, _ = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]], tv=False)
+                colour, _, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]],
+                                                 tv=False, labels=labels)
                 rgb.index_add_(0, gi[heavy], w[heavy, None] * colour)
+                if labels:
+                    lsum.index_add_(0, gi[heavy], w[heavy, None] * probs[0])
                 if normals:
                     nh = heavy & (w > NORMAL_WEIGHT_THRESHOLD)
                     nsum.index_add_(0, gi[nh], w[nh, None] * _unit_normals(field, s.u[nh]))
@@ -136,6 +153,8 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     fg = opacity > DEPTH_MIN_OPACITY
     depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
     out = {"rgb": rgb, "opacity": opacity, "depth": depth}
+    if labels:
+        out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], lsum], -1)
     if normals:
         nrm = nsum / nsum.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         out["normal"] = torch.where(fg[:, None], nrm, torch.zeros_like(nrm))
@@ -152,7 +171,7 @@ def _unit_normals(field: RadianceField, u: Tensor) -> Tensor:
 
 @torch.no_grad()
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
-                rays_d: np.ndarray | Tensor, *, normals: bool = True,
+                rays_d: np.ndarray | Tensor, *, normals: bool = True, labels: bool = True,
                 chunk: int = CHUNK) -> dict[str, Tensor]:
     """Render [N, 3] rays in chunks (no gradients); tensors on the field's device."""
     dev = field.lo.device
@@ -166,7 +185,7 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     try:
         for i in range(0, o.shape[0], chunk):
             r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
-                                        normals=normals)
+                                        normals=normals, labels=labels)
             for k, v in r.items():
                 if isinstance(v, Tensor) and v.ndim > 0:
                     parts.setdefault(k, []).append(v)
@@ -180,7 +199,10 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1) -> dict[str,
 
     Returns float32 numpy maps at sub-sample resolution, i.e. what
     ``render_camera(field, camera.scaled(k))`` gives: ``rgb`` (h*k, w*k, 3), ``depth``
-    (h*k, w*k), ``opacity`` (h*k, w*k), ``normal`` (h*k, w*k, 3) world space.
+    (h*k, w*k), ``opacity`` (h*k, w*k), ``normal`` (h*k, w*k, 3) unit, world space (0 where
+    the opacity is below ``DEPTH_MIN_OPACITY``), and for a field with a label head
+    ``labels`` (h*k, w*k) uint8 object ids (0 where the opacity is below
+    ``LABEL_MIN_OPACITY``).
     Box-average with `core.cameras.box_downsample` for pixel values.
     """
     rays_o, rays_d = camera.rays(k)
@@ -193,5 +215,10 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1) -> dict[str,
         torch.set_num_threads(threads)
     shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "opacity": (hk, wk),
               "normal": (hk, wk, 3)}
-    return {key: out[key].reshape(shp).cpu().numpy().astype(np.float32)
+    maps = {key: out[key].reshape(shp).cpu().numpy().astype(np.float32)
             for key, shp in shapes.items()}
+    if "label_probs" in out:
+        ids = out["label_probs"][:, 1:].argmax(-1) + 1
+        ids = torch.where(out["opacity"] >= LABEL_MIN_OPACITY, ids, torch.zeros_like(ids))
+        maps["labels"] = ids.reshape(hk, wk).cpu().numpy().astype(np.uint8)
+    return maps

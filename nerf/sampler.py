@@ -1,11 +1,12 @@
 """Ray marching with occupancy-based empty-space skipping (two levels, pure torch).
 
-Samples sit at a fixed step (``field.step``, half a voxel by default) from where a ray enters
-the box. First the ray is cut into segments of ``M`` steps (``M * step_ratio`` = 4 voxels =
-one coarse occupancy cell); segments whose midpoint is in no (dilated) occupied coarse cell
-are dropped. The kept segments are split into their ``M`` samples, and a sample is kept if
-its fine cell is occupied. In training every ray gets one uniform offset in [0, 1) step
-(stratified sampling); otherwise samples are at step midpoints.
+Samples sit at a fixed step (``field.step``, half a voxel by default) from where a ray
+enters the box (or from ``field.near``, if later). First the ray is cut into segments of
+``M`` steps (``M * step_ratio`` = 4 voxels = one coarse occupancy cell); segments whose
+midpoint is in no (dilated) occupied coarse cell are dropped. The kept segments are split
+into their ``M`` samples, and a sample is kept if its fine cell is occupied. In training
+every ray gets one uniform offset in [0, 1) step (stratified sampling); otherwise samples
+are at step midpoints.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     d = rays_d / vox  # voxel units per world unit of t
     hi = torch.tensor([s - 1 for s in field.shape], dtype=o.dtype, device=dev)
     t0, t1 = box_interval(o, d, hi)  # world distances (d carries the scale)
+    t0 = t0.clamp(min=field.near)
     step = field.step
     block = getattr(field, "occ_block", COARSE)
     m = max(1, round(block / field.config.step_ratio))  # steps per coarse segment

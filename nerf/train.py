@@ -1,30 +1,32 @@
-"""Training: random pixel batches, coarse-to-fine grids, a wall-clock budget.
+"""Training: random pixel batches, coarse-to-fine grids, a fixed step count or a time budget.
 
-Progress is ``p = max(step / config.steps, seconds / budget_s)``; the grid doubles its
-resolution when p passes each of ``config.upsample_at``, the learning rates decay
-exponentially from ``lr`` to ``lr * lr_decay`` over p, and training stops at p = 1. So a
-short budget still runs the whole coarse-to-fine schedule, only with fewer steps.
+Inputs: the training split's RGBA PNGs (``rgb * alpha``, the sRGB image over black, and the
+alpha), plus the label PNGs when the dataset has them and ``config.labels`` is on, plus the
+depth EXRs only when ``depth_weight`` > 0 (opt in). The checkpoint and the stats record which
+(``inputs``).
 
-Loss per batch: MSE of sRGB-encoded clipped colours (the metric's own space) plus
-``linear_weight`` x MSE of linear radiance (keeps highlights above 1 honest) plus
-``mask_weight`` x MSE of opacity against the foreground mask (depth > 0 in the dataset),
-when the training split has masks, plus ``depth_weight`` x the depth-supervision loss
-(`depth_loss`: DS-NeRF style Huber between the rendered expected depth and the dataset depth
-on foreground rays; the dataset depth is the renders' own depth maps, ``<frame>_depth.exr``,
-like the Blender depth maps of the 2022 report; off when the dataset has none; it pins the
-plane where it is instead of a thick layer lifted by about one coarse voxel), plus
-``sparsity_weight`` x the per-ray sum of sample
-opacities (pushes fog in empty space below the occupancy threshold; it saturates on opaque
-surfaces, where 1 - exp(-tau) stops growing), plus ``distortion_weight`` x the mip-NeRF 360
-distortion loss (per ray, distances in world units), plus ``tv_density`` and
-``tv_features`` x the total variation of the grids over the cells the batch sampled (the
-plane's colour is smooth, so without these it is happy to be a blotchy fog).
+Schedule: progress ``p`` is ``step / steps`` when a step count is set (``steps`` argument or
+``config.steps``; reproducible), and the time budget is then only a cap (``budget_hit`` says
+whether it stopped the run early); without a step count ``p = seconds / budget_s``. The grid
+doubles its resolution when p passes each of ``config.upsample_at``, the learning rates
+decay exponentially from ``lr`` to ``lr * lr_decay`` over p, and training stops at p = 1.
+
+Loss per batch: MSE of sRGB-encoded clipped colours against the PNG's ``rgb * alpha`` (the
+metric's own space) plus ``linear_weight`` x MSE of linear radiance (the same target
+decoded) plus ``mask_weight`` x MSE of opacity against the PNG alpha, plus
+``label_weight`` x the cross-entropy of the per-ray id distribution (`nerf.render`) against
+the label PNG, plus ``depth_weight`` x the depth-supervision loss (`depth_loss`: DS-NeRF
+style Huber between the rendered expected depth and the dataset depth on foreground rays),
+plus ``sparsity_weight`` x the per-ray sum of sample opacities, plus ``distortion_weight`` x
+the mip-NeRF 360 distortion loss (per ray, distances in world units), plus ``tv_density``
+and ``tv_features`` x the total variation of the grids over the cells the batch sampled.
 
 Determinism: weights and batches come from ``seed`` (``torch.manual_seed`` and a seeded
-generator). When the step cap binds (``budget_s=None``), two runs with the same seed on the
-same CPU give identical checkpoints. When the time budget binds, the number of steps and
-the moments of the upsampling follow wall time, so they depend on the machine's load. On
-CUDA, ``index_add`` accumulates with atomics and is not bitwise reproducible.
+generator). With a step count (and the cap not hit) two runs with the same seed on the same
+CPU give identical checkpoints. When the time budget drives or cuts the schedule, the number
+of steps and the moments of the upsampling follow wall time, so they depend on the
+machine's load. On CUDA, ``index_add`` accumulates with atomics and is not bitwise
+reproducible.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ from nerf.data import Dataset, load_dataset
 from nerf.field import RadianceField
 from nerf.metrics import psnr_display
 from nerf.render import render_flat, render_rays
+
+LABEL_EPS = 1e-6  # floor of the probability in the label cross-entropy
 
 
 def srgb_torch(x: Tensor) -> Tensor:
@@ -89,6 +93,9 @@ def make_optimizer(field: RadianceField, config: NerfConfig) -> torch.optim.Opti
                "base": config.lr_features},
               {"params": list(field.head.parameters()), "lr": config.lr_head,
                "base": config.lr_head}]
+    if field.label_head is not None:
+        groups.append({"params": list(field.label_head.parameters()), "lr": config.lr_head,
+                       "base": config.lr_head})
     kw = {"fused": True} if field.lo.device.type in ("cpu", "cuda") else {}
     return torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15 if kw else 1e-8, **kw)
 
@@ -99,60 +106,84 @@ def evaluate(field: RadianceField, data: Dataset, n_views: int) -> float:
     scores = []
     for cam, img in list(zip(split.cameras, split.images, strict=True))[:n_views]:
         o, d = cam.rays()
-        rgb = render_flat(field, o, d, normals=False)["rgb"].cpu().numpy()
+        rgb = render_flat(field, o, d, normals=False, labels=False)["rgb"].cpu().numpy()
         scores.append(psnr_display(rgb.reshape(img.shape), img))
     return float(np.mean(scores))
 
 
-def _pixels(data: Dataset, device: torch.device) -> dict[str, Tensor]:
+def _pixels(data: Dataset, device: torch.device, labels: bool,
+            depth: bool) -> dict[str, Tensor]:
+    """Flat per-pixel training tensors: o, d [P, 3], display, rgb [P, 3], alpha [P] (and
+    labels [P] long, depth [P])."""
     split = data.splits["train"]
     os_, ds = zip(*(c.rays() for c in split.cameras), strict=True)
-    t = {"o": np.stack(os_), "d": np.stack(ds), "rgb": split.images}
+    t = {"o": np.stack(os_), "d": np.stack(ds), "display": split.display,
+         "rgb": split.images}
     out = {k: torch.as_tensor(v.reshape(-1, 3), dtype=torch.float32, device=device)
            for k, v in t.items()}
-    if split.masks is not None:
-        out["mask"] = torch.as_tensor(split.masks.reshape(-1), dtype=torch.float32,
-                                      device=device)
-    if split.depths is not None:
+    out["alpha"] = torch.as_tensor(split.alpha.reshape(-1), dtype=torch.float32, device=device)
+    if labels:
+        out["labels"] = torch.as_tensor(split.labels.reshape(-1).astype(np.int64),
+                                        device=device)
+    if depth:
         out["depth"] = torch.as_tensor(split.depths.reshape(-1), dtype=torch.float32,
                                        device=device)
     return out
 
 
-def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None = 180.0,
-          seed: int = 0, config: NerfConfig | dict | None = None,
-          progress: bool = True) -> dict:
-    """Train on the dataset in ``data_dir`` and write the checkpoint ``out_path``.
-
-    ``budget_s``: wall-clock seconds for the training loop, the held-out evaluations of the
-    curve excluded (None: only ``config.steps``).
-    Returns stats: steps, seconds, final held-out PSNR, model size, and ``curve`` (a list
-    of {seconds, step, psnr} on the held-out split).
-    """
+def _settings(config, budget_s, steps, depth_weight) -> NerfConfig:
     config = NerfConfig.from_dict(config)
+    over = {k: v for k, v in (("steps", steps), ("depth_weight", depth_weight)) if v is not None}
+    if over:
+        config = NerfConfig.from_dict(config.to_dict() | over)
     if budget_s is not None and not (isinstance(budget_s, (int, float)) and budget_s > 0
                                      and math.isfinite(budget_s)):
         raise ValueError(f"budget_s: expected a finite number of seconds > 0, got {budget_s!r}")
+    if budget_s is None and not config.steps:
+        raise ValueError("steps: expected a step count > 0 when there is no time budget "
+                         "(budget_s None)")
+    return config
+
+
+def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None = 180.0,
+          steps: int | None = None, depth_weight: float | None = None, seed: int = 0,
+          config: NerfConfig | dict | None = None, progress: bool = True) -> dict:
+    """Train on the dataset in ``data_dir`` and write the checkpoint ``out_path``.
+
+    ``steps``: a fixed step count (overrides ``config.steps``; None: the config's, where 0
+    means the time budget drives the schedule). ``budget_s``: wall-clock seconds for the
+    training loop, the held-out evaluations of the curve excluded; a cap when there is a
+    step count (None: no cap). ``depth_weight``: overrides ``config.depth_weight`` (default
+    0: no depth supervision). Returns stats: steps, seconds, budget_hit, inputs, final
+    held-out PSNR, model size, and ``curve`` (a list of {seconds, step, psnr} on the held-out
+    split).
+    """
+    config = _settings(config, budget_s, steps, depth_weight)
     threads = set_threads()
     device = best_device()
-    data = load_dataset(data_dir, margin=config.margin, below=config.below)
+    use_depth = config.depth_weight > 0
+    data = load_dataset(data_dir, depth=use_depth, box=config.box, margin=config.margin,
+                        near_fraction=config.near_fraction)
+    use_labels = bool(config.labels and data.has_labels and config.label_weight > 0)
+    n_labels = max(int(data.splits["train"].labels.max()) + 1, 2) if use_labels else 0
+    inputs = {"rgba": True, "depth": use_depth, "labels": use_labels}
     torch.manual_seed(seed)
     gen = torch.Generator(device=device).manual_seed(seed)
-    pix = _pixels(data, device)
-    target_disp = srgb_torch(pix["rgb"])
+    pix = _pixels(data, device, use_labels, use_depth)
     n_pix = pix["o"].shape[0]
-    field = RadianceField(data.bounds, config, res=level_res(config, 0)).to(device)
+    field = RadianceField(data.bounds, config, res=level_res(config, 0),
+                          n_labels=n_labels).to(device)
     opt = make_optimizer(field, config)
     level, curve, step = 0, [], 0
     next_eval = 1
     bar = tqdm(total=100, disable=not progress, desc="nerf train", unit="%")
     t_start = t_wall = time.perf_counter()
+    budget_hit = False
 
     def prog(seconds: float) -> float:
-        p = step / config.steps
-        if budget_s is not None:
-            p = max(p, seconds / budget_s)
-        return min(p, 1.0)
+        if config.steps:
+            return min(step / config.steps, 1.0)
+        return min(seconds / budget_s, 1.0)
 
     p = 0.0
     n_rays = config.batch_rays
@@ -166,13 +197,18 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         idx = torch.randint(0, n_pix, (n_rays,), generator=gen, device=device)
         offset = torch.rand(n_rays, generator=gen, device=device)
         out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
-                          distortion_loss=config.distortion_weight > 0)
-        loss = torch.mean((srgb_torch(out["rgb"]) - target_disp[idx]) ** 2)
+                          distortion_loss=config.distortion_weight > 0, labels=use_labels)
+        loss = torch.mean((srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
         if config.linear_weight:
             loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
-        if config.mask_weight and "mask" in pix:
-            loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["mask"][idx]) ** 2)
-        if config.depth_weight and "depth" in pix:
+        if config.mask_weight:
+            loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["alpha"][idx]) ** 2)
+        if use_labels:
+            probs = out["label_probs"]
+            p_true = probs.gather(1, pix["labels"][idx, None])[:, 0] / probs.sum(-1).clamp(
+                min=LABEL_EPS)
+            loss = loss - config.label_weight * torch.log(p_true.clamp(min=LABEL_EPS)).mean()
+        if use_depth:
             loss = loss + config.depth_weight * depth_loss(out["depth"], pix["depth"][idx],
                                                            config.depth_huber)
         if config.distortion_weight:
@@ -195,6 +231,10 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             field.update_occupancy()
         seconds = time.perf_counter() - t_start
         p = prog(seconds)
+        if config.steps and budget_s is not None and seconds >= budget_s and p < 1.0:
+            budget_hit, p = True, 1.0
+        elif not config.steps and p >= 1.0:
+            budget_hit = True
         bar.n = int(100 * p)
         bar.set_postfix(loss=f"{loss.item():.2e}", res=field.res, step=step,
                         rays=n_rays, refresh=False)
@@ -210,12 +250,14 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
                 next_eval += 1
     bar.close()
     field.update_occupancy()
-    stats = {"steps": step, "seconds": round(seconds, 3),
+    stats = {"steps": step, "steps_planned": config.steps or None, "budget_hit": budget_hit,
+             "inputs": inputs, "seconds": round(seconds, 3),
              "wall_seconds": round(time.perf_counter() - t_wall, 3), "psnr": curve[-1]["psnr"],
              "params": field.n_params(), "res": field.res, "shape": list(field.shape),
              "voxel": field.voxel, "device": str(device), "threads": threads, "seed": seed,
              "budget_s": budget_s, "bounds_source": data.bounds_source,
+             "bounds": data.bounds.to_dict(), "n_labels": n_labels,
              "train_views": len(data.splits["train"].cameras),
              "occupied": float(field.occ.float().mean())}
-    save_checkpoint(out_path, field, curve=curve, stats=stats)
+    save_checkpoint(out_path, field, curve=curve, stats=stats, inputs=inputs)
     return stats | {"curve": curve}
