@@ -1,43 +1,61 @@
-"""NeRF benchmark: held-out PSNR against training seconds, and model size against accuracy.
+"""NeRF benchmark: held-out PSNR, depth, normal and label accuracy against training time.
 
-    python benchmarks/nerf.py                 # main model, 180 s, on the benchmark scene
-    python benchmarks/nerf.py --sweep         # + grid resolution x feature width sweep
-    python benchmarks/nerf.py --data DIR      # on an existing dataset instead
+    python benchmarks/nerf.py                       # RGBA only, 180 s, the benchmark scene
+    python benchmarks/nerf.py --depth-weight 0.1    # the same with depth supervision
+    python benchmarks/nerf.py --steps 3000          # a fixed step count (budget = cap)
+    python benchmarks/nerf.py --ckpt M.pt           # score an existing checkpoint only
+    python benchmarks/nerf.py --sweep               # + grid resolution x feature width sweep
 
 The dataset is ``python -m reference dataset --scene benchmarks/nerf_scene.toml --views 60
 --res 100`` (a scene the NeRF was not tuned on), cached under ``.cache/benchmarks/nerf``.
-Scores: PSNR on display values (sRGB-encoded, clipped, data_range 1) over the test split;
-median foreground depth error (|depth - reference depth| where the reference hits
-something) over the test split; render seconds of one 800 x 800 view (a test camera at 8x).
-Times are wall clock on whatever else the machine is doing: say so when you quote them.
+Training reads the RGBA PNGs and the label PNGs (and the depth EXRs only with
+``--depth-weight`` > 0). Scores over the test split, against the reference's extras
+(``r_<i>.exr``, ``_depth.exr``, ``_normal.exr``, ``_mask.exr``, ``_label.png``):
+
+- PSNR on display values (sRGB-encoded, clipped, data_range 1) against the linear render;
+- depth error: median |depth - reference depth| where the reference hits something;
+- normal error: mean angle (degrees) between the NeRF normal and the reference normal, over
+  the pixels whose pixel-centre ray hits the sphere (id 1) or the plane (id 2), for every
+  normal method of `nerf.normals` (``smoothed`` at several blurs);
+- label accuracy: the fraction of pixels whose rendered id equals the reference's;
+- render seconds of one 800 x 800 view (a test camera at 8x).
+Times are wall clock on whatever else the machine is doing: quote the load average with them.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import imageio.v3 as iio
 import numpy as np
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
+# this file is benchmarks/nerf.py: without the root first, `import nerf` would import itself
 sys.path.insert(0, str(ROOT))
 
 import nerf  # noqa: E402
+from core.cameras import load_cameras  # noqa: E402
 from core.imageio import read_exr  # noqa: E402
 from core.scene import load_scene  # noqa: E402
-from nerf.data import load_dataset  # noqa: E402
 from nerf.metrics import depth_error, psnr_display  # noqa: E402
+from nerf.normals import normals_at  # noqa: E402
 
 SCENE = ROOT / "benchmarks" / "nerf_scene.toml"
 SWEEP = [(res, feat) for res in (96, 160, 224) for feat in (4, 8)]
+NORMALS = [("samples", 0.0), ("depth", 0.0), ("smoothed", 0.5), ("smoothed", 1.0),
+           ("smoothed", 1.5), ("smoothed", 2.0)]
+OBJECTS = {"sphere": 1, "plane": 2}
 
 
 def dataset(views: int, res: int) -> Path:
     key = load_scene(SCENE).key
-    out = ROOT / ".cache" / "benchmarks" / "nerf" / f"{key}_{views}_{res}"
+    out = ROOT / ".cache" / "benchmarks" / "nerf" / f"{key}_{views}_{res}_rgba"
     if not (out / "transforms_test.json").is_file():
         subprocess.run([sys.executable, "-m", "reference", "dataset", "--scene", str(SCENE),
                         "--views", str(views), "--res", str(res), "--out", str(out)],
@@ -45,63 +63,115 @@ def dataset(views: int, res: int) -> Path:
     return out
 
 
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(...) angle in degrees between unit vectors (..., 3)."""
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, -1), -1.0, 1.0)))
+
+
 def score(ckpt: Path, data_dir: Path, big_render: bool = True) -> dict:
+    """Held-out scores of a checkpoint (see the module docstring)."""
     field = nerf.load_checkpoint(ckpt)
-    split = load_dataset(data_dir).splits["test"]
-    psnrs, derr = [], []
-    for cam, img in zip(split.cameras, split.images, strict=True):
-        maps = nerf.render_camera(field, cam)
-        gt_depth = read_exr(data_dir / "test" / f"{cam.name}_depth.exr")
-        psnrs.append(psnr_display(maps["rgb"], img))
+    cams = load_cameras(data_dir / "transforms_test.json")
+    psnrs, derr, label_ok, label_n = [], [], 0, 0
+    nerr = {f"{m}:{b:g}": {o: [] for o in OBJECTS} for m, b in NORMALS}
+    for cam in cams:
+        stem = data_dir / "test" / cam.name
+        maps = nerf.render_camera(field, cam, normal_method="samples")
+        psnrs.append(psnr_display(maps["rgb"], read_exr(stem.with_suffix(".exr"))))
+        gt_depth = read_exr(stem.parent / f"{cam.name}_depth.exr")
         derr.append(depth_error(maps["depth"], gt_depth))
-    big = split.cameras[0].scaled(max(1, 800 // split.cameras[0].w))
+        gt_n = read_exr(stem.parent / f"{cam.name}_normal.exr")
+        mask = np.rint(read_exr(stem.parent / f"{cam.name}_mask.exr"))
+        o, d = cam.rays()
+        fg = maps["opacity"] > 0.01
+        pts = torch.as_tensor((o + maps["depth"][..., None] * d)[fg], dtype=torch.float32)
+        for m, b in NORMALS:
+            if m == "samples":
+                n = maps["normal"]
+            else:
+                n = np.zeros_like(maps["normal"])
+                with torch.no_grad():
+                    n[fg] = normals_at(field, pts, m, b).numpy()
+            for name, oid in OBJECTS.items():
+                sel = (mask == oid) & fg
+                nerr[f"{m}:{b:g}"][name].append(angle_deg(n[sel], gt_n[sel]))
+        if "labels" in maps:
+            gt_l = iio.imread(stem.parent / f"{cam.name}_label.png")
+            label_ok += int(np.sum(maps["labels"] == gt_l))
+            label_n += gt_l.size
     render_s = float("nan")
+    big = cams[0].scaled(max(1, 800 // cams[0].w))
     if big_render:
         t0 = time.perf_counter()
         nerf.render_camera(field, big)
         render_s = time.perf_counter() - t0
+    normals = {k: {o: float(np.mean(np.concatenate(v))) for o, v in per.items()}
+               for k, per in nerr.items()}
     return {"psnr": float(np.mean(psnrs)), "depth": float(np.median(derr)),
-            "render_s": render_s, "render_px": f"{big.w}x{big.h}"}
+            "normals": normals, "labels_acc": label_ok / label_n if label_n else None,
+            "render_s": render_s, "render_px": f"{big.w}x{big.h}", "inputs": field.inputs,
+            "stats": field.stats}
 
 
-def run_one(data_dir: Path, out: Path, budget: float, config: dict | None,
-            big_render: bool = True) -> dict:
-    stats = nerf.train(data_dir, out, budget_s=budget, seed=0, config=config, progress=False)
-    return stats | score(out, data_dir, big_render)
+def report(r: dict) -> None:
+    s = r["stats"]
+    print(f"\nmodel: res {s['res']} {s['shape']}, {s['params']:,} parameters, bounds from "
+          f"{s['bounds_source']}, inputs {r['inputs']}")
+    print(f"trained {s['steps']} steps in {s['seconds']:.0f} s (planned "
+          f"{s['steps_planned'] or 'by the budget'}, budget {s['budget_s']} s, cap hit: "
+          f"{s['budget_hit']}; {s['threads']} threads, {s['device']})")
+    if r.get("curve"):
+        print("\n| train s | step | held-out (val) PSNR dB |")
+        print("|--------:|-----:|----------------------:|")
+        for c in r["curve"]:
+            print(f"| {c['seconds']:7.1f} | {c['step']:5d} | {c['psnr']:21.2f} |")
+    print(f"\ntest PSNR {r['psnr']:.2f} dB, median depth error {r['depth']:.4f} "
+          f"({100 * r['depth'] / 4.03:.2f}% of 4.03), label accuracy "
+          f"{r['labels_acc'] if r['labels_acc'] is None else round(r['labels_acc'], 4)}, "
+          f"render {r['render_px']} {r['render_s']:.2f} s")
+    print("\n| normals | blur (voxels) | sphere error deg | plane error deg |")
+    print("|---|--:|--:|--:|")
+    for key, v in r["normals"].items():
+        m, b = key.split(":")
+        print(f"| {m} | {b} | {v['sphere']:.2f} | {v['plane']:.2f} |")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, help="dataset folder (default: the benchmark scene)")
     ap.add_argument("--budget-s", type=float, default=180.0)
+    ap.add_argument("--steps", type=int, default=None, help="fixed step count (budget = cap)")
+    ap.add_argument("--depth-weight", type=float, default=0.0)
+    ap.add_argument("--ckpt", type=Path, help="score this checkpoint instead of training")
+    ap.add_argument("--no-render-timing", action="store_true",
+                    help="skip the 800 x 800 render timing")
     ap.add_argument("--sweep", action="store_true", help="also sweep grid size x features")
     ap.add_argument("--sweep-budget-s", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=ROOT / ".cache" / "benchmarks" / "nerf")
     args = ap.parse_args(argv)
     data_dir = args.data or dataset(60, 100)
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"dataset: {data_dir}")
-
-    r = run_one(data_dir, args.out / "main.pt", args.budget_s, None)
-    print(f"\nmain model: res {r['res']} {r['shape']}, {r['params']:,} parameters, "
-          f"{r['steps']} steps in {r['seconds']:.0f} s ({r['threads']} threads, {r['device']})")
-    print("\n| train s | step | held-out (val) PSNR dB |")
-    print("|--------:|-----:|----------------------:|")
-    for c in r["curve"]:
-        print(f"| {c['seconds']:7.1f} | {c['step']:4d} | {c['psnr']:21.2f} |")
-    print(f"\ntest PSNR {r['psnr']:.2f} dB, median depth error {r['depth']:.4f} "
-          f"({100 * r['depth'] / 4.03:.2f}% of 4.03), render {r['render_px']} "
-          f"{r['render_s']:.2f} s")
-
+    print(f"dataset: {data_dir}; load average {os.getloadavg()[0]:.2f} at the start")
+    ckpt = args.ckpt
+    curve = None
+    if ckpt is None:
+        ckpt = args.out / "main.pt"
+        stats = nerf.train(data_dir, ckpt, budget_s=args.budget_s, steps=args.steps,
+                           depth_weight=args.depth_weight, seed=0, progress=False)
+        curve = stats["curve"]
+        print(f"load average {os.getloadavg()[0]:.2f} after training")
+    report(score(ckpt, data_dir, not args.no_render_timing) | {"curve": curve})
     if args.sweep:
         print(f"\nsweep, {args.sweep_budget_s:.0f} s each:")
         print("\n| res | features | params | steps | train s | test PSNR dB | depth err |")
         print("|----:|---------:|-------:|------:|--------:|-------------:|----------:|")
         for res, feat in SWEEP:
-            s = run_one(data_dir, args.out / f"sweep_{res}_{feat}.pt", args.sweep_budget_s,
-                        {"res": res, "features": feat}, big_render=False)
+            path = args.out / f"sweep_{res}_{feat}.pt"
+            s = nerf.train(data_dir, path, budget_s=args.sweep_budget_s, seed=0,
+                           config={"res": res, "features": feat}, progress=False)
+            r = score(path, data_dir, big_render=False)
             print(f"| {res} | {feat} | {s['params']:,} | {s['steps']} | {s['seconds']:.0f} | "
-                  f"{s['psnr']:.2f} | {s['depth']:.4f} |", flush=True)
+                  f"{r['psnr']:.2f} | {r['depth']:.4f} |", flush=True)
     return 0
 
 

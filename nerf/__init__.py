@@ -2,7 +2,8 @@
 
     >>> stats = nerf.train("data/", "nerf.pt", budget_s=180.0, seed=0)
     >>> field = nerf.load_checkpoint("nerf.pt")
-    >>> maps = nerf.render_camera(field, camera, k=1)   # rgb, depth, opacity, normal
+    >>> maps = nerf.render_camera(field, camera, k=1)   # rgb, depth, opacity, normal, labels
+    >>> sigma, lo, voxel = nerf.density_grid(field)      # the density on the grid points
 
 Dense density + feature grids (coarse to fine), a tiny view-dependent colour head and
 occupancy-based empty-space skipping, pure torch. ``render_camera(field, camera, k)`` returns
@@ -12,8 +13,9 @@ maps at sub-sample resolution (h*k, w*k): the same as rendering ``camera.scaled(
 from nerf.checkpoint import CheckpointError, load_checkpoint
 from nerf.config import ConfigError, NerfConfig
 from nerf.data import DatasetError, load_dataset
+from nerf.export import density_grid
 from nerf.render import render_camera
 from nerf.train import train
 
-__all__ = ["CheckpointError", "ConfigError", "DatasetError", "NerfConfig", "load_checkpoint",
-           "load_dataset", "render_camera", "train"]
+__all__ = ["CheckpointError", "ConfigError", "DatasetError", "NerfConfig", "density_grid",
+           "load_checkpoint", "load_dataset", "render_camera", "train"]

@@ -34,6 +34,7 @@ from torch import Tensor
 
 from core.cameras import Camera
 from nerf.field import RadianceField
+from nerf.normals import DEFAULT_BLUR, DEFAULT_METHOD, normals_at, raw_gradient_normals
 from nerf.sampler import march
 from nerf.volrend import accumulate, distortion, render_weights
 
@@ -145,7 +146,7 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                     lsum.index_add_(0, gi[heavy], w[heavy, None] * probs[0])
                 if normals:
                     nh = heavy & (w > NORMAL_WEIGHT_THRESHOLD)
-                    nsum.index_add_(0, gi[nh], w[nh, None] * _unit_normals(field, s.u[nh]))
+                    nsum.index_add_(0, gi[nh], w[nh, None] * raw_gradient_normals(field, s.u[nh]))
             opacity.index_add_(0, gi, w)
             dsum.index_add_(0, gi, w * s.t)
             tau_sum.index_add_(0, gi, tau.to(torch.float64))
@@ -161,19 +162,15 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     return out
 
 
-def _unit_normals(field: RadianceField, u: Tensor) -> Tensor:
-    """[S, 3] unit -grad(raw density) at voxel coords ``u`` (gradient in voxel units)."""
-    with torch.enable_grad():
-        u = u.clone().requires_grad_(True)
-        (g,) = torch.autograd.grad(field.raw_density(u).sum(), u)
-    return -g / g.norm(dim=-1, keepdim=True).clamp(min=1e-12)
-
-
 @torch.no_grad()
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 rays_d: np.ndarray | Tensor, *, normals: bool = True, labels: bool = True,
+                normal_method: str = DEFAULT_METHOD, normal_blur: float = DEFAULT_BLUR,
                 chunk: int = CHUNK) -> dict[str, Tensor]:
-    """Render [N, 3] rays in chunks (no gradients); tensors on the field's device."""
+    """Render [N, 3] rays in chunks (no gradients); tensors on the field's device.
+
+    ``normal_method``: see `nerf.normals` (``samples``: averaged over the samples as the
+    march goes; ``depth``, ``smoothed``: at the expected-depth point)."""
     dev = field.lo.device
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
@@ -185,7 +182,14 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     try:
         for i in range(0, o.shape[0], chunk):
             r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
-                                        normals=normals, labels=labels)
+                                        normals=normals and normal_method == "samples",
+                                        labels=labels)
+            if normals and normal_method != "samples":
+                fg = r["opacity"] > DEPTH_MIN_OPACITY
+                nrm = torch.zeros_like(o[i:i + chunk])
+                pts = o[i:i + chunk][fg] + r["depth"][fg, None] * d[i:i + chunk][fg]
+                nrm[fg] = normals_at(field, pts, normal_method, normal_blur)
+                r["normal"] = nrm
             for k, v in r.items():
                 if isinstance(v, Tensor) and v.ndim > 0:
                     parts.setdefault(k, []).append(v)
@@ -194,7 +198,9 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     return {k: torch.cat(v, 0) for k, v in parts.items()}
 
 
-def render_camera(field: RadianceField, camera: Camera, k: int = 1) -> dict[str, np.ndarray]:
+def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
+                  normal_method: str = DEFAULT_METHOD,
+                  normal_blur: float = DEFAULT_BLUR) -> dict[str, np.ndarray]:
     """Render a camera at k x k sub-samples per pixel.
 
     Returns float32 numpy maps at sub-sample resolution, i.e. what
@@ -210,7 +216,8 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1) -> dict[str,
     threads = torch.get_num_threads()
     torch.set_num_threads(RENDER_THREADS)
     try:
-        out = render_flat(field, rays_o, rays_d, normals=True)
+        out = render_flat(field, rays_o, rays_d, normals=True, normal_method=normal_method,
+                          normal_blur=normal_blur)
     finally:
         torch.set_num_threads(threads)
     shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "opacity": (hk, wk),

@@ -1,21 +1,24 @@
-"""Broken datasets and checkpoints are refused with one clear line (API and CLI, exit 2)."""
+"""What training reads: the transforms and the RGBA PNGs, nothing else required. Broken
+datasets and checkpoints are refused with one clear line (API and CLI, exit 2)."""
 
 from __future__ import annotations
 
 import json
+import shutil
 
+import imageio.v3 as iio
 import numpy as np
 import pytest
 import torch
 from test_nerf_toyscene import write_toy_dataset
 
 from core.cli import run
-from core.imageio import write_exr
-from core.scene import Scene
 from nerf.__main__ import PROG, main
-from nerf.bounds import Box, camera_bounds, scene_bounds
+from nerf.bounds import Box, camera_bounds
 from nerf.checkpoint import CheckpointError, load_checkpoint
 from nerf.data import DatasetError, load_dataset
+
+HALF = 4.03 * 1.02  # toy cameras at radius 4.03 around the origin, margin 2%
 
 
 @pytest.fixture(scope="module")
@@ -24,43 +27,76 @@ def toy(tmp_path_factory):
 
 
 def _copy(toy, tmp_path):
-    import shutil
-
     dst = tmp_path / "data"
     shutil.copytree(toy, dst)
     return dst
 
 
-def test_loads_splits_masks_and_bounds(toy):
+def test_loads_rgba_alpha_labels_and_camera_bounds(toy):
     data = load_dataset(toy)
     assert set(data.splits) == {"train", "val", "test"}
     tr = data.splits["train"]
-    assert tr.images.shape == (2, 12, 12, 3) and tr.masks.shape == (2, 12, 12)
-    assert tr.depths.shape == (2, 12, 12) and np.array_equal(tr.masks, tr.depths > 0)
-    assert np.all(tr.depths[tr.masks] > 0)
-    # scene.toml: the square plane of half side 4 grown by 2% of 4, z from -0.08 to 1.08
-    assert data.bounds_source == "scene.toml"
-    assert np.allclose(data.bounds.lo, (-4.08, -4.08, -0.08))
-    assert np.allclose(data.bounds.hi, (4.08, 4.08, 1.08))
+    assert tr.display.shape == tr.images.shape == (2, 12, 12, 3)
+    assert tr.alpha.shape == (2, 12, 12) and tr.alpha.min() >= 0 and tr.alpha.max() == 1
+    assert tr.labels.dtype == np.uint8 and set(np.unique(tr.labels)) <= {0, 1, 2}
+    assert np.all(tr.alpha[tr.labels > 0] > 0)  # a hit pixel centre is (partly) covered
+    assert tr.depths is None  # read only when depth supervision asks for it
+    assert load_dataset(toy, depth=True).splits["train"].depths.shape == (2, 12, 12)
+    # composited over black: straight colour x alpha, no brighter than 1
+    raw = iio.imread(toy / "train" / "r_0.png") / 255.0
+    assert np.allclose(tr.display[0], raw[..., :3] * raw[..., 3:], atol=1e-6)
+    # bounds from the cameras: a cube around the point they look at (the origin)
+    assert data.bounds_source == "cameras"
+    assert np.allclose(data.bounds.lo, -HALF, atol=1e-6)
+    assert np.allclose(data.bounds.hi, HALF, atol=1e-6)
+    assert np.isclose(data.bounds.near, 0.5 * 4.03)
+    for cam in tr.cameras:  # every camera inside the box, beyond ``near`` of the centre
+        assert np.all(np.abs(cam.origin) < HALF)
 
 
-def test_bounds_from_cameras_contain_the_look_at_point(toy):
-    data = load_dataset(toy)
-    box = camera_bounds(data.splits["train"].cameras + data.splits["val"].cameras)
-    # cameras at radius 4.03 look at the origin: centre ~0, half side 4.03 tan(0.375) sqrt 2
-    half = 4.03 * np.tan(0.5 * 0.7494921684265137) * np.sqrt(2)
-    assert np.allclose(np.add(box.lo, box.hi) / 2, 0, atol=1e-6)
-    assert np.allclose(np.subtract(box.hi, box.lo) / 2, half, rtol=1e-6)
+def test_no_scene_file_and_no_exr_are_read(toy, tmp_path):
+    d = _copy(toy, tmp_path)
+    (d / "scene.toml").write_text("this is not a scene file [")
+    for exr in d.rglob("*.exr"):
+        exr.unlink()
+    data = load_dataset(d)
+    assert data.bounds == load_dataset(toy).bounds
+    with pytest.raises(DatasetError, match=r"depth: missing r_0_depth\.exr .*depth_weight > 0"):
+        load_dataset(d, depth=True)
+
+
+def test_configured_box(toy):
+    data = load_dataset(toy, box=(-4, -4, -0.5, 4, 4, 1.5))
+    assert data.bounds_source == "config" and data.bounds.hi == (4.0, 4.0, 1.5)
+    with pytest.raises(ValueError, match="config.box: expected 6 numbers"):
+        load_dataset(toy, box=(0, 1))
     with pytest.raises(ValueError, match="bounds: expected finite lo < hi"):
         Box((0, 0, 0), (1, 1, 0))
-    assert np.isclose(scene_bounds(Scene()).hi[2], 1.08)
+    # the look-at point of cameras aimed elsewhere moves the cube with it
+    from core.cameras import Camera, hemisphere_views
+
+    cams = [Camera(m, 8, 8) for m in hemisphere_views(5, target=(1.0, 2.0, 0.5))]
+    box = camera_bounds(cams, margin=0.0)
+    assert np.allclose(np.add(box.lo, box.hi) / 2, (1.0, 2.0, 0.5), atol=1e-6)
+    assert np.allclose(np.subtract(box.hi, box.lo) / 2, 4.03, atol=1e-6)
+
+
+def test_png_without_alpha_is_refused(toy, tmp_path, capsys):
+    d = _copy(toy, tmp_path)
+    png = d / "val" / "r_1.png"
+    iio.imwrite(png, iio.imread(png)[..., :3])
+    with pytest.raises(DatasetError, match=r"image: .*r_1\.png has no alpha channel"):
+        load_dataset(d)
+    out = tmp_path / "m.pt"
+    assert run(main, ["train", "--data", str(d), "--out", str(out)], PROG) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "has no alpha channel" in err and not out.exists()
 
 
 def test_missing_image(toy, tmp_path):
     d = _copy(toy, tmp_path)
-    (d / "train" / "r_1.exr").unlink()
     (d / "train" / "r_1.png").unlink()
-    with pytest.raises(DatasetError, match=r"image: missing r_1\.exr or r_1\.png in .*train"):
+    with pytest.raises(DatasetError, match=r"image: missing r_1\.png in .*train"):
         load_dataset(d)
 
 
@@ -74,12 +110,25 @@ def test_malformed_json(toy, tmp_path):
         load_dataset(d)
 
 
-def test_wrong_image_size(toy, tmp_path):
+def test_wrong_image_and_label_size(toy, tmp_path):
     d = _copy(toy, tmp_path)
-    write_exr(d / "test" / "r_0.exr", np.zeros((10, 12, 3), np.float32))
-    with pytest.raises(DatasetError, match=r"image: .*r_0 is 12x10; the transforms file says "
-                                           r"12x12"):
+    iio.imwrite(d / "test" / "r_0.png", np.zeros((10, 12, 4), np.uint8))
+    with pytest.raises(DatasetError, match=r"image: .*r_0\.png is 12x10; the transforms file "
+                                           r"says 12x12"):
         load_dataset(d)
+    d2 = _copy(toy, tmp_path / "b")
+    iio.imwrite(d2 / "test" / "r_0_label.png", np.zeros((12, 12, 3), np.uint8))
+    with pytest.raises(DatasetError, match=r"labels: .*r_0_label\.png .* expected an 8-bit "
+                                           r"single-channel PNG"):
+        load_dataset(d2)
+
+
+def test_labels_are_optional(toy, tmp_path):
+    d = _copy(toy, tmp_path)
+    (d / "train" / "r_0_label.png").unlink()  # one frame without: the split has none
+    data = load_dataset(d)
+    assert data.splits["train"].labels is None and not data.has_labels
+    assert data.splits["val"].labels is not None
 
 
 def test_missing_train_split(tmp_path):
@@ -96,7 +145,7 @@ def test_bad_checkpoints(tmp_path):
     with pytest.raises(CheckpointError, match="is not a nerf-relight-grid checkpoint"):
         load_checkpoint(p)
     torch.save({"format": "nerf-relight-grid", "version": 99}, p)
-    with pytest.raises(CheckpointError, match="has version 99; this code reads versions 1, 2"):
+    with pytest.raises(CheckpointError, match="has version 99; this code reads versions 1, 2, 3"):
         load_checkpoint(p)
     with pytest.raises(CheckpointError, match="checkpoint: file not found"):
         load_checkpoint(tmp_path / "absent.pt")
@@ -104,13 +153,17 @@ def test_bad_checkpoints(tmp_path):
 
 def test_cli_refuses_with_one_line_and_exit_2(toy, tmp_path, capsys):
     d = _copy(toy, tmp_path)
-    (d / "val" / "r_0.exr").unlink()
     (d / "val" / "r_0.png").unlink()
     out = tmp_path / "m.pt"
     assert run(main, ["train", "--data", str(d), "--out", str(out)], PROG) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith(f"{PROG}: error: image: missing r_0.exr")
+    assert err.count("\n") == 1 and err.startswith(f"{PROG}: error: image: missing r_0.png")
     assert not out.exists()
+    for args, field in ((["--steps", "0"], "--steps"), (["--depth-weight", "-1"],
+                                                         "--depth-weight")):
+        assert run(main, ["train", "--data", str(toy), "--out", str(out), *args], PROG) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and field in err and not out.exists()
     (tmp_path / "junk.pt").write_bytes(b"xx")
     code = run(main, ["render", "--ckpt", str(tmp_path / "junk.pt"), "--cameras",
                       str(toy / "transforms_test.json"), "--out", str(tmp_path / "r")], PROG)

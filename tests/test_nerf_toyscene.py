@@ -1,7 +1,9 @@
 """A stand-in for ``python -m reference dataset``: a tiny numpy ray tracer of the contract's
 scene (Lambert + normalised Phong sphere on a square Lambertian plane, one point light, hard
-shadow, ambient, black background), written as a NeRF-synthetic dataset. The NeRF tests train
-on it so they need neither Mitsuba nor minutes. Its own closed-form checks are below.
+shadow, ambient, black background), written as a NeRF-synthetic dataset: RGBA PNGs (2 x 2
+sub-samples: alpha = coverage) and, as extras, label PNGs and depth EXRs; no scene file.
+The NeRF tests train on it so they need neither Mitsuba nor minutes. Its own closed-form
+checks are below.
 """
 
 from __future__ import annotations
@@ -11,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from core.atomic import atomic_write_text
-from core.cameras import Camera, hemisphere_views, write_cameras
-from core.imageio import write_exr, write_png
+from core.atomic import atomic_write_bytes
+from core.cameras import Camera, box_downsample, hemisphere_views, write_cameras
+from core.imageio import to_png_bytes, write_exr
 from core.scene import Scene
 
 
@@ -28,7 +30,8 @@ def _sphere_t(o: np.ndarray, d: np.ndarray, c, r: float) -> np.ndarray:
 
 
 def trace(scene: Scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
-    """Composite radiance [..., 3] and Euclidean depth [...] (0 on background)."""
+    """Composite radiance [..., 3], Euclidean depth [...] (0 on background) and object ids
+    [...] (0 none, 1 sphere, 2 plane)."""
     sp, pl, li = scene.sphere, scene.plane, scene.light
     ts = _sphere_t(o, d, sp.center, sp.radius)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -55,12 +58,16 @@ def trace(scene: Scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
     lobe = sp.specular * (sp.shininess + 2) / (2 * math.pi) * rv ** sp.shininess
     spec = np.where(on_sphere, lobe, 0.0)[..., None] * e
     rgb = rho * np.asarray(scene.ambient.radiance) + rho / math.pi * e + spec
-    return {"rgb": np.where(hit[..., None], rgb, 0.0), "depth": t0}
+    ids = np.where(hit, np.where(on_sphere, 1, 2), 0)
+    return {"rgb": np.where(hit[..., None], rgb, 0.0), "depth": t0, "ids": ids}
 
 
 def write_toy_dataset(out: str | Path, *, scene: Scene | None = None, res: int = 32,
-                      views: int = 16, seed: int = 0) -> Path:
-    """A NeRF-synthetic dataset like the reference's: 2 val and 2 test views, the rest train."""
+                      views: int = 16, seed: int = 0, extras: bool = True) -> Path:
+    """A NeRF-synthetic dataset like the reference's: 2 val and 2 test views, the rest train.
+    ``extras``: also ``<frame>_label.png`` and ``<frame>_depth.exr`` (pixel centres)."""
+    from reference.dataset import rgba_u8
+
     out = Path(out)
     scene = scene or Scene()
     mats = hemisphere_views(views, seed=seed)
@@ -69,15 +76,18 @@ def write_toy_dataset(out: str | Path, *, scene: Scene | None = None, res: int =
     for split, ms in splits.items():
         cams = [Camera(m, res, res, name=f"r_{i}") for i, m in enumerate(ms)]
         for cam in cams:
-            o, d = cam.rays()
-            img = trace(scene, o, d)
+            sub = trace(scene, *cam.rays(2))
+            rgba = rgba_u8(box_downsample(sub["rgb"], 2),
+                           box_downsample((sub["ids"] > 0).astype(np.float64), 2))
             stem = out / split / cam.name
-            write_exr(stem.with_suffix(".exr"), img["rgb"])
-            write_png(stem.with_suffix(".png"), img["rgb"])
-            write_exr(stem.parent / f"{cam.name}_depth.exr", img["depth"])
+            atomic_write_bytes(stem.with_suffix(".png"), to_png_bytes(rgba))
+            if extras:
+                img = trace(scene, *cam.rays())
+                atomic_write_bytes(stem.parent / f"{cam.name}_label.png",
+                                   to_png_bytes(img["ids"].astype(np.uint8)))
+                write_exr(stem.parent / f"{cam.name}_depth.exr", img["depth"])
         write_cameras(out / f"transforms_{split}.json", cams,
                       [f"./{split}/{c.name}" for c in cams])
-    atomic_write_text(out / "scene.toml", scene.to_toml())
     return out
 
 
