@@ -177,3 +177,58 @@ def test_terminating_render_matches_the_full_render(monkeypatch):
     early = render_rays_terminating(field, o, d, normals=True)
     assert torch.allclose(early["opacity"], full["opacity"], atol=2e-3)
     assert torch.allclose(early["rgb"], full["rgb"], atol=2e-2)
+
+
+def _sdf_field(sdf, res: int = 41):
+    """A field whose raw density is a steep ramp across the zero set of ``sdf`` (world
+    points [P, 3] -> [P]): opaque inside, empty outside."""
+    box = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    field = RadianceField(box, NerfConfig(res=res, coarse_levels=0, upsample_at=()))
+    ax = [torch.arange(n, dtype=torch.float32) * field.voxel - 1.0 for n in field.shape]
+    pts = torch.stack(torch.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    with torch.no_grad():
+        field.density.copy_((-sdf(pts) / field.voxel * 4.0).clamp(-20, 20)[:, None] + 10.0)
+    field.update_occupancy()
+    return field
+
+
+@pytest.mark.parametrize("method", ["depth", "smoothed"])
+def test_normals_of_a_plane_and_a_sphere(method):
+    from nerf.normals import normals_at
+
+    g = torch.Generator().manual_seed(1)
+    tilt = torch.tensor([0.0, 0.0, 1.0])
+    plane = _sdf_field(lambda p: p @ tilt - 0.1)
+    pts = torch.rand(200, 3, generator=g) * 1.2 - 0.6
+    pts[:, 2] = 0.1
+    n = normals_at(plane, pts, method)
+    err = torch.rad2deg(torch.arccos((n @ tilt).clamp(-1, 1)))
+    assert float(err.max()) < 0.5, float(err.max())
+    sphere = _sdf_field(lambda p: p.norm(dim=-1) - 0.6)
+    dirs = torch.randn(200, 3, generator=g)
+    dirs = dirs / dirs.norm(dim=-1, keepdim=True)
+    n = normals_at(sphere, 0.6 * dirs, method)
+    err = torch.rad2deg(torch.arccos((n * dirs).sum(-1).clamp(-1, 1)))
+    assert float(err.mean()) < 2.0, float(err.mean())
+    # twin: a plane tilted by 10 degrees is measured as tilted, far above the floor
+    t = torch.tensor([0.0, math.sin(math.radians(10)), math.cos(math.radians(10))])
+    tilted = _sdf_field(lambda p: p @ t - 0.1)
+    pts[:, 2] = (0.1 - pts[:, 1] * t[1]) / t[2]
+    n = normals_at(tilted, pts, method)
+    err = torch.rad2deg(torch.arccos((n @ tilt).clamp(-1, 1)))
+    assert float(err.mean()) > 9.0
+
+
+def test_density_grid_is_the_fields_density_at_the_grid_points():
+    from nerf.export import density_grid
+
+    field, _, _ = _blob_field()
+    sigma, lo, voxel = density_grid(field)
+    assert sigma.shape == tuple(field.shape) and sigma.dtype == np.float32
+    assert sigma.flags["C_CONTIGUOUS"] and lo.dtype == np.float64 and voxel == field.voxel
+    g = torch.Generator().manual_seed(2)
+    ijk = torch.stack([torch.randint(0, n - 1, (50,), generator=g) for n in field.shape], -1)
+    idx, w = field.corners(ijk.float())
+    want, _ = field.sigma(idx, w, tv=False)
+    got = sigma[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
+    assert np.allclose(got, want.detach().numpy(), rtol=1e-5)
