@@ -16,7 +16,8 @@ Training reads the RGBA PNGs and the label PNGs (and the depth EXRs only with
 - depth error: median |depth - reference depth| where the reference hits something;
 - normal error: mean angle (degrees) between the NeRF normal and the reference normal, over
   the pixels whose pixel-centre ray hits the sphere (id 1) or the plane (id 2), for every
-  normal method of `nerf.normals` (``smoothed`` at several blurs);
+  normal method of `nerf.normals` (``smoothed`` at several blurs); also the median, and the
+  mean off silhouettes (each object's mask eroded by ``ERODE`` pixels);
 - label accuracy: the fraction of pixels whose rendered id equals the reference's;
 - render seconds of one 800 x 800 view (a test camera at 8x).
 Times are wall clock on whatever else the machine is doing: quote the load average with them.
@@ -34,6 +35,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import torch
+from scipy.ndimage import binary_erosion
 
 ROOT = Path(__file__).resolve().parents[1]
 # this file is benchmarks/nerf.py: without the root first, `import nerf` would import itself
@@ -51,6 +53,7 @@ SWEEP = [(res, feat) for res in (96, 160, 224) for feat in (4, 8)]
 NORMALS = [("samples", 0.0), ("depth", 0.0), ("smoothed", 0.5), ("smoothed", 1.0),
            ("smoothed", 1.5), ("smoothed", 2.0)]
 OBJECTS = {"sphere": 1, "plane": 2}
+ERODE = 2  # pixels: "off silhouettes"
 
 
 def dataset(views: int, res: int) -> Path:
@@ -94,7 +97,8 @@ def score(ckpt: Path, data_dir: Path, big_render: bool = True) -> dict:
                     n[fg] = normals_at(field, pts, m, b).numpy()
             for name, oid in OBJECTS.items():
                 sel = (mask == oid) & fg
-                nerr[f"{m}:{b:g}"][name].append(angle_deg(n[sel], gt_n[sel]))
+                inner = binary_erosion(mask == oid, iterations=ERODE)[sel]
+                nerr[f"{m}:{b:g}"][name].append((angle_deg(n[sel], gt_n[sel]), inner))
         if "labels" in maps:
             gt_l = iio.imread(stem.parent / f"{cam.name}_label.png")
             label_ok += int(np.sum(maps["labels"] == gt_l))
@@ -105,8 +109,14 @@ def score(ckpt: Path, data_dir: Path, big_render: bool = True) -> dict:
         t0 = time.perf_counter()
         nerf.render_camera(field, big)
         render_s = time.perf_counter() - t0
-    normals = {k: {o: float(np.mean(np.concatenate(v))) for o, v in per.items()}
-               for k, per in nerr.items()}
+    normals = {}
+    for k, per in nerr.items():
+        normals[k] = {}
+        for o, v in per.items():
+            err = np.concatenate([e for e, _ in v])
+            inner = np.concatenate([i for _, i in v])
+            normals[k][o] = {"mean": float(err.mean()), "median": float(np.median(err)),
+                             "inner": float(err[inner].mean())}
     return {"psnr": float(np.mean(psnrs)), "depth": float(np.median(derr)),
             "normals": normals, "labels_acc": label_ok / label_n if label_n else None,
             "render_s": render_s, "render_px": f"{big.w}x{big.h}", "inputs": field.inputs,
@@ -129,11 +139,14 @@ def report(r: dict) -> None:
           f"({100 * r['depth'] / 4.03:.2f}% of 4.03), label accuracy "
           f"{r['labels_acc'] if r['labels_acc'] is None else round(r['labels_acc'], 4)}, "
           f"render {r['render_px']} {r['render_s']:.2f} s")
-    print("\n| normals | blur (voxels) | sphere error deg | plane error deg |")
+    print(f"\nnormal error, degrees: mean / median / mean off silhouettes ({ERODE} px)")
+    print("\n| normals | blur (voxels) | sphere | plane |")
     print("|---|--:|--:|--:|")
     for key, v in r["normals"].items():
         m, b = key.split(":")
-        print(f"| {m} | {b} | {v['sphere']:.2f} | {v['plane']:.2f} |")
+        cells = [f"{x['mean']:.2f} / {x['median']:.2f} / {x['inner']:.2f}"
+                 for x in (v["sphere"], v["plane"])]
+        print(f"| {m} | {b} | {cells[0]} | {cells[1]} |")
 
 
 def main(argv=None) -> int:

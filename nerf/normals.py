@@ -27,7 +27,7 @@ from nerf.grid import trilinear
 
 METHODS = ("samples", "depth", "smoothed")
 DEFAULT_METHOD = "smoothed"
-DEFAULT_BLUR = 1.0  # voxels (Gaussian sigma) for ``smoothed``
+DEFAULT_BLUR = 1.5  # voxels (Gaussian sigma) for ``smoothed``: the best of 0.5-3 measured
 
 
 def unit(v: Tensor) -> Tensor:

@@ -6,8 +6,10 @@ Outputs per ray:
 - ``opacity`` [N]: accumulated alpha sum_i w_i;
 - ``depth`` [N]: expected termination distance along the unit ray normalised by opacity,
   sum_i w_i t_i / opacity, and 0 where opacity < ``DEPTH_MIN_OPACITY`` (background);
-- ``normal`` [N, 3] (on request): the weight-averaged unit normals -grad(sigma)/|grad(sigma)|
-  of the density field, renormalised; 0 where opacity < ``DEPTH_MIN_OPACITY``.
+- ``normal`` [N, 3] (on request): unit world normals, 0 where opacity <
+  ``DEPTH_MIN_OPACITY``; `render_rays` and ``normal_method="samples"`` average the unit
+  -grad(sigma) of the samples by weight, `render_flat` / `render_camera` by default take
+  `nerf.normals`' ``smoothed`` normal at the expected-depth point (the measured best).
 - ``label_probs`` [N, n_labels] (fields with a label head, on request): per-ray
   distribution over object ids, id 0 = 1 - opacity, ids 1.. the composited softmax of the
   label head; `render_camera` gives ``labels``, its argmax as uint8, 0 where the opacity is
