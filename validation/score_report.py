@@ -1,0 +1,99 @@
+"""``report.html`` of `validation.score`: one file, its images embedded as PNG data URIs.
+
+Tables: a summary per component x region over all views (PSNR pooled: the PSNR of the mean
+MSE; SSIM the mean; the largest linear max-abs error), then every view x component x region.
+Images for the first views kept: truth, prediction and the error heat map of every component
+given (|display(truth) - display(prediction)|, max over channels, black 0 to yellow
+`validation.images.ERR_SCALE`), and the regions of the truth's mask.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+from pathlib import Path
+
+import numpy as np
+
+from core.imageio import to_png_bytes
+from validation.images import ERR_SCALE, error_map
+from validation.metrics import display, finite, pooled_psnr
+from validation.summary import fmt, fmt_db, group
+
+TEMPLATE = "score.html.j2"
+
+
+def _u8(x: np.ndarray) -> np.ndarray:
+    return np.round(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def _uri(u8: np.ndarray) -> str:
+    return "data:image/png;base64," + base64.b64encode(to_png_bytes(u8)).decode("ascii")
+
+
+def preview_uri(img: np.ndarray, component: str) -> str:
+    """A linear component (h, w, 3) or shadow (h, w) as it is compared (display values)."""
+    return _uri(_u8(display(finite(img)[0], component)))
+
+
+def heat_uri(err: np.ndarray) -> str:
+    """An (h, w) display-value error on the inferno map, 0 black, ``ERR_SCALE`` yellow."""
+    from matplotlib import colormaps
+
+    return _uri(_u8(colormaps["inferno"](np.clip(err / ERR_SCALE, 0.0, 1.0))[..., :3]))
+
+
+def mask_uri(mask: np.ndarray) -> str:
+    """Object ids (h, w) as colours: 0 black, 1 sphere orange, 2 plane grey, others hues."""
+    from matplotlib import colormaps
+
+    ids = np.rint(mask).astype(np.int64)
+    rgb = np.zeros((*ids.shape, 3))
+    rgb[ids == 1] = (0.95, 0.6, 0.1)
+    rgb[ids == 2] = (0.6, 0.6, 0.6)
+    for i in np.unique(ids[ids > 2]):
+        rgb[ids == i] = colormaps["tab10"](int(i) % 10)[:3]
+    return _uri(_u8(rgb))
+
+
+def summary(rows: list[dict]) -> list[dict]:
+    out = []
+    for (c, reg), rs in group(rows, ("component", "region")).items():
+        ss = [r["ssim"] for r in rs if not math.isnan(r["ssim"])]
+        errs = [r["max_abs_err"] for r in rs if not math.isnan(r["max_abs_err"])]
+        out.append({"component": c, "region": reg, "views": len(rs),
+                    "psnr": fmt_db(pooled_psnr([r["mse"] for r in rs])),
+                    "psnr_min": fmt_db(min((r["psnr"] for r in rs if not math.isnan(r["psnr"])),
+                                                default=math.nan)),
+                    "ssim": fmt(sum(ss) / len(ss) if ss else math.nan),
+                    "max_abs_err": fmt(max(errs) if errs else math.nan, 6),
+                    "nonfinite": sum(r["nonfinite"] for r in rs)})
+    return out
+
+
+def _rows(rows: list[dict]) -> list[dict]:
+    return [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
+             "max_abs_err": fmt(r["max_abs_err"], 6), "mse": f"{r['mse']:.3g}"} for r in rows]
+
+
+def _images(kept: list[dict]) -> list[dict]:
+    views = []
+    for k in kept:
+        comps = [{"name": c, "truth": preview_uri(k["truth"][c], c),
+                  "pred": preview_uri(k["pred"][c], c),
+                  "err": heat_uri(error_map(k["truth"][c], k["pred"][c], c))}
+                 for c in k["pred"]]
+        views.append({"view": k["view"], "mask": mask_uri(k["mask"]), "components": comps})
+    return views
+
+
+def report_html(rows: list[dict], kept: list[dict], *, truth: str, pred: str) -> str:
+    """The page. ``rows``: `validation.score.score_trees` rows; ``kept``: its kept frames."""
+    import jinja2
+
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(Path(__file__).resolve().parent / "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
+    return env.get_template(TEMPLATE).render(
+        truth=truth, pred=pred, n_views=len({r["view"] for r in rows}), summary=summary(rows),
+        rows=_rows(rows), views=_images(kept), err_scale=ERR_SCALE)
