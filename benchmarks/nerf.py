@@ -1,8 +1,8 @@
 """NeRF benchmark: held-out PSNR against training seconds, and model size against accuracy.
 
-    python benchmarks/nerf.py                 # main model, 180 s, on the benchmark scene
-    python benchmarks/nerf.py --sweep         # + grid resolution x feature width sweep
-    python benchmarks/nerf.py --data DIR      # on an existing dataset instead
+    python -m benchmarks.nerf                 # main model, 180 s, on the benchmark scene
+    python -m benchmarks.nerf --sweep         # + grid resolution x feature width sweep
+    python -m benchmarks.nerf --data DIR      # on an existing dataset instead
 
 The dataset is ``python -m reference dataset --scene benchmarks/nerf_scene.toml --views 60
 --res 100`` (a scene the NeRF was not tuned on), cached under ``.cache/benchmarks/nerf``.
@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import nerf  # noqa: E402
 from core.imageio import read_exr  # noqa: E402

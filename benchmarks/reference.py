@@ -10,21 +10,19 @@ Prints three tables:
    a kernel is new if it missed the in-memory cache); should be 0 after the first render;
 
 and, with ``--accuracy``, the PSNR of every component against the closed form of
-``tests/closed_form.py`` for the scenes under ``scenes/``.
+``reference/closed_form.py`` for the scenes under ``scenes/``.
 
-    .venv/bin/python benchmarks/reference.py [--reps 3] [--accuracy] [--no-timing]
+    .venv/bin/python -m benchmarks.reference [--reps 3] [--accuracy] [--no-timing]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 from core.cameras import Camera, hemisphere_views  # noqa: E402
 from core.mitsuba_env import import_drjit, import_mitsuba  # noqa: E402
@@ -60,12 +58,11 @@ def time_views(r, cams, k: int, fn: str = "render") -> tuple[float, float]:
 
 
 def accuracy_rows(res: int, k: int) -> list[list[str]]:
-    sys.path.insert(0, str(ROOT / "tests"))
-    import closed_form as cf
     import numpy as np
     from skimage.metrics import peak_signal_noise_ratio
 
     from core.imageio import srgb_encode
+    from reference import closed_form as cf
     from reference.renderer import ReferenceRenderer
 
     rows = []

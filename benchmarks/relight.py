@@ -1,6 +1,6 @@
 """Speed of `relight.relight`: ms per image, every component, each method and input kind.
 
-    python benchmarks/relight.py [--repeats 15] [--sizes 800 400]
+    python -m benchmarks.relight [--repeats 15] [--sizes 800 400]
 
 For each size (square images, k = 1, float32 rays of `core.cameras.Camera.rays`, analytic
 geometry and, for ``exact``, geometry from a depth map), numpy and torch (CPU) inputs: median
@@ -14,16 +14,12 @@ a CPU column (process time summed over threads) that other load hardly moves.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from core.cameras import Camera, look_at  # noqa: E402
-from core.scene import Scene  # noqa: E402
+from core.cameras import Camera, look_at
+from core.scene import Scene
 
 EYE = (2.8, -2.0, 2.2)
 

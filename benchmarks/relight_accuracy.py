@@ -1,6 +1,6 @@
 """Accuracy of each relighting method against Mitsuba, per component and region.
 
-    python benchmarks/relight_accuracy.py [--res 200] [--views 3] [--k 3]
+    python -m benchmarks.relight_accuracy [--res 200] [--views 3] [--k 3]
 
 For the report's two lights, (0, 0, 5) and (0, 2.5, 1.5), and a distant light far along
 (1, 1, 2) (intensity scaled by distance^2 so the scene is as bright as with a light 3 units
@@ -14,16 +14,12 @@ reference's mask, and each method's domain warnings.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from core.cameras import Camera, hemisphere_views  # noqa: E402
-from core.imageio import srgb_encode  # noqa: E402
-from core.scene import Scene  # noqa: E402
+from core.cameras import Camera, hemisphere_views
+from core.imageio import srgb_encode
+from core.scene import Scene
 
 DIST = 100.0
 DISTANT = tuple(float(x) for x in DIST * np.array([1.0, 1.0, 2.0]) / np.sqrt(6.0))

@@ -1,6 +1,6 @@
 """Mitsuba ground truth (`reference`) against the independent closed form (`closed_form`).
 
-Expected values: ``tests/closed_form.py``, the shading model of ``docs/DESIGN.md``
+Expected values: ``reference/closed_form.py``, the shading model of ``docs/DESIGN.md``
 evaluated in float64 numpy from its formulas (ray-sphere, ray-plane, shadow ray against the
 sphere, box-averaged over k x k sub-samples). Thresholds: >= 60 dB PSNR on
 ``composite`` and >= 50 dB on every other component at k = 3, PSNR on display values
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 from skimage.metrics import peak_signal_noise_ratio
@@ -22,6 +21,7 @@ from skimage.metrics import peak_signal_noise_ratio
 from core.cameras import Camera, hemisphere_views, look_at
 from core.imageio import srgb_encode, write_exr
 from core.scene import load_scene
+from reference import closed_form as cf
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 SCENE_FILES = ["default", "test_moved_sphere", "test_raised_plane", "test_low_light",

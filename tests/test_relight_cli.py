@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 
@@ -19,6 +18,7 @@ import relight
 from core.cameras import Camera, look_at, write_cameras
 from core.imageio import read_exr, write_exr
 from core.scene import Scene
+from reference import closed_form as cf
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "default.toml"

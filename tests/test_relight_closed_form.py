@@ -3,20 +3,20 @@
 Expected values are derived in the comments from the shading model of
 ``docs/DESIGN.md``: E = I max(0, n.l)/d^2 V, diffuse = rho/pi E, specular =
 k_s (N+2)/(2 pi) max(0, r.v)^N E, ambient = rho A. Whole images are compared with
-``tests/closed_form.py``, an independent float64 numpy evaluation of the same model.
+``reference/closed_form.py``, an independent float64 numpy evaluation of the same model.
 """
 
 from __future__ import annotations
 
 import math
 
-import closed_form as cf
 import numpy as np
 import pytest
 
 import relight
 from core.cameras import Camera, box_downsample, look_at
 from core.scene import Scene
+from reference import closed_form as cf
 
 CAM = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3)), 48, 40, name="oblique")
 
@@ -116,7 +116,7 @@ def test_background_is_black():
 @pytest.mark.parametrize("scene", [Scene(), Scene().replace(light_position=(-1.0, 0.5, 2.5),
                                                             sphere_center=(0.4, -0.3, 0.7))])
 def test_exact_image_matches_independent_closed_form(scene):
-    """Whole k = 3 image against ``tests/closed_form.py`` (float64): equal to 1e-9 except
+    """Whole k = 3 image against ``reference/closed_form.py`` (float64): equal to 1e-9 except
     where a sub-sample sits on a silhouette or a shadow edge (float rounding decides)."""
     truth = cf.render(scene, CAM, 3)
     o, d = CAM.rays(3)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import closed_form as cf
 import numpy as np
 import pytest
 
@@ -18,6 +17,7 @@ import relight
 from core.cameras import Camera, look_at
 from core.imageio import srgb_encode
 from core.scene import Scene
+from reference import closed_form as cf
 
 CAM = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3)), 40, 40, name="oblique")
 FAR = tuple(100.0 * np.array([1.0, 1.0, 2.0]) / math.sqrt(6.0))
