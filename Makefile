@@ -1,10 +1,12 @@
 # Two commands do everything on a fresh machine: `make report` and `make test`.
+# Every command runs as `python -m ...` from the repository root, so the checkout's own code
+# is what runs (no sys.path edits, no PYTHONPATH needed).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup report full test lint bench clean
+.PHONY: setup report full screenshot test lint bench clean
 
 setup: $(STAMP)
 
@@ -13,19 +15,27 @@ $(STAMP): pyproject.toml scripts/setup.sh
 	touch $(STAMP)
 
 report: $(STAMP)
-	$(PY) validation/run_matrix.py --preset quick --out out/quick
+	$(PY) -m validation --preset quick --out out/quick
 
 full: $(STAMP)
-	$(PY) validation/run_matrix.py --preset full --out out/full
+	$(PY) -m validation --preset full --out out/full
+
+# docs/report.png from the quick report (made first if missing).
+screenshot: $(STAMP)
+	[ -f out/quick/report.html ] || $(MAKE) report
+	$(PY) scripts/screenshot.py --html out/quick/report.html --out docs/report.png
 
 test: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
+lint: $(STAMP)
+	$(PY) -m ruff check .
+
 bench: $(STAMP)
-	$(PY) benchmarks/reference.py
-	$(PY) benchmarks/relight.py
-	$(PY) benchmarks/nerf.py
+	$(PY) -m benchmarks.reference
+	$(PY) -m benchmarks.relight
+	$(PY) -m benchmarks.nerf
 
 clean:
 	rm -rf $(VENV) out .cache
