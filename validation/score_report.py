@@ -56,6 +56,10 @@ def mask_uri(mask: np.ndarray) -> str:
     return _uri(_u8(rgb))
 
 
+def _err(x: float) -> str:
+    return "-" if math.isnan(x) else f"{x:.2e}"
+
+
 def summary(rows: list[dict]) -> list[dict]:
     out = []
     for (c, reg), rs in group(rows, ("component", "region")).items():
@@ -66,14 +70,14 @@ def summary(rows: list[dict]) -> list[dict]:
                     "psnr_min": fmt_db(min((r["psnr"] for r in rs if not math.isnan(r["psnr"])),
                                                 default=math.nan)),
                     "ssim": fmt(sum(ss) / len(ss) if ss else math.nan),
-                    "max_abs_err": fmt(max(errs) if errs else math.nan, 6),
+                    "max_abs_err": _err(max(errs) if errs else math.nan),
                     "nonfinite": sum(r["nonfinite"] for r in rs)})
     return out
 
 
 def _rows(rows: list[dict]) -> list[dict]:
     return [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
-             "max_abs_err": fmt(r["max_abs_err"], 6), "mse": f"{r['mse']:.3g}"} for r in rows]
+             "max_abs_err": _err(r["max_abs_err"]), "mse": f"{r['mse']:.3g}"} for r in rows]
 
 
 def _images(kept: list[dict]) -> list[dict]:
