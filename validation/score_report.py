@@ -4,7 +4,8 @@ Tables: a summary per component x region over all views (PSNR pooled: the PSNR o
 MSE; SSIM the mean; the largest linear max-abs error), then every view x component x region.
 Images for the first views kept: truth, prediction and the error heat map of every component
 given (|display(truth) - display(prediction)|, max over channels, black 0 to yellow
-`validation.images.ERR_SCALE`), and the regions of the truth's mask.
+`ERR_SCALE`, the matrix report's scale), and the regions of the truth's mask. Only
+`validation.metrics` is shared with the matrix (the definitions); the page is its own.
 """
 
 from __future__ import annotations
@@ -16,11 +17,18 @@ from pathlib import Path
 import numpy as np
 
 from core.imageio import to_png_bytes
-from validation.images import ERR_SCALE, error_map
 from validation.metrics import display, finite, pooled_psnr
-from validation.summary import fmt, fmt_db, group
 
 TEMPLATE = "score.html.j2"
+ERR_SCALE = 0.1  # display-value error at the top of the heat map's colour scale
+
+
+def fmt_db(x: float) -> str:
+    return "-" if math.isnan(x) else ("inf" if math.isinf(x) else f"{x:.1f}")
+
+
+def fmt(x: float) -> str:
+    return "-" if math.isnan(x) else f"{x:.4f}"
 
 
 def _u8(x: np.ndarray) -> np.ndarray:
@@ -34,6 +42,12 @@ def _uri(u8: np.ndarray) -> str:
 def preview_uri(img: np.ndarray, component: str) -> str:
     """A linear component (h, w, 3) or shadow (h, w) as it is compared (display values)."""
     return _uri(_u8(display(finite(img)[0], component)))
+
+
+def error_map(truth: np.ndarray, test: np.ndarray, component: str) -> np.ndarray:
+    """(h, w) |display(truth) - display(test)|, the max over channels."""
+    e = np.abs(display(finite(truth)[0], component) - display(finite(test)[0], component))
+    return e.max(axis=-1) if e.ndim == 3 else e
 
 
 def heat_uri(err: np.ndarray) -> str:
@@ -61,8 +75,11 @@ def _err(x: float) -> str:
 
 
 def summary(rows: list[dict]) -> list[dict]:
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["component"], r["region"]), []).append(r)
     out = []
-    for (c, reg), rs in group(rows, ("component", "region")).items():
+    for (c, reg), rs in groups.items():
         ss = [r["ssim"] for r in rs if not math.isnan(r["ssim"])]
         errs = [r["max_abs_err"] for r in rs if not math.isnan(r["max_abs_err"])]
         out.append({"component": c, "region": reg, "views": len(rs),
