@@ -12,6 +12,7 @@ script error is caught by the same checks.
 
 from __future__ import annotations
 
+import csv
 import os
 import subprocess
 import sys
@@ -108,11 +109,17 @@ def test_matrix_report_in_the_browser(browser, matrix_report):
     n, bad = broken_images(page)
     assert n >= 10 and not bad, (n, bad[:5])
     assert not problems, problems
+    # one summary row and one by-region row per case of metrics.csv (method x geometry[ x prior])
+    with open(matrix_report.parent / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    cases = {(r["method"], r["geometry"], r.get("prior")) for r in rows}
+    assert len(cases) >= 9
     summary = table_after(page, "Summary")
     assert summary and {"method", "geometry", "composite", "shadow"} <= set(summary["head"])
-    assert summary["rows"] == 9  # 3 methods x (analytic, oracle, nerf)
+    assert summary["rows"] == len(cases)
     region = table_after(page, "by region")
-    assert region and {"all", "sphere", "plane"} <= set(region["head"]) and region["rows"] == 9
+    assert region and {"all", "sphere", "plane"} <= set(region["head"])
+    assert region["rows"] == len(cases)
 
 
 @pytest.mark.slow
