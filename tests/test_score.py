@@ -216,3 +216,67 @@ def test_truth_missing_a_component_the_prediction_gives(trees, tmp_path):
     t_dir, p_dir, _, _ = trees
     (t_dir / "r_1" / "shadow.exr").unlink()
     assert "shadow.exr" in _bad(tmp_path, t_dir, p_dir)
+
+
+
+def png16(path: Path, a: np.ndarray) -> None:
+    """A 16-bit RGB or RGBA PNG written by hand (the PNG writer at hand has no such mode)."""
+    import struct
+    import zlib
+
+    h, w, c = a.shape
+    raw = b"".join(b"\x00" + a[y].astype(">u2").tobytes() for y in range(h))
+
+    def chunk(t: bytes, d: bytes) -> bytes:
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d))
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, {3: 2, 4: 6}[c], 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr)
+                     + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+
+
+def test_rgba_png_and_16_bit_grey_shadow(trees, tmp_path):
+    """RGBA PNG: straight colour composited over black (rgb * alpha) before decoding, as the
+    dataset PNGs are; a 16-bit grey shadow PNG is taken as it is (no transfer function)."""
+    import imageio.v3 as iio
+
+    t_dir, _, truth, _ = trees
+    p_dir = tmp_path / "png"
+    rng = np.random.default_rng(3)
+    want = {}
+    for v, imgs in truth.items():
+        (p_dir / v).mkdir(parents=True)
+        rgb = np.round(srgb(imgs["composite"].astype(np.float64)) * 255).astype(np.uint8)
+        alpha = np.where(truth[v]["mask"] > 0, 255, 0).astype(np.uint8)[..., None]
+        rgb[alpha[..., 0] == 0] = rng.integers(0, 255, (int((alpha == 0).sum()), 3))
+        iio.imwrite(p_dir / v / "composite.png", np.concatenate([rgb, alpha], axis=-1))
+        shadow = np.round(imgs["shadow"] * 65535).astype(np.uint16)
+        iio.imwrite(p_dir / v / "shadow.png", shadow)
+        enc = rgb / 255.0 * (alpha / 255.0)
+        t = srgb(imgs["composite"].astype(np.float64))
+        want[(v, "composite")] = 10 * math.log10(1 / float(np.mean((t - enc) ** 2)))
+        want[(v, "shadow")] = 10 * math.log10(
+            1 / float(np.mean((imgs["shadow"].astype(np.float64) - shadow / 65535.0) ** 2)))
+    r = cli("--truth", str(t_dir), "--pred", str(p_dir), "--out", str(tmp_path / "s"))
+    assert r.returncode == 0, r.stderr
+    rows = read_rows(tmp_path / "s")
+    for (v, c), w in want.items():
+        assert abs(float(rows[(v, c, "all")]["psnr"]) - w) < 0.01, (v, c)
+    assert want[("r_0", "shadow")] > 90.0  # 16 bits kept: far above 8-bit rounding's ~59 dB
+
+
+def test_16_bit_colour_png_is_refused(trees, tmp_path):
+    """The PNG reader would keep only the high 8 bits of it: refused, not silently rounded."""
+    t_dir, p_dir, truth, _ = trees
+    png16(p_dir / "r_0" / "composite.png", np.zeros((H, W, 3), np.uint16))
+    (p_dir / "r_0" / "composite.exr").unlink()
+    line = _bad(tmp_path, t_dir, p_dir)
+    assert "composite.png" in line and "16-bit" in line
+
+
+def test_png_that_is_not_a_png(trees, tmp_path):
+    t_dir, p_dir, _, _ = trees
+    (p_dir / "r_1" / "diffuse.exr").unlink()
+    (p_dir / "r_1" / "diffuse.png").write_bytes(b"GIF89a")
+    line = _bad(tmp_path, t_dir, p_dir)
+    assert "diffuse.png" in line and "unreadable" in line

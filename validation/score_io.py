@@ -4,7 +4,8 @@ A tree is ``DIR/<frame>/<component>.exr`` (float32 linear, the layout ``python -
 render`` writes). The truth must be such a tree with a ``mask.exr`` per frame (object ids:
 0 none, 1 sphere, 2 plane, 3, 4, ... other objects). A prediction may give any subset of the
 components ``ambient``, ``diffuse``, ``specular``, ``composite``, ``shadow``, each as EXR or,
-when there is no EXR of that name, as an 8- or 16-bit PNG: colour PNGs are decoded from sRGB
+when there is no EXR of that name, as a PNG (8 bit, or 16-bit grey; 16 bit with colour or
+alpha is refused: the PNG reader keeps only its high 8 bits): colour PNGs are decoded from sRGB
 to linear (an alpha channel is composited over black first, ``rgb * alpha``, as the dataset
 PNGs are), a ``shadow`` PNG is read as plain values in [0, 1]. Grey radiance is repeated to
 three channels; a shadow with three equal channels is reduced to one. Other files are
@@ -59,9 +60,21 @@ def components(folder: Path) -> dict[str, Path]:
     return found
 
 
+def _png_header(path: Path) -> tuple[int, int]:
+    """(bit depth, colour type) from the IHDR chunk."""
+    head = path.read_bytes()[:26]
+    if len(head) < 26 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        raise UserError(f"{path}: unreadable: not a PNG file")
+    return head[24], head[25]
+
+
 def _read_png(path: Path, component: str) -> np.ndarray:
     import imageio.v3 as iio
 
+    depth, colour = _png_header(path)
+    if depth == 16 and colour in (2, 4, 6):  # Pillow would silently drop the low 8 bits
+        raise UserError(f"{path}: a 16-bit PNG with colour or alpha is read at 8 bits only; "
+                        "write it as EXR (float32 linear) or as an 8-bit sRGB PNG")
     raw = np.asarray(iio.imread(path))
     if raw.dtype == np.uint8:
         x = raw.astype(np.float64) / 255.0
