@@ -1,0 +1,331 @@
+"""Shadow rays through a dense density grid: transmittance from surface points to a light.
+
+    >>> grid = density_grid(field)                              # once per field
+    >>> vis = transmittance(grid, points, light, normals=n)     # (h, w, 3) -> (h, w)
+
+`DensityGrid` holds density per world unit ``sigma`` (nx, ny, nz) on grid points
+``lo + voxel * (i, j, k)``, zero outside the box of points. Between points the density is
+trilinear in ``sigma`` (``log_interp=False``, the default for a hand-made grid), or
+``exp(trilinear(log sigma))`` (``log_interp=True``): what `density_grid` sets, because the
+NeRF's renderer interpolates the raw value and then activates it, and exp of a trilinear
+raw value is exactly exp of trilinear ``log sigma`` (a point with ``sigma = 0`` zeroes every
+cell it is a corner of).
+
+`transmittance` is exp(-integral of sigma) along the segment from each point, pushed off its
+surface by ``offset`` (along the shadow ray by default, or along the normal), to the light,
+clipped to the grid's box. One fused numba kernel marches it: midpoint samples ``step`` apart, empty
+``MACRO`` x ``MACRO`` x ``MACRO``-cell blocks (no non-zero corner) skipped in one jump to
+where the ray leaves them, and the march stops once the transmittance is below ``T_STOP``.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+MACRO = 4        # cells per empty-space skipping block, per axis
+T_STOP = 1e-4    # a ray stops once its transmittance is below this
+OFFSET_VOXELS = 1.5  # default push off the surface, in voxels
+STEP_VOXELS = 0.5    # default march step, in voxels
+COS_MIN = 0.25       # push "ray": the shadow ray's start is offset / max(n.l, COS_MIN) out
+_LOG_FLOOR = -1e30   # log sigma of a zero point (exp of any positive share of it is 0)
+_TASKS = 64          # interleaved work items of the kernel (load balance across threads)
+_BLOCK = 256         # contiguous points per work item block
+# fastmath without nnan / ninf: the kernel uses large finite stand-ins, never inf, but keep
+# the comparisons honest anyway
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@dataclass(frozen=True, eq=False)
+class DensityGrid:
+    """Density per world unit on a dense grid.
+
+    - ``sigma``: float32 C-contiguous (nx, ny, nz), >= 0, every n >= 2, at grid points;
+    - ``lo``: float64 (3,), world position of point (0, 0, 0);
+    - ``voxel``: float > 0, world spacing of the points;
+    - ``log_interp``: interpolate log sigma instead of sigma (see the module docstring).
+    """
+
+    sigma: np.ndarray
+    lo: np.ndarray
+    voxel: float
+    log_interp: bool = False
+
+    def __post_init__(self) -> None:
+        s = np.asarray(self.sigma)
+        if s.ndim != 3 or min(s.shape) < 2:
+            raise ValueError(f"sigma: expected a (nx, ny, nz) array with every n >= 2, got "
+                             f"shape {s.shape}")
+        s = np.ascontiguousarray(s, dtype=np.float32)
+        if not np.all(np.isfinite(s)) or float(s.min()) < 0:
+            raise ValueError("sigma: expected finite values >= 0")
+        lo = np.asarray(self.lo, dtype=np.float64)
+        if lo.shape != (3,) or not np.all(np.isfinite(lo)):
+            raise ValueError(f"lo: expected 3 finite numbers, got {self.lo!r}")
+        v = self.voxel
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
+                math.isfinite(v) and v > 0):
+            raise ValueError(f"voxel: expected a finite number > 0, got {v!r}")
+        if not isinstance(self.log_interp, (bool, np.bool_)):
+            raise ValueError(f"log_interp: expected a bool, got {self.log_interp!r}")
+        s.setflags(write=False)
+        lo.setflags(write=False)
+        object.__setattr__(self, "sigma", s)
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "voxel", float(v))
+        object.__setattr__(self, "log_interp", bool(self.log_interp))
+
+    @property
+    def hi(self) -> np.ndarray:
+        """(3,) world position of the last grid point."""
+        return self.lo + self.voxel * (np.array(self.sigma.shape, dtype=np.float64) - 1.0)
+
+
+def density_grid(field, *, log_interp: bool = True) -> DensityGrid:
+    """The `DensityGrid` of a `nerf.field.RadianceField`, as its renderer sees it.
+
+    sigma = exp(min(r + shift, MAX_LOG)) / voxel at every grid point (``nerf.field``'s
+    activation of the raw density r), set to 0 at points that are a corner of no cell the
+    renderer marches (`RadianceField.occupancy` at the render threshold), so fog the camera
+    rays skip does not darken shadow rays either. ``log_interp`` (default) interpolates like
+    the renderer (raw value, then activation); False interpolates the activated values.
+    """
+    import torch
+
+    from nerf.field import MAX_LOG
+    from nerf.render import RENDER_OCC_BLOCK, RENDER_OCC_THRESHOLD
+
+    shape = tuple(int(n) for n in field.shape)
+    with torch.no_grad():
+        raw = field.density.detach().to("cpu", torch.float64).reshape(shape).numpy()
+        occ, _ = field.occupancy(max(RENDER_OCC_THRESHOLD, field.config.occ_threshold),
+                                 RENDER_OCC_BLOCK)
+    occ = occ.cpu().numpy()
+    sigma = np.exp(np.minimum(raw + field.shift, MAX_LOG)) / field.voxel
+    keep = np.zeros(shape, dtype=bool)  # a corner of some occupied cell
+    for a in (0, 1):
+        for b in (0, 1):
+            for c in (0, 1):
+                keep[a:a + occ.shape[0], b:b + occ.shape[1], c:c + occ.shape[2]] |= occ
+    sigma = np.where(keep, sigma, 0.0).astype(np.float32)
+    return DensityGrid(sigma, np.asarray(field.lo.detach().cpu(), dtype=np.float64),
+                       float(field.voxel), log_interp=log_interp)
+
+
+# -- kernels ----------------------------------------------------------------------------------
+
+@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
+    """Block occupancy (uint8, ceil((n - 1) / block) per axis: 1 where a point of the block's
+    closure is > 0) and, with ``log_interp``, log sigma (_LOG_FLOOR at zeros)."""
+    nx, ny, nz = sigma.shape
+    mx = (nx - 2) // block + 1
+    my = (ny - 2) // block + 1
+    mz = (nz - 2) // block + 1
+    macro = np.zeros((mx, my, mz), dtype=np.uint8)
+    for a in prange(mx):
+        for b in range(my):
+            for c in range(mz):
+                hit = 0
+                for i in range(a * block, min((a + 1) * block, nx - 1) + 1):
+                    for j in range(b * block, min((b + 1) * block, ny - 1) + 1):
+                        for k in range(c * block, min((c + 1) * block, nz - 1) + 1):
+                            if sigma[i, j, k] > 0.0:
+                                hit = 1
+                                break
+                        if hit:
+                            break
+                    if hit:
+                        break
+                macro[a, b, c] = hit
+    if log_interp:
+        logs = np.empty_like(sigma)
+        for i in prange(nx):
+            for j in range(ny):
+                for k in range(nz):
+                    v = sigma[i, j, k]
+                    logs[i, j, k] = math.log(v) if v > 0.0 else _LOG_FLOOR
+    else:
+        logs = np.zeros((1, 1, 1), dtype=sigma.dtype)
+    return macro, logs
+
+
+@njit(inline="always", cache=True, fastmath=_FAST, error_model="numpy")
+def _clip(o, d, e, t0, t1):  # pragma: no cover - compiled
+    """[t0, t1] cut to where o + t d lies in [0, e] (empty: t1 < t0)."""
+    if abs(d) < 1e-12:
+        if o < 0.0 or o > e:
+            return t0, -1.0
+        return t0, t1
+    ta = -o / d
+    tb = (e - o) / d
+    return max(t0, min(ta, tb)), min(t1, max(ta, tb))
+
+
+@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_normal, light, lo,
+           voxel, offset, step, out):  # pragma: no cover - compiled
+    """out[i] = transmittance from pts[i] (N, 3) to light (3,); see `transmittance`."""
+    nx, ny, nz = sigma.shape
+    ex, ey, ez = nx - 1.0, ny - 1.0, nz - 1.0     # box of points, voxel units
+    mx, my, mz = macro.shape
+    inv_v = 1.0 / voxel
+    lx = (light[0] - lo[0]) * inv_v
+    ly = (light[1] - lo[1]) * inv_v
+    lz = (light[2] - lo[2]) * inv_v
+    off = offset * inv_v
+    h = step * inv_v
+    tau_stop = -math.log(T_STOP) * inv_v          # in sigma x voxel units
+    big = 1e30
+    n = pts.shape[0]
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    for task in prange(_TASKS):
+        for blk in range(task, n_blocks, _TASKS):
+            for p in range(blk * _BLOCK, min((blk + 1) * _BLOCK, n)):
+                px = (pts[p, 0] - lo[0]) * inv_v
+                py = (pts[p, 1] - lo[1]) * inv_v
+                pz = (pts[p, 2] - lo[2]) * inv_v
+                dx, dy, dz = lx - px, ly - py, lz - pz
+                dl = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if dl > 0.0:
+                    ux, uy, uz = dx / dl, dy / dl, dz / dl
+                else:
+                    ux, uy, uz = 0.0, 0.0, 0.0
+                # push off the surface (see `transmittance`)
+                qx, qy, qz, s = ux, uy, uz, off
+                if has_nrm:
+                    ax, ay, az = nrm[p, 0], nrm[p, 1], nrm[p, 2]
+                    al = math.sqrt(ax * ax + ay * ay + az * az)
+                    if al > 0.0:
+                        ax, ay, az = ax / al, ay / al, az / al
+                        if along_normal:
+                            qx, qy, qz = ax, ay, az
+                        else:
+                            cos = ax * ux + ay * uy + az * uz
+                            if cos > 0.0:
+                                s = off / max(cos, COS_MIN)
+                ox, oy, oz = px + s * qx, py + s * qy, pz + s * qz
+                dx, dy, dz = lx - ox, ly - oy, lz - oz
+                length = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if not length > 0.0:
+                    out[p] = 1.0
+                    continue
+                dx, dy, dz = dx / length, dy / length, dz / length
+                # clip [0, length] to the box of points, per axis
+                t0, t1 = _clip(ox, dx, ex, 0.0, length)
+                t0, t1 = _clip(oy, dy, ey, t0, t1)
+                t0, t1 = _clip(oz, dz, ez, t0, t1)
+                rx = 1.0 / dx if abs(dx) >= 1e-12 else big
+                ry = 1.0 / dy if abs(dy) >= 1e-12 else big
+                rz = 1.0 / dz if abs(dz) >= 1e-12 else big
+                tau = 0.0
+                t = t0
+                while t < t1:
+                    x, y, z = ox + t * dx, oy + t * dy, oz + t * dz
+                    ci = min(max(int(x / block), 0), mx - 1)
+                    cj = min(max(int(y / block), 0), my - 1)
+                    ck = min(max(int(z / block), 0), mz - 1)
+                    if macro[ci, cj, ck] == 0:
+                        # jump to where the ray leaves this empty block
+                        bx = (ci + 1.0) * block if dx > 0.0 else ci * 1.0 * block
+                        by = (cj + 1.0) * block if dy > 0.0 else cj * 1.0 * block
+                        bz = (ck + 1.0) * block if dz > 0.0 else ck * 1.0 * block
+                        tx = (bx - ox) * rx if abs(dx) >= 1e-12 else big
+                        ty = (by - oy) * ry if abs(dy) >= 1e-12 else big
+                        tz = (bz - oz) * rz if abs(dz) >= 1e-12 else big
+                        t = max(min(tx, min(ty, tz)), t) + 1e-4
+                        continue
+                    dt = min(h, t1 - t)
+                    tm = t + 0.5 * dt
+                    x = min(max(ox + tm * dx, 0.0), ex)
+                    y = min(max(oy + tm * dy, 0.0), ey)
+                    z = min(max(oz + tm * dz, 0.0), ez)
+                    i0 = min(int(x), nx - 2)
+                    j0 = min(int(y), ny - 2)
+                    k0 = min(int(z), nz - 2)
+                    fx, fy, fz = x - i0, y - j0, z - k0
+                    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+                    g = logs if log_interp else sigma
+                    v = (gx * (gy * (gz * g[i0, j0, k0] + fz * g[i0, j0, k0 + 1])
+                               + fy * (gz * g[i0, j0 + 1, k0] + fz * g[i0, j0 + 1, k0 + 1]))
+                         + fx * (gy * (gz * g[i0 + 1, j0, k0] + fz * g[i0 + 1, j0, k0 + 1])
+                                 + fy * (gz * g[i0 + 1, j0 + 1, k0]
+                                         + fz * g[i0 + 1, j0 + 1, k0 + 1])))
+                    if log_interp:
+                        v = math.exp(v) if v > -80.0 else 0.0
+                    tau += v * dt
+                    t += dt
+                    if tau > tau_stop:
+                        break
+                out[p] = math.exp(-tau * voxel)
+    return out
+
+
+# -- API --------------------------------------------------------------------------------------
+
+def _positive(name: str, value, default: float) -> float:
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(
+            value) or value < 0:
+        raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None,
+                  step=None, push: str = "ray") -> np.ndarray:
+    """Transmittance from each point to a point light through ``grid``: (...) float32 in [0, 1].
+
+    - ``points``: (..., 3) world positions (surface points);
+    - ``light``: (3,) world position of the light;
+    - ``normals``: optional (..., 3) surface normals (need not be unit);
+    - ``offset``: world distance each point is pushed off its surface before marching
+      (default ``OFFSET_VOXELS`` voxels), so that it does not shadow itself;
+    - ``step``: world march step (default ``STEP_VOXELS`` voxels), > 0;
+    - ``push``: how the point is pushed. ``"ray"`` (default): along the shadow ray itself,
+      by ``offset / max(n.l, COS_MIN)`` where the normal faces the light (the start ends up
+      ``offset`` above the surface, and the segment stays on the true line to the light),
+      by ``offset`` where it faces away or there is no (or a zero) normal; ``"normal"``:
+      by ``offset`` along the normal (a zero normal: towards the light). ``"normal"`` moves
+      the segment off its line, which moves shadow edges by about the offset.
+    Returns exp(-integral of sigma) over the segment from the pushed point to the light.
+    """
+    if not isinstance(grid, DensityGrid):
+        raise ValueError(f"grid: expected a DensityGrid, got {type(grid).__name__}")
+    pts = np.asarray(points)
+    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
+        raise ValueError(f"points: expected a (..., 3) numeric array, got shape {pts.shape}")
+    lead = pts.shape[:-1]
+    pts = np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float32)
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("points: expected finite values")
+    lt = np.asarray(light, dtype=np.float64) if np.ndim(light) == 1 else None
+    if lt is None or lt.shape != (3,) or not np.all(np.isfinite(lt)):
+        raise ValueError(f"light: expected 3 finite numbers, got {light!r}")
+    if normals is None:
+        nrm, has_nrm = np.zeros((1, 3), dtype=np.float32), False
+    else:
+        nrm = np.asarray(normals)
+        if nrm.shape != lead + (3,) or not np.issubdtype(nrm.dtype, np.number):
+            raise ValueError(f"normals: expected shape {lead + (3,)} like points, got "
+                             f"{nrm.shape}")
+        nrm = np.ascontiguousarray(nrm.reshape(-1, 3), dtype=np.float32)
+        if not np.all(np.isfinite(nrm)):
+            raise ValueError("normals: expected finite values")
+        has_nrm = True
+    if push not in ("ray", "normal"):
+        raise ValueError(f"push: expected 'ray' or 'normal', got {push!r}")
+    off = _positive("offset", offset, OFFSET_VOXELS * grid.voxel)
+    stp = _positive("step", step, STEP_VOXELS * grid.voxel)
+    if not stp > 0:
+        raise ValueError(f"step: expected a finite number > 0, got {step!r}")
+    macro, logs = _prepare(grid.sigma, MACRO, grid.log_interp)
+    out = np.empty(pts.shape[0], dtype=np.float32)
+    if pts.shape[0]:
+        _march(grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
+               push == "normal", lt, grid.lo, grid.voxel, off, stp, out)
+    return out.reshape(lead)
