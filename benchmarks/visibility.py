@@ -1,7 +1,7 @@
 """Shadow-ray benchmark: `nerf.visibility.transmittance` on 800 x 800 points, timed and checked.
 
-    python benchmarks/visibility.py              # both workloads, the threads numba has
-    python benchmarks/visibility.py --threads 1  # one thread
+    python benchmarks/visibility.py              # both workloads, 1 thread and all threads
+    python benchmarks/visibility.py --threads 2  # only 2 threads
     python benchmarks/visibility.py --ckpt M.pt  # also a trained field's own density grid
 
 The grid is an analytic scene on the NeRF's default grid (96 points along the 8.16-wide box,
@@ -152,43 +152,33 @@ def timed(grid: DensityGrid, pts, nrm, repeats: int = 5) -> tuple[float, float, 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: all)")
+    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: 1, then all)")
     ap.add_argument("--ckpt", type=Path, help="also time a trained field's own density grid")
     args = ap.parse_args(argv)
-    if args.threads:
-        numba.set_num_threads(args.threads)
+    most = numba.config.NUMBA_NUM_THREADS
+    if args.threads < 0 or args.threads > most:
+        print(f"--threads: expected 1 to {most}, got {args.threads}", file=sys.stderr)
+        return 2
+    if args.ckpt is not None and not args.ckpt.is_file():
+        print(f"--ckpt: file not found: {args.ckpt}", file=sys.stderr)
+        return 2
+    threads = [args.threads] if args.threads else sorted({1, most})
     cache = ROOT / "nerf" / "__pycache__"
     cached = any(cache.glob("visibility._march*.nbi")) if cache.is_dir() else False
     grid = scene_grid()
     off = 1.5 * grid.voxel
     margin = 3 * grid.voxel
-    print(f"grid {grid.sigma.shape} voxel {grid.voxel:.4f}; numba threads "
-          f"{numba.get_num_threads()}; kernel cache {'warm' if cached else 'cold'} before the "
-          f"first call; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"grid {grid.sigma.shape} voxel {grid.voxel:.4f}; kernel cache "
+          f"{'warm' if cached else 'cold'} before the first call; load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print()
-    print("| workload | N points | first call s | warm s | threads | exact: wrong away from "
-          "edge | vs fine numpy: max abs diff |")
+    print("| workload | N points | threads | first call s | warm s (median of 5) | exact: wrong "
+          "away from edge | vs fine numpy: max abs diff |")
     print("|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(1)
-    pts, nrm, shadowed = plane_points(margin)
-    first, warm, vis = timed(grid, pts, nrm)
-    wrong = int(np.sum(shadowed & (vis > 1e-3)) + np.sum(~shadowed & (vis < 0.999)))
-    pick = rng.choice(N, 2000, replace=False)
-    diff = float(np.max(np.abs(reference(grid, pts[pick], nrm[pick], off) - vis[pick])))
-    print(f"| plane (half shadowed) | {N} | {first:.3f} | {warm:.3f} | "
-          f"{numba.get_num_threads()} | {wrong} of {N} (shadowed max T {vis[shadowed].max():.1e},"
-          f" lit min T {vis[~shadowed].min():.4f}) | {diff:.1e} |")
-    pts, nrm, fg, sph = view_points()
-    first, warm, vis = timed(grid, pts, nrm)
-    gap = _segment_sphere(pts.astype(np.float64))
-    plane_fg = fg & ~sph
-    sure = plane_fg & (np.abs(gap) > margin)
-    wrong = int(np.sum(sure & ((gap < 0) != (vis < 0.5))))
-    pick = rng.choice(np.flatnonzero(fg), 2000, replace=False)
-    diff = float(np.max(np.abs(reference(grid, pts[pick], nrm[pick], off) - vis[pick])))
-    print(f"| 800x800 view ({int(fg.sum())} fg, {int(sph.sum())} sphere) | {N} | {first:.3f} | "
-          f"{warm:.3f} | {numba.get_num_threads()} | {wrong} of {int(sure.sum())} plane px | "
-          f"{diff:.1e} |")
+    plane = plane_points(margin)
+    view = view_points()
+    fgrid = None
     if args.ckpt:
         import nerf
         from nerf.visibility import density_grid
@@ -196,10 +186,30 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         fgrid = density_grid(field)
         build = time.perf_counter() - t0
-        first, warm, vis = timed(fgrid, pts, nrm)
-        print(f"| 800x800 view, field {args.ckpt.name} {fgrid.sigma.shape} (grid built in "
-              f"{build:.3f} s) | {N} | {first:.3f} | {warm:.3f} | {numba.get_num_threads()} | "
-              f"- | - |")
+    for nt in threads:
+        numba.set_num_threads(nt)
+        pts, nrm, shadowed = plane
+        first, warm, vis = timed(grid, pts, nrm)
+        wrong = int(np.sum(shadowed & (vis > 1e-3)) + np.sum(~shadowed & (vis < 0.999)))
+        pick = rng.choice(N, 2000, replace=False)
+        diff = float(np.max(np.abs(reference(grid, pts[pick], nrm[pick], off) - vis[pick])))
+        print(f"| plane (half shadowed) | {N} | {nt} | {first:.3f} | {warm:.3f} | {wrong} of {N} "
+              f"(shadowed max T {vis[shadowed].max():.1e}, lit min T "
+              f"{vis[~shadowed].min():.4f}) | {diff:.1e} |")
+        pts, nrm, fg, sph = view
+        first, warm, vis = timed(grid, pts, nrm)
+        gap = _segment_sphere(pts.astype(np.float64))
+        sure = fg & ~sph & (np.abs(gap) > margin)
+        wrong = int(np.sum(sure & ((gap < 0) != (vis < 0.5))))
+        pick = rng.choice(np.flatnonzero(fg), 2000, replace=False)
+        diff = float(np.max(np.abs(reference(grid, pts[pick], nrm[pick], off) - vis[pick])))
+        print(f"| 800x800 view ({int(fg.sum())} fg, {int(sph.sum())} sphere) | {N} | {nt} | "
+              f"{first:.3f} | {warm:.3f} | {wrong} of {int(sure.sum())} plane px | "
+              f"{diff:.1e} |")
+        if fgrid is not None:
+            first, warm, vis = timed(fgrid, pts, nrm)
+            print(f"| same view, field {args.ckpt.name} {fgrid.sigma.shape} (grid built in "
+                  f"{build:.3f} s) | {N} | {nt} | {first:.3f} | {warm:.3f} | - | - |")
     print()
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
