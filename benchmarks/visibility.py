@@ -16,6 +16,10 @@ at (0, 2.5, 1.5). Workloads, 640,000 points each, with normals:
 Accuracy: against the exact answer (is the segment from the surface point to the light
 blocked by the sphere) away from the shadow edge (3 voxels), and against a fine-step numpy
 integration (step 1/20 voxel, no empty-space skipping) of the same grid on 2,000 points.
+With ``--ckpt`` (a NeRF of the default scene, whose sphere, plane and light these are), the
+view's exact points are also marched through the field's own grid (`density_grid`): "wrong"
+then measures the NeRF's shadow geometry, and the numpy integration follows its
+``log_interp``.
 Times are wall clock on whatever else the machine is doing: the table prints the load.
 """
 
@@ -36,7 +40,7 @@ sys.path.insert(0, str(ROOT))
 import numba  # noqa: E402
 
 from core.cameras import Camera, look_at  # noqa: E402
-from nerf.visibility import DensityGrid, transmittance  # noqa: E402
+from nerf.visibility import COS_MIN, DensityGrid, transmittance  # noqa: E402
 
 CENTRE = np.array([0.0, 0.0, 0.5])
 RADIUS = 0.5
@@ -109,16 +113,21 @@ def view_points() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 def reference(grid: DensityGrid, pts: np.ndarray, nrm: np.ndarray, offset: float,
               sub: int = 20) -> np.ndarray:
-    """Fine-step numpy integration of the grid's trilinear density (no skipping)."""
+    """Fine-step numpy integration of the grid's trilinear density (no skipping), from each
+    point pushed as `transmittance` does by default (along the ray to the light)."""
     v = grid.voxel
     out = np.empty(len(pts))
     hi = np.array(grid.sigma.shape) - 1
     s = grid.sigma.astype(np.float64)
+    if grid.log_interp:
+        s = np.log(np.maximum(s, 1e-300))
     for i, (p, n) in enumerate(zip(pts.astype(np.float64), nrm.astype(np.float64),
                                    strict=True)):
         ln = np.linalg.norm(n)
-        push = n / ln if ln > 0 else (LIGHT - p) / np.linalg.norm(LIGHT - p)
-        o = (p + offset * push - grid.lo) / v
+        to_light = (LIGHT - p) / np.linalg.norm(LIGHT - p)
+        cos = float(n @ to_light) / ln if ln > 0 else 0.0
+        dist = offset / max(cos, COS_MIN) if cos > 0 else offset  # push="ray"
+        o = (p + dist * to_light - grid.lo) / v
         d = (LIGHT - grid.lo) / v - o
         length = np.linalg.norm(d)
         m = int(math.ceil(length * sub))
@@ -134,6 +143,8 @@ def reference(grid: DensityGrid, pts: np.ndarray, nrm: np.ndarray, offset: float
                     w = ((f[:, 0] if a else 1 - f[:, 0]) * (f[:, 1] if b else 1 - f[:, 1])
                          * (f[:, 2] if c else 1 - f[:, 2]))
                     val += w * s[i0[:, 0] + a, i0[:, 1] + b, i0[:, 2] + c]
+        if grid.log_interp:
+            val = np.where(val > -80.0, np.exp(val), 0.0)
         out[i] = math.exp(-val.sum() * length / m * v)
     return out
 
@@ -208,9 +219,15 @@ def main(argv=None) -> int:
               f"{diff:.1e} |")
         if fgrid is not None:
             first, warm, vis = timed(fgrid, pts, nrm)
-            print(f"| same view, field {args.ckpt.name} {fgrid.sigma.shape} (grid built in "
-                  f"{build:.3f} s) | {N} | {nt} | {first:.3f} | {warm:.3f} | - | - |")
+            wrong = int(np.sum(sure & ((gap < 0) != (vis < 0.5))))
+            diff = float(np.max(np.abs(reference(fgrid, pts[pick], nrm[pick], off)
+                                       - vis[pick])))
+            print(f"| same points, field {args.ckpt.name} {fgrid.sigma.shape} (grid built in "
+                  f"{build:.3f} s) | {N} | {nt} | {first:.3f} | {warm:.3f} | {wrong} of "
+                  f"{int(sure.sum())} plane px | {diff:.1e} |")
     print()
+    print("first call: the process's first includes loading the kernels from numba's cache, "
+          "or compiling them when it is cold")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     return 0
 

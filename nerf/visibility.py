@@ -30,7 +30,10 @@ from numba import njit, prange
 MACRO = 4        # cells per empty-space skipping block, per axis
 T_STOP = 1e-4    # a ray stops once its transmittance is below this
 OFFSET_VOXELS = 1.5  # default push off the surface, in voxels
-STEP_VOXELS = 0.5    # default march step, in voxels
+STEP_VOXELS = 0.5    # default march step, in voxels (the renderer's step_ratio). Against a
+                     # 1/40-voxel integration, 1,000 points of an 800 x 800 view of a trained
+                     # field: mean |dT| 2e-4, max 3e-2 (grazing rays); 0.25 voxels: 4e-5,
+                     # 9e-3, for 1.45 x the time
 COS_MIN = 0.25       # push "ray": the shadow ray's start is offset / max(n.l, COS_MIN) out
 _LOG_FLOOR = -1e30   # log sigma of a zero point (exp of any positive share of it is 0)
 _TASKS = 64          # interleaved work items of the kernel (load balance across threads)
