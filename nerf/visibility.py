@@ -208,6 +208,7 @@ def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_norma
                     ux, uy, uz = 0.0, 0.0, 0.0
                 # push off the surface (see `transmittance`)
                 qx, qy, qz, s = ux, uy, uz, off
+                on_ray = True
                 if has_nrm:
                     ax, ay, az = nrm[p, 0], nrm[p, 1], nrm[p, 2]
                     al = math.sqrt(ax * ax + ay * ay + az * az)
@@ -215,10 +216,13 @@ def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_norma
                         ax, ay, az = ax / al, ay / al, az / al
                         if along_normal:
                             qx, qy, qz = ax, ay, az
+                            on_ray = False
                         else:
                             cos = ax * ux + ay * uy + az * uz
                             if cos > 0.0:
                                 s = off / max(cos, COS_MIN)
+                if on_ray:
+                    s = min(s, dl)  # not past the light
                 ox, oy, oz = px + s * qx, py + s * qy, pz + s * qz
                 dx, dy, dz = lx - ox, ly - oy, lz - oz
                 length = math.sqrt(dx * dx + dy * dy + dz * dz)

@@ -169,6 +169,10 @@ def test_shapes_and_range():
     assert transmittance(grid, np.zeros((0, 3)), BALL_LIGHT).shape == (0,)
     # points and light entirely outside the box: nothing in between
     assert transmittance(grid, [[5.0, 5.0, 5.0]], [6.0, 5.0, 5.0])[0] == 1.0
+    # a light closer than the offset: the push stops at the light, not past it and back
+    # (pushed 2.0 from z = -0.9 to 1.1 and marched back to the light, it would cross the ball)
+    assert transmittance(grid, [[0.0, 0.0, -0.9]], [0.0, 0.0, -0.85], offset=2.0)[0] == 1.0
+    assert transmittance(grid, [[0.0, 0.0, 0.9]], [0.0, 0.0, 0.9])[0] == 1.0  # at the light
 
 
 @pytest.mark.parametrize("kwargs, name", [
