@@ -68,13 +68,14 @@ def test_slab_integral_includes_its_linear_ramps():
 
 
 def test_thin_sheets_are_not_skipped():
-    # one-point-thick sheets at z index 5 and 8 (8 is where two skipping blocks meet): each is
+    # one-point-thick sheets at z index 5 and 12 (12 is where two skipping blocks meet, and
+    # the block below holds nothing else): each is
     # a tent 2 voxels wide, area s * voxel along z, so a ray with unit direction d crosses
     # s * voxel / |d_z| of optical depth per sheet
     s, voxel = 2.0, 0.05
     sig = np.zeros((40, 40, 24), np.float32)
     sig[:, :, 5] = s
-    sig[:, :, 8] = s
+    sig[:, :, 12] = s
     grid = DensityGrid(sig, np.zeros(3), voxel)
     rng = np.random.default_rng(1)
     pts = np.column_stack([rng.uniform(0.8, 1.1, 300), rng.uniform(0.8, 1.1, 300),
