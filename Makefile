@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.reference
 	$(PY) -m benchmarks.relight
 	$(PY) -m benchmarks.nerf
+	$(PY) -m benchmarks.visibility
 
 clean:
 	rm -rf $(VENV) out .cache

@@ -1,8 +1,8 @@
 """Shadow-ray benchmark: `nerf.visibility.transmittance` on 800 x 800 points, timed and checked.
 
-    python benchmarks/visibility.py              # both workloads, 1 thread and all threads
-    python benchmarks/visibility.py --threads 2  # only 2 threads
-    python benchmarks/visibility.py --ckpt M.pt  # also a trained field's own density grid
+    python -m benchmarks.visibility              # both workloads, 1 thread and all threads
+    python -m benchmarks.visibility --threads 2  # only 2 threads
+    python -m benchmarks.visibility --ckpt M.pt  # also a trained field's own density grid
 
 The grid is an analytic scene on the NeRF's default grid (96 points along the 8.16-wide box,
 voxel 0.0859): a sphere (centre (0, 0, 0.5), radius 0.5) on a plane slab (top z = 0, two voxels
@@ -35,7 +35,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import numba  # noqa: E402
 
