@@ -1,10 +1,10 @@
 """NeRF benchmark: held-out PSNR, depth, normal and label accuracy against training time.
 
-    python benchmarks/nerf.py                       # RGBA only, 180 s, the benchmark scene
-    python benchmarks/nerf.py --depth-weight 0.1    # the same with depth supervision
-    python benchmarks/nerf.py --steps 3000          # a fixed step count (budget = cap)
-    python benchmarks/nerf.py --ckpt M.pt           # score an existing checkpoint only
-    python benchmarks/nerf.py --sweep               # + grid resolution x feature width sweep
+    python -m benchmarks.nerf                       # RGBA only, 180 s, the benchmark scene
+    python -m benchmarks.nerf --depth-weight 0.1    # the same with depth supervision
+    python -m benchmarks.nerf --steps 3000          # a fixed step count (budget = cap)
+    python -m benchmarks.nerf --ckpt M.pt           # score an existing checkpoint only
+    python -m benchmarks.nerf --sweep               # + grid resolution x feature width sweep
 
 The dataset is ``python -m reference dataset --scene benchmarks/nerf_scene.toml --views 60
 --res 100`` (a scene the NeRF was not tuned on), cached under ``.cache/benchmarks/nerf``.
@@ -37,16 +37,14 @@ import numpy as np
 import torch
 from scipy.ndimage import binary_erosion
 
-ROOT = Path(__file__).resolve().parents[1]
-# this file is benchmarks/nerf.py: without the root first, `import nerf` would import itself
-sys.path.insert(0, str(ROOT))
+import nerf
+from core.cameras import load_cameras
+from core.imageio import read_exr
+from core.scene import load_scene
+from nerf.metrics import depth_error, psnr_display
+from nerf.normals import normals_at
 
-import nerf  # noqa: E402
-from core.cameras import load_cameras  # noqa: E402
-from core.imageio import read_exr  # noqa: E402
-from core.scene import load_scene  # noqa: E402
-from nerf.metrics import depth_error, psnr_display  # noqa: E402
-from nerf.normals import normals_at  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SCENE = ROOT / "benchmarks" / "nerf_scene.toml"
 SWEEP = [(res, feat) for res in (96, 160, 224) for feat in (4, 8)]
