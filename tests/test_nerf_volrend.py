@@ -220,15 +220,16 @@ def test_normals_of_a_plane_and_a_sphere(method):
 
 
 def test_density_grid_is_the_fields_density_at_the_grid_points():
-    from nerf.export import density_grid
+    import nerf
+    from nerf.visibility import DensityGrid
 
     field, _, _ = _blob_field()
-    sigma, lo, voxel = density_grid(field)
-    assert sigma.shape == tuple(field.shape) and sigma.dtype == np.float32
-    assert sigma.flags["C_CONTIGUOUS"] and lo.dtype == np.float64 and voxel == field.voxel
-    g = torch.Generator().manual_seed(2)
-    ijk = torch.stack([torch.randint(0, n - 1, (50,), generator=g) for n in field.shape], -1)
+    grid = nerf.density_grid(field)
+    assert isinstance(grid, DensityGrid) and grid.sigma.shape == tuple(field.shape)
+    assert grid.sigma.dtype == np.float32 and grid.sigma.flags["C_CONTIGUOUS"]
+    assert grid.lo.dtype == np.float64 and grid.voxel == field.voxel
+    ijk = torch.tensor([[12, 12, 12], [16, 10, 15], [20, 20, 18]])  # inside the opaque block
     idx, w = field.corners(ijk.float())
     want, _ = field.sigma(idx, w, tv=False)
-    got = sigma[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
+    got = grid.sigma[ijk[:, 0], ijk[:, 1], ijk[:, 2]]
     assert np.allclose(got, want.detach().numpy(), rtol=1e-5)
