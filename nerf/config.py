@@ -2,16 +2,20 @@
 
 The defaults are the model the sphere-on-a-plane scene needs (``benchmarks/nerf.py --sweep``
 is the evidence): a dense density grid and a dense feature grid of ``res`` = 96 points along
-the longest box side (voxel 0.086 on the 8.16-wide box), ``features`` = 4 channels, decoded
-with a one-hidden-layer colour head that also sees the view direction (the Phong lobe is the
-only view-dependent part of the scene). On the 100 x 100, 48-view benchmark dataset bigger
-grids scored worse on held-out views for the same seconds (res 224 x 8 features, 180 s:
-test PSNR 23.3 dB; res 96 x 4, 30 s: 29.2 dB; 180 s: 32.5 dB): the images do not constrain
-more voxels, and fewer voxels train more steps a second. Those numbers predate the depth
-loss (``depth_weight``), which trains against the renders' own depth maps, like the Blender
-depth maps of the 2022 report. With it, ``benchmarks/nerf.py`` (180 s) scored test PSNR
-34.97 dB and a median foreground depth error of 0.0096 (was 0.216: without it, the plane was
-a thick layer lifted by about one coarse voxel).
+the longest box side (voxel 0.087 on the 8.2-wide cube the cameras give), ``features`` = 4
+channels, decoded with a one-hidden-layer colour head that also sees the view direction (the
+Phong lobe is the only view-dependent part of the scene), and a label head. On the
+100 x 100, 48-view benchmark dataset bigger grids scored worse on held-out views for the
+same seconds (an older sweep, with depth supervision off: res 224 x 8 features, 180 s: test
+PSNR 23.3 dB; res 96 x 4, 180 s: 32.5 dB): the images do not constrain more voxels, and
+fewer voxels train more steps a second.
+
+Inputs: by default the RGBA PNGs only (photometric + opacity against the alpha) and the
+label PNGs when present. ``python -m benchmarks.nerf`` (180 s, RGBA + labels, bounds from the
+cameras) measured test PSNR 33.03 dB after 1981 steps (load average 5-8 on 2 cores) and
+32.61 dB after 1545 steps (load 11-13); median depth error 0.165 (the plane comes out about
+a voxel high: a uniform plane's height is weakly constrained by colour alone); label
+accuracy 0.996. ``depth_weight`` > 0 (opt in) adds the renders' own depth maps.
 """
 
 from __future__ import annotations
