@@ -2,6 +2,15 @@
 
 Kernels are compiled once per dtype; the scene travels as data (``pack(scene, dtype)``),
 so changing the light or a colour never recompiles. Index names below are the layout.
+
+Materials are also a table indexed by object id (DESIGN.md: 0 nothing, 1 the first sphere,
+2 the plane, 3, 4, ... other objects): row ``i`` holds rho (3), the Phong factor
+k_s (N + 2)/(2 pi) (0: Lambertian) and N, at ``MAT + i * MAT_STRIDE``; ``material(i)`` gives
+the index of row i's first value. More objects add rows (``N_LABELS``), nothing else.
+
+Geometry modes (how a sample's point, normal and visibility are found), passed to every
+kernel as one integer: ``ANALYTIC`` (no depth: intersect the known shapes), then the depth
+priors ``SHAPES``, ``CENTRE``, ``NONE`` (DESIGN.md "Methods"); ``PRIORS`` maps names to them.
 """
 
 from __future__ import annotations
@@ -26,7 +35,28 @@ ZERO, ONE, HALF, TWO, INV_PI, PHONG = 23, 24, 25, 26, 27, 28  # PHONG = k_s (N+2
 EPS = 29  # smallest positive ray distance accepted as a hit
 INV_SAMPLES = 30  # 1/k^2, set per call by the method runner
 UNIT_TOL = 31  # |d|^2 within this of 1 counts as unit length (skips a sqrt and a division)
-N_BASE = 32
+# material table by object id: rho r, g, b, Phong factor, exponent N
+MAT, MAT_STRIDE = 32, 5
+M_R, M_G, M_B, M_PHONG, M_N = 0, 1, 2, 3, 4  # offsets within a row
+N_LABELS = 3  # ids 0 (nothing: black), 1 (sphere), 2 (plane)
+N_BASE = MAT + N_LABELS * MAT_STRIDE
+
+ANALYTIC, SHAPES, CENTRE, NONE = 0, 1, 2, 3
+PRIORS = {"shapes": SHAPES, "centre": CENTRE, "none": NONE}
+
+
+def material(label: int) -> int:
+    """Index in the packed array of object ``label``'s first material value."""
+    return MAT + label * MAT_STRIDE
+
+
+def materials(scene: Scene) -> list[float]:
+    """The material table's values, (N_LABELS * MAT_STRIDE,), rows by object id."""
+    sp, pl = scene.sphere, scene.plane
+    phong = sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi)
+    return [0.0, 0.0, 0.0, 0.0, 1.0,  # 0: nothing
+            *sp.albedo, phong, sp.shininess,  # 1: the sphere
+            *pl.albedo, 0.0, 1.0]  # 2: the plane (Lambertian)
 
 
 def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.ndarray:
@@ -36,7 +66,8 @@ def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.
             pl.height, pl.extent, *pl.albedo,
             *li.position, *li.intensity, *am.radiance,
             0.0, 1.0, 0.5, 2.0, 1.0 / np.pi, sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi),
-            1e-6, 1.0, 1e-6 if np.dtype(dtype) == np.float32 else 1e-12]
+            1e-6, 1.0, 1e-6 if np.dtype(dtype) == np.float32 else 1e-12,
+            *materials(scene)]
     assert len(base) == N_BASE
     vals = np.asarray(base, dtype=np.float64)
     if extra is not None:

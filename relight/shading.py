@@ -5,7 +5,8 @@ direction l = (p_L - p)/|p_L - p| with ``inv_d2`` = 1/|p_L - p|^2, and a visibil
 ``vis`` in [0, 1] (1 = the segment to the light is free):
 E = I max(0, n.l) inv_d2 vis, r = 2(n.l)n - l,
 ambient = rho A, diffuse = rho/pi E, specular = k_s (N+2)/(2 pi) max(0, r.v)^N E (sphere
-only). ``lit`` is ``vis`` where n.l > 0, else 0: the per-sample ``shadow`` value.
+only; an object whose material has k_s = 0 is Lambertian). ``lit`` is ``vis`` where
+n.l > 0, else 0: the per-sample ``shadow`` value (the lit fraction; soft where vis is).
 """
 
 from __future__ import annotations
@@ -29,15 +30,14 @@ from relight.params import (
     LX,
     LY,
     LZ,
-    NS,
+    M_B,
+    M_G,
+    M_N,
+    M_PHONG,
+    M_R,
+    MAT,
+    MAT_STRIDE,
     ONE,
-    PB,
-    PG,
-    PHONG,
-    PR,
-    SB,
-    SG,
-    SR,
     TWO,
     ZERO,
 )
@@ -64,12 +64,13 @@ def sphere_normal(px, py, pz, prm):
 
 
 @njit(**SCALAR)
-def shade(region, nx, ny, nz, vx, vy, vz, lx, ly, lz, inv_d2, vis, prm):
-    """Returns (ambient rgb, diffuse rgb, specular rgb, lit): 10 scalars of prm's dtype."""
-    if region == SPHERE:
-        rr, rg, rb = prm[SR], prm[SG], prm[SB]
-    else:
-        rr, rg, rb = prm[PR], prm[PG], prm[PB]
+def shade(label, nx, ny, nz, vx, vy, vz, lx, ly, lz, inv_d2, vis, prm):
+    """Returns (ambient rgb, diffuse rgb, specular rgb, lit): 10 scalars of prm's dtype, for
+    the material of object ``label`` (a row of the packed table, `relight.params.material`;
+    a row whose Phong factor is 0 is Lambertian: the plane)."""
+    m = MAT + label * MAT_STRIDE
+    rr, rg, rb = prm[m + M_R], prm[m + M_G], prm[m + M_B]
+    phong = prm[m + M_PHONG]
     ar, ag, ab = rr * prm[AR], rg * prm[AG], rb * prm[AB]
     z = prm[ZERO]
     ndl = nx * lx + ny * ly + nz * lz
@@ -79,9 +80,9 @@ def shade(region, nx, ny, nz, vx, vy, vz, lx, ly, lz, inv_d2, vis, prm):
     er, eg, eb = prm[IR] * e, prm[IG] * e, prm[IB] * e
     k = prm[INV_PI]
     sr, sg, sb = z, z, z
-    if region == SPHERE:
+    if phong > 0.0:
         rdv = prm[TWO] * ndl * (nx * vx + ny * vy + nz * vz) - (lx * vx + ly * vy + lz * vz)
         if rdv > 0.0:
-            lobe = prm[PHONG] * rdv ** prm[NS]
+            lobe = phong * rdv ** prm[m + M_N]
             sr, sg, sb = lobe * er, lobe * eg, lobe * eb
     return ar, ag, ab, rr * k * er, rg * k * eg, rb * k * eb, sr, sg, sb, vis

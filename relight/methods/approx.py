@@ -18,14 +18,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from core.scene import Scene
-from relight.intersect import plane_t, sphere_t, unit
-from relight.jit import KERNEL, SCALAR
+from relight.intersect import plane_t, sphere_t
+from relight.jit import SCALAR
 from relight.methods.base import KernelMethod
-from relight.methods.store import add, store, store_sample
-from relight.params import CX, CY, CZ, EPS, INV_SAMPLES, N_BASE, ONE, ZERO, pack
+from relight.params import ANALYTIC, CX, CY, CZ, EPS, N_BASE, ONE, ZERO, pack
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
 from relight.tricks import (
     STEEPNESS,
@@ -70,11 +69,11 @@ def domain_warnings(scene: Scene) -> list[str]:
 
 
 @njit(**SCALAR)
-def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
+def sample(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, nx, ny, nz, label, vis, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit)."""
     z = prm[ZERO]
     cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
-    if has_depth:
+    if mode != ANALYTIC:
         if a_in < 0.5 or not t_in > 0.0:
             return 0, z, z, z, z, z, z, z, z, z, z
         t = t_in
@@ -106,55 +105,9 @@ def sample(ox, oy, oz, dx, dy, dz, has_depth, t_in, a_in, prm):
     return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, vis
 
 
-@njit(**SCALAR)
-def sample_at(o, d, depth, opacity, has_depth, has_opacity, y, x, prm):
-    """`sample` for the ray at (y, x) of the (H*k, W*k) grids; d is normalised here."""
-    dx, dy, dz = unit(d[y, x, 0], d[y, x, 1], d[y, x, 2], prm)
-    t_in = depth[y, x] if has_depth else prm[ZERO]
-    a_in = opacity[y, x] if has_opacity else prm[ONE]
-    return sample(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx, dy, dz,
-                  has_depth, t_in, a_in, prm)
-
-
-@njit(**KERNEL)
-def kernel1(o, d, depth, opacity, has_depth, has_opacity, prm,
-            amb, dif, spe, com, shd, mask):
-    """k = 1: o, d (H, W, 3); depth, opacity (H, W) or (1, 1) dummies (``has_depth``,
-    ``has_opacity`` say which are real); outputs amb, dif, spe, com (H, W, 3), shd (H, W),
-    mask (H, W) uint8, written in place."""
-    h, w = shd.shape
-    for i in prange(h):
-        for j in range(w):
-            s = sample_at(o, d, depth, opacity, has_depth, has_opacity, i, j, prm)
-            store_sample(s, i, j, amb, dif, spe, com, shd, mask)
-
-
-@njit(**KERNEL)
-def kernel(o, d, depth, opacity, has_depth, has_opacity, k, prm,
-           amb, dif, spe, com, shd, mask):
-    """Shade k x k sub-samples per pixel and box-average: as `kernel1` with o, d
-    (H*k, W*k, 3) and depth, opacity (H*k, W*k); the mask is the (k//2, k//2) sub-sample's."""
-    h, w = shd.shape
-    mid = k // 2
-    z = prm[ZERO]
-    for i in prange(h):
-        for j in range(w):
-            acc = (z, z, z, z, z, z, z, z, z, z)
-            reg = 0
-            for a in range(k):
-                for b in range(k):
-                    s = sample_at(o, d, depth, opacity, has_depth, has_opacity,
-                                  i * k + a, j * k + b, prm)
-                    acc = add(acc, s)
-                    if a == mid and b == mid:
-                        reg = s[0]
-            store(acc, prm[INV_SAMPLES], reg, i, j, amb, dif, spe, com, shd, mask)
-
-
 METHOD = KernelMethod(
-    kernel1=kernel1,
     name="approx",
-    kernel=kernel,
+    sample=sample,
     params=params,
     domain_warnings=domain_warnings,
     summary="the report's tricks (view cone, terminator sigmoid, shadow ellipse) with "

@@ -1,51 +1,171 @@
-"""What a relighting method is: one compiled kernel behind one signature.
+"""What a relighting method is: one compiled ``sample`` function; one pixel loop serves all.
 
-A method shades (H*k, W*k) sub-sample rays into (H, W) box-averaged components. Its
-``kernel`` (any k) and ``kernel1`` (k = 1) have the signatures of `relight.methods.exact`'s;
-``params(scene, dtype, rays_d)`` packs the scene (plus whatever the method precomputes, e.g.
-the shadow ellipse) into the flat array the kernels read; ``domain_warnings(scene)`` says,
-one line each, where the scene leaves the method's validity domain (empty: valid). Output
-is always finite, valid or not.
-The packed scene reaches the kernel as a tuple: its values are then plain registers to LLVM,
-never reloaded after the kernel's stores (an array could alias the outputs).
+A method writes only ``sample`` (as Mitsuba's integrators write only ``sample()`` and the base
+owns ``render()``): a scalar ``@njit(**relight.jit.SCALAR)`` function
+
+    sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, label, vis, prm)
+      -> (region, ambient rgb, diffuse rgb, specular rgb, lit)   # 11 scalars
+
+for one sub-sample ray (origin o, unit direction d) with its inputs: ``mode`` (the geometry
+mode, `relight.params.ANALYTIC` or a depth prior), depth ``t``, opacity ``a`` (1 without an
+opacity map), and, for prior ``none`` only, the source's normal n, object id ``label`` and
+visibility ``vis`` in [0, 1] (otherwise 0, 0, 0, 0 and 1). ``prm`` is the method's packed scene
+(``params(scene, dtype, rays_d)``, `relight.params.pack` plus the method's own constants) as a
+tuple: its values are then plain registers to LLVM, never reloaded after the kernel's stores
+(an array could alias the outputs). ``domain_warnings(scene)`` says, one line each, where the
+scene leaves the method's validity domain (empty: valid); ``priors`` are the depth priors the
+method implements. Output is always finite, valid or not.
+
+The loop (`_pixels1` for k = 1, `_pixels` box-averaging k x k sub-samples) is written once
+here and compiled per method by binding its global ``sample`` to the method's: a new function
+object over the same code, with its own globals and a qualified name of its own
+(``pixels_<method>_<hash of the sample's source file>``), so numba inlines ``sample`` (it is
+``inline="always"`` and resolved as a global) and caches each method's kernel in its own file.
+
+Measured alternatives (numba 0.68.1, 800x800 float32, analytic geometry, 2-core CPU, load
+about 1-2; ms = best of 15 calls, cold = first call in a new process):
+- a per-method copy of the loop (before): exact 10.9 ms, approx 9.5, stylized 21.7;
+  cold 0.24 s from the cache (4.3 s compiling).
+- the sample function as a first-class ``@njit`` dispatcher argument of one module-level
+  ``parallel=True, cache=True`` loop: not inlined, exact 31.8 ms, approx 30.4, stylized 35.1
+  (2.5-3x slower), and never cached: the dispatcher argument's type misses the index in every
+  new process (1.3-1.5 s compile each time).
+- a switch on a method id inside one loop: cached (0.3 s), but all methods compile together
+  (15.9 s cold), ``prm`` must be padded to the longest method's, and exact runs 21.8 ms, approx
+  19.6 (2x slower: the fused body no longer optimises as one).
+- this loop rebound per method (generated code without writing files): bit-identical output
+  to the copies, the same speed within noise (interleaved runs), cached per method (0.43 s
+  cold from the cache, 3.5-5.3 s compiling once).
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from core.scene import Scene
-from relight.params import INV_SAMPLES
+from relight.intersect import unit
+from relight.jit import KERNEL, SCALAR
+from relight.methods.store import add, store, store_sample
+from relight.params import INV_SAMPLES, NONE, ONE, ZERO
+
+
+@njit(**SCALAR)
+def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, prm):
+    """The sample arguments of the ray at (y, x) of the (H*k, W*k) grids; d normalised."""
+    dx, dy, dz = unit(d[y, x, 0], d[y, x, 1], d[y, x, 2], prm)
+    z = prm[ZERO]
+    t = depth[y, x] if mode != 0 else z
+    a = opacity[y, x] if has_opacity else prm[ONE]
+    if mode == NONE:
+        nx, ny, nz = normal[y, x, 0], normal[y, x, 1], normal[y, x, 2]
+        label, v = np.int64(labels[y, x]), vis[y, x]
+    else:
+        nx, ny, nz = z, z, z
+        label, v = np.int64(0), prm[ONE]
+    return o[y, x, 0], o[y, x, 1], o[y, x, 2], dx, dy, dz, t, a, nx, ny, nz, label, v
+
+
+def _pixels1(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, prm,
+             amb, dif, spe, com, shd, mask):
+    """k = 1: o, d (H, W, 3); depth, opacity, vis (H, W), normal (H, W, 3), labels (H, W)
+    uint8, or (1, 1[, 3]) dummies where ``mode``/``has_opacity`` say they are unused; outputs
+    amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8, written in place."""
+    h, w = shd.shape
+    for i in prange(h):
+        for j in range(w):
+            ox, oy, oz, dx, dy, dz, t, a, nx, ny, nz, lab, v = inputs(
+                o, d, depth, opacity, normal, labels, vis, mode, has_opacity, i, j, prm)
+            s = sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, lab, v, prm)  # noqa: F821 (bound per method)
+            store_sample(s, i, j, amb, dif, spe, com, shd, mask)
+
+
+def _pixels(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, k, prm,
+            amb, dif, spe, com, shd, mask):
+    """Shade k x k sub-samples per pixel and box-average: as `_pixels1` with inputs at
+    (H*k, W*k); the mask is the (k//2, k//2) sub-sample's."""
+    h, w = shd.shape
+    mid = k // 2
+    z = prm[ZERO]
+    for i in prange(h):
+        for j in range(w):
+            acc = (z, z, z, z, z, z, z, z, z, z)
+            reg = 0
+            for a in range(k):
+                for b in range(k):
+                    ox, oy, oz, dx, dy, dz, t, al, nx, ny, nz, lab, v = inputs(
+                        o, d, depth, opacity, normal, labels, vis, mode, has_opacity,
+                        i * k + a, j * k + b, prm)
+                    s = sample(ox, oy, oz, dx, dy, dz, mode, t, al, nx, ny, nz, lab, v, prm)  # noqa: F821
+                    acc = add(acc, s)
+                    if a == mid and b == mid:
+                        reg = s[0]
+            store(acc, prm[INV_SAMPLES], reg, i, j, amb, dif, spe, com, shd, mask)
+
+
+_BOUND: dict[tuple[str, str, int], Callable[..., None]] = {}
+
+
+def bind(template: Callable[..., None], name: str, sample: Callable[..., tuple]):
+    """``template`` (`_pixels1` or `_pixels`) compiled with ``sample`` as its global: lazily,
+    once per process, cached on disk under a name of its own (module docstring)."""
+    key = (template.__name__, name, id(sample))
+    if key not in _BOUND:
+        src = inspect.getsourcefile(getattr(sample, "py_func", sample))
+        try:
+            with open(src or "", "rb") as f:
+                digest = hashlib.sha256(f.read()).hexdigest()[:12]
+        except OSError:
+            digest = "nosource"
+        qual = f"{template.__name__.strip('_')}_{name}_{digest}"
+        g = dict(template.__globals__)
+        g["sample"] = sample
+        fn = types.FunctionType(template.__code__, g, qual)
+        fn.__qualname__ = qual
+        fn.__doc__ = template.__doc__
+        _BOUND[key] = njit(**KERNEL)(fn)
+    return _BOUND[key]
 
 
 @dataclass(frozen=True)
 class KernelMethod:
     name: str
-    kernel: Callable[..., None]  # any k
-    kernel1: Callable[..., None]  # k = 1 (no accumulation; compiled only if used)
+    sample: Callable[..., tuple]  # the scalar sample function (module docstring)
     params: Callable[[Scene, type, np.ndarray], np.ndarray]
     domain_warnings: Callable[[Scene], list[str]]
+    priors: tuple[str, ...] = ("shapes",)  # depth priors the method implements
     summary: str = ""
 
-    def run(self, scene: Scene, o: np.ndarray, d: np.ndarray, depth: np.ndarray | None,
-            opacity: np.ndarray | None, k: int, out: dict[str, np.ndarray]) -> None:
+    def run(self, scene: Scene, o: np.ndarray, d: np.ndarray, maps: dict, mode: int, k: int,
+            out: dict[str, np.ndarray]) -> None:
         """Fill ``out`` (the arrays of `relight.api.allocate`) in place.
 
-        o, d: (H*k, W*k, 3) C-contiguous, one float dtype; depth, opacity: (H*k, W*k)
-        C-contiguous of that dtype, or None (no opacity: 1 wherever depth > 0).
+        o, d: (H*k, W*k, 3) C-contiguous, one float dtype; ``maps``: C-contiguous (H*k, W*k)
+        ``depth``, ``opacity``, ``visibility`` of that dtype, ``labels`` uint8 and ``normal``
+        (H*k, W*k, 3), each optional (no opacity: 1 wherever depth > 0); ``mode`` a
+        `relight.params` geometry mode.
         """
         prm = self.params(scene, d.dtype, d)
         prm[INV_SAMPLES] = 1.0 / (k * k)
         dummy = np.zeros((1, 1), d.dtype)
-        dep = dummy if depth is None else depth
-        opa = dummy if opacity is None else opacity
+
+        def get(key, fallback):
+            v = maps.get(key)
+            return fallback if v is None else v
+
+        args = (get("depth", dummy), get("opacity", dummy),
+                get("normal", np.zeros((1, 1, 3), d.dtype)),
+                get("labels", np.zeros((1, 1), np.uint8)), get("visibility", dummy),
+                int(mode), maps.get("opacity") is not None)
         outs = (out["ambient"], out["diffuse"], out["specular"], out["composite"],
                 out["shadow"], out["mask"])
-        flags = (depth is not None, opacity is not None)
         if k == 1:
-            self.kernel1(o, d, dep, opa, *flags, tuple(prm), *outs)
+            bind(_pixels1, self.name, self.sample)(o, d, *args, tuple(prm), *outs)
         else:
-            self.kernel(o, d, dep, opa, *flags, k, tuple(prm), *outs)
+            bind(_pixels, self.name, self.sample)(o, d, *args, k, tuple(prm), *outs)
