@@ -1,7 +1,11 @@
 """``python -m relight``: relight every camera of a cameras file and write the components.
 
     python -m relight --scene S.toml --cameras C.json --method M --geometry G --out DIR
-                      [--supersample K]
+                      [--supersample K] [--prior shapes|centre|none]
+
+``--prior`` (geometry from depth only; default ``shapes``) says what the method takes from the
+scene file's shapes (DESIGN.md "Methods"); ``none`` needs ``nerf:CKPT`` (a field to march for
+the shadow rays) with a label head.
 
 Writes ``DIR/<frame>/<component>.exr`` (float32 linear: ambient, diffuse, specular, shadow,
 composite, and the informative region mask) and ``composite.png`` (sRGB preview). The whole
@@ -17,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from core.cli import ArgumentParser, run
+from relight.geometry import PRIORS
 
 PROG = "python -m relight"
 
@@ -36,6 +41,11 @@ def parser() -> ArgumentParser:
     p.add_argument("--out", required=True, help="output folder: OUT/<frame>/<component>.exr")
     p.add_argument("--supersample", type=int, default=1, metavar="K",
                    help="K x K sub-samples per pixel, box-averaged (default 1)")
+    p.add_argument("--prior", choices=PRIORS, default=None,
+                   help="with oracle:DIR or nerf:CKPT: shapes (default; snap onto the known "
+                        "shapes, a control), centre (depth point, normal from the known "
+                        "centre) or none (the field's own normals, labels and "
+                        "transmittance; nerf:CKPT only)")
     return p
 
 
@@ -60,14 +70,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     cameras = load_cameras(args.cameras)
     source = parse_geometry(args.geometry)
     method = methods.get(args.method)
+    if args.prior == "none" and args.geometry == "analytic":
+        raise ValueError("prior: --prior none needs a field to march for the shadow rays "
+                         "(--geometry nerf:CKPT); analytic intersects the known shapes exactly")
+    if args.prior is not None and args.geometry == "analytic":
+        raise ValueError(f"prior: --prior {args.prior} applies to geometry from depth "
+                         f"(--geometry oracle:DIR or nerf:CKPT); analytic intersects the "
+                         f"known shapes exactly")
+    prior = args.prior or "shapes"
+    if prior not in method.priors:
+        raise ValueError(f"prior: method {method.name} implements --prior "
+                         f"{', '.join(method.priors)} only (it takes its geometry from its "
+                         f"own tricks)")
+    source.check(prior)
     for w in method.domain_warnings(scene):
         print(f"{PROG}: warning: {w}", file=sys.stderr)
     k = args.supersample
     with staged_dir(out) as stage:
         for cam in cameras:
             o, d = cam.rays(k, dtype=np.float32)
-            res = relight(scene, o, d, method=args.method, supersample=k,
-                          **source.maps(cam, k))
+            maps = source.maps(cam, k, prior)
+            if prior == "none":
+                maps["visibility"] = source.visibility(cam, k, maps, scene.light.position)
+            res = relight(scene, o, d, method=args.method, supersample=k, prior=prior,
+                          **maps)
             for c in COMPONENTS:
                 write_exr(stage / cam.name / f"{c}.exr", res[c])
             write_exr(stage / cam.name / "mask.exr", res["mask"].astype(np.float32))

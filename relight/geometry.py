@@ -1,15 +1,28 @@
 """Where the geometry comes from: ``analytic``, ``oracle:DIR`` or ``nerf:CKPT``.
 
-``parse_geometry(spec)`` returns a source whose ``maps(camera, k)`` gives the keyword
-arguments for `relight.relight` at the camera's (h*k, w*k) sub-samples:
-- ``analytic``: ``{}``: the methods intersect the known shapes exactly.
+``parse_geometry(spec)`` returns a source with
+- ``check(prior)``: raises ValueError (one line, naming the field) if the source cannot serve
+  ``prior`` (``shapes``, ``centre``, ``none``); call it before writing anything;
+- ``maps(camera, k, prior="shapes")``: the per-camera keyword arguments for
+  `relight.relight` at the camera's (h*k, w*k) sub-samples, computed once per camera;
+- ``visibility(camera, k, maps, light_position)``: (h*k, w*k) float32 in [0, 1], the
+  source's own transmittance from each surface point to the light, per light (prior
+  ``none`` only).
+
+Sources:
+- ``analytic``: ``{}``: the methods intersect the known shapes exactly; no prior applies.
 - ``oracle:DIR``: ``{"depth": ...}`` read from a reference render, ``DIR/<frame>/depth.exr``
-  (Euclidean distance along the unit ray, 0 where nothing is hit). At supersample k the depth
-  must be at sub-sample resolution, (h*k, w*k): render ``DIR`` with the k-times camera
+  (Euclidean distance along the unit ray, 0 where nothing is hit); with prior ``none`` also
+  ``normal`` (``normal.exr``) and ``labels`` (``mask.exr``, object ids). At supersample k the
+  maps must be at sub-sample resolution, (h*k, w*k): render ``DIR`` with the k-times camera
   (``camera.scaled(k)``, i.e. ``w``, ``h`` times k in the cameras file, at supersample 1),
-  whose pixel centres are exactly the sub-samples (DESIGN.md).
-- ``nerf:CKPT``: ``{"depth": ..., "opacity": ...}`` from ``nerf.render_camera(model, camera,
-  k)``; the checkpoint is loaded once, on first use (``nerf`` is imported lazily).
+  whose pixel centres are exactly the sub-samples (DESIGN.md). It has no density to march,
+  so it refuses ``visibility`` and so prior ``none`` (`check`).
+- ``nerf:CKPT``: ``{"depth", "opacity"}`` (and for prior ``none`` ``normal``, ``labels``) from
+  ``nerf.render_camera(model, camera, k)``; visibility from
+  ``nerf.visibility.transmittance(nerf.density_grid(model), points, light, normals=normal)``
+  at the depth points. The checkpoint is loaded, and its density grid built, once, on first
+  use (``nerf`` is imported lazily). Prior ``none`` needs the model's label head.
 """
 
 from __future__ import annotations
@@ -23,14 +36,34 @@ import numpy as np
 from core.cameras import Camera
 
 KINDS = ("analytic", "oracle:DIR", "nerf:CKPT")
+PRIORS = ("shapes", "centre", "none")
+
+
+def _check_prior(prior: Any) -> None:
+    if prior not in PRIORS:
+        raise ValueError(f"prior: unknown prior {prior!r}; expected one of {', '.join(PRIORS)}")
 
 
 @dataclass(frozen=True)
 class Analytic:
     spec: str = "analytic"
 
-    def maps(self, camera: Camera, k: int) -> dict[str, np.ndarray]:
+    def check(self, prior: str) -> None:
+        _check_prior(prior)
+        if prior != "shapes":
+            raise ValueError(f"prior: {prior!r} applies to geometry from depth (oracle:DIR, "
+                             f"nerf:CKPT); analytic intersects the known shapes exactly")
+
+    def maps(self, camera: Camera, k: int, prior: str = "shapes") -> dict[str, np.ndarray]:
         return {}
+
+    def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:
+        raise ValueError("geometry: analytic has no visibility map (the shadow rays are "
+                         "exact)")
+
+
+ORACLE_NONE = ("prior: 'none' needs a field to march for the visibility (nerf:CKPT); an "
+               "oracle:DIR render has depth, normals and labels but no density")
 
 
 @dataclass(frozen=True)
@@ -38,20 +71,35 @@ class Oracle:
     root: Path
     spec: str = ""
 
-    def maps(self, camera: Camera, k: int) -> dict[str, np.ndarray]:
+    def check(self, prior: str) -> None:
+        _check_prior(prior)
+        if prior == "none":
+            raise ValueError(ORACLE_NONE)
+
+    def _read(self, camera: Camera, k: int, name: str) -> np.ndarray:
         from core.imageio import read_exr
 
-        path = self.root / camera.name / "depth.exr"
+        path = self.root / camera.name / f"{name}.exr"
         if not path.is_file():
-            raise FileNotFoundError(f"geometry: oracle depth not found: {path}")
-        depth = read_exr(path)
+            raise FileNotFoundError(f"geometry: oracle {name} not found: {path}")
+        a = read_exr(path)
         want = (camera.h * k, camera.w * k)
-        if depth.shape != want:
+        if a.shape[:2] != want:
             hint = (f"; at supersample {k} render {self.root} with the {k}x camera "
                     f"(w, h times {k}) so its pixels are the sub-samples") if k > 1 else ""
-            raise ValueError(f"geometry: {path} is {depth.shape[1]}x{depth.shape[0]}, "
+            raise ValueError(f"geometry: {path} is {a.shape[1]}x{a.shape[0]}, "
                              f"expected {want[1]}x{want[0]}{hint}")
-        return {"depth": depth}
+        return a
+
+    def maps(self, camera: Camera, k: int, prior: str = "shapes") -> dict[str, np.ndarray]:
+        out = {"depth": self._read(camera, k, "depth")}
+        if prior == "none":
+            out["normal"] = self._read(camera, k, "normal")
+            out["labels"] = np.rint(self._read(camera, k, "mask")).astype(np.uint8)
+        return out
+
+    def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:
+        raise ValueError(ORACLE_NONE)
 
 
 @dataclass
@@ -59,14 +107,52 @@ class Nerf:
     ckpt: Path
     spec: str = ""
     _model: Any = field(default=None, repr=False)
+    _grid: Any = field(default=None, repr=False)
 
-    def maps(self, camera: Camera, k: int) -> dict[str, np.ndarray]:
+    def model(self):
         import nerf
 
         if self._model is None:
             self._model = nerf.load_checkpoint(self.ckpt)
-        out = nerf.render_camera(self._model, camera, k=k)
-        return {"depth": _numpy(out["depth"]), "opacity": _numpy(out["opacity"])}
+        return self._model
+
+    def check(self, prior: str) -> None:
+        _check_prior(prior)
+        if prior == "none" and not getattr(self.model(), "has_labels", False):
+            raise ValueError(
+                f"labels: checkpoint {self.ckpt} has no label head, which prior 'none' needs "
+                f"for the materials; retrain it on a dataset with label maps "
+                f"(<frame>_label.png, which python -m reference dataset writes) and labels = "
+                f"true in the NeRF config (the default)")
+
+    def maps(self, camera: Camera, k: int, prior: str = "shapes") -> dict[str, np.ndarray]:
+        import nerf
+
+        out = nerf.render_camera(self.model(), camera, k=k)
+        maps = {"depth": _numpy(out["depth"]), "opacity": _numpy(out["opacity"])}
+        if prior == "none":
+            self.check(prior)
+            maps["normal"] = _numpy(out["normal"])
+            maps["labels"] = np.asarray(_numpy(out["labels"]), dtype=np.uint8)
+        return maps
+
+    def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:
+        """Transmittance to ``light_position`` (3,) from the depth points of ``maps`` (`maps`'
+        depth and normal, (h*k, w*k)), pushed off along the normal; 1 where nothing was hit."""
+        import nerf.visibility
+
+        if self._grid is None:
+            self._grid = nerf.density_grid(self.model())
+        o, d = camera.rays(k)
+        depth = maps["depth"]
+        hit = depth > 0.0
+        pts = o[hit] + depth[hit][:, None] * d[hit]
+        vis = np.ones(depth.shape, np.float32)
+        normals = maps.get("normal")
+        vis[hit] = nerf.visibility.transmittance(
+            self._grid, pts, np.asarray(light_position, np.float64),
+            normals=None if normals is None else normals[hit])
+        return vis
 
 
 def _numpy(v) -> np.ndarray:

@@ -19,8 +19,9 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
+from relight.intersect import plane_t, sphere_t
 from relight.jit import SCALAR
-from relight.params import CX, CY, CZ, ONE, R
+from relight.params import CX, CY, CZ, EPS, ONE, ZERO, R
 
 MIN_SIN = 1e-2  # light elevation (sine, seen from the centre) below which the ellipse is capped
 STEEPNESS = 20.0  # the report's sigmoid steepness
@@ -77,3 +78,22 @@ def in_ellipse(px, py, ex, ey, ax, ay, inv_major, inv_minor):
     u = (ux * ax + uy * ay) * inv_major
     w = (uy * ax - ux * ay) * inv_minor
     return u * u + w * w <= 1.0
+
+
+@njit(**SCALAR)
+def cone_hit(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, prm):
+    """(cone, t): the view-cone decision and the distance to the surface point, t <= 0 for
+    background. With depth (``mode`` not ANALYTIC) t is the depth (0 where opacity < 0.5 or
+    depth <= 0); without, the exact hit (the sphere's, or its closest approach where rounding
+    at the silhouette misses it, inside the cone; the plane's outside)."""
+    cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
+    if mode != 0:
+        if a_in < 0.5 or not t_in > 0.0:
+            return cone, prm[ZERO]
+        return cone, t_in
+    if cone:
+        t = sphere_t(ox, oy, oz, dx, dy, dz, prm)
+        if t <= 0.0:
+            t = max((prm[CX] - ox) * dx + (prm[CY] - oy) * dy + (prm[CZ] - oz) * dz, prm[EPS])
+        return cone, t
+    return cone, plane_t(ox, oy, oz, dx, dy, dz, prm)

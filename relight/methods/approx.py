@@ -21,16 +21,15 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
-from relight.intersect import plane_t, sphere_t
 from relight.jit import SCALAR
 from relight.methods.base import KernelMethod
-from relight.params import ANALYTIC, CX, CY, CZ, EPS, N_BASE, ONE, ZERO, pack
+from relight.params import CX, CY, CZ, N_BASE, ONE, ZERO, pack
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
 from relight.tricks import (
     STEEPNESS,
+    cone_hit,
     ellipse,
     in_ellipse,
-    in_view_cone,
     sigmoid,
     terminator,
 )
@@ -72,19 +71,9 @@ def domain_warnings(scene: Scene) -> list[str]:
 def sample(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, nx, ny, nz, label, vis, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit)."""
     z = prm[ZERO]
-    cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
-    if mode != ANALYTIC:
-        if a_in < 0.5 or not t_in > 0.0:
-            return 0, z, z, z, z, z, z, z, z, z, z
-        t = t_in
-    elif cone:
-        t = sphere_t(ox, oy, oz, dx, dy, dz, prm)
-        if t <= 0.0:  # rounding at the silhouette: the closest approach
-            t = max((prm[CX] - ox) * dx + (prm[CY] - oy) * dy + (prm[CZ] - oz) * dz, prm[EPS])
-    else:
-        t = plane_t(ox, oy, oz, dx, dy, dz, prm)
-        if t <= 0.0:
-            return 0, z, z, z, z, z, z, z, z, z, z
+    cone, t = cone_hit(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, prm)
+    if not t > 0.0:
+        return 0, z, z, z, z, z, z, z, z, z, z
     px, py, pz = ox + t * dx, oy + t * dy, oz + t * dz
     lx, ly, lz, dist, inv_d2 = to_light(px, py, pz, prm)
     if cone:

@@ -33,11 +33,9 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
-from relight.intersect import plane_t, sphere_t
 from relight.jit import SCALAR
 from relight.methods.base import KernelMethod
 from relight.params import (
-    ANALYTIC,
     CX,
     CY,
     CZ,
@@ -56,7 +54,7 @@ from relight.params import (
     pack,
 )
 from relight.shading import PLANE, SPHERE, sphere_normal
-from relight.tricks import STEEPNESS, in_ellipse, in_view_cone, sigmoid, terminator
+from relight.tricks import STEEPNESS, cone_hit, in_ellipse, sigmoid, terminator
 
 SHADOW_FLOOR = 0.2  # the report's a: sphere_ambient = 0.2, plane_ambient = 0.2 * 0.8
 HIGHLIGHT_POWER = 5.0
@@ -128,19 +126,9 @@ def clip01(x, prm):
 def sample(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, nx, ny, nz, label, vis, prm):
     """One sub-sample: (region, ambient rgb, diffuse rgb, specular rgb, lit), linear."""
     z = prm[ZERO]
-    cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
-    if mode != ANALYTIC:
-        if a_in < 0.5 or not t_in > 0.0:
-            return 0, z, z, z, z, z, z, z, z, z, z
-        t = t_in
-    elif cone:
-        t = sphere_t(ox, oy, oz, dx, dy, dz, prm)
-        if t <= 0.0:
-            t = max((prm[CX] - ox) * dx + (prm[CY] - oy) * dy + (prm[CZ] - oz) * dz, prm[EPS])
-    else:
-        t = plane_t(ox, oy, oz, dx, dy, dz, prm)
-        if t <= 0.0:
-            return 0, z, z, z, z, z, z, z, z, z, z
+    cone, t = cone_hit(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, prm)
+    if not t > 0.0:
+        return 0, z, z, z, z, z, z, z, z, z, z
     if not cone:
         if dz < 0.0:  # the report intersected the ray with the plane
             tg = (prm[PH] - oz) / dz
