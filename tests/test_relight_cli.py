@@ -97,6 +97,50 @@ def test_cli_bad_geometry(cams, geometry, message):
     assert not (tmp / "bad").exists()
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--geometry", "analytic", "--prior", "centre"],
+     "prior: --prior centre applies to geometry from depth"),
+    (["--geometry", "analytic", "--prior", "none"],
+     "prior: --prior none needs a field to march for the shadow rays (--geometry nerf:CKPT)"),
+    (["--geometry", "oracle:{oracle}", "--prior", "none"],
+     "prior: 'none' needs a field to march for the visibility (nerf:CKPT)"),
+    (["--geometry", "oracle:{oracle}", "--prior", "centre", "--method", "approx"],
+     "prior: method approx implements --prior shapes only"),
+    (["--geometry", "oracle:{oracle}", "--prior", "sphere"], "argument --prior: invalid choice"),
+])
+def test_cli_bad_prior(cams, args, message):
+    """Each exits 2 with one line naming the field, and writes nothing."""
+    tmp, _ = cams
+    (tmp / "oracle_any").mkdir(exist_ok=True)
+    args = [a.format(oracle=tmp / "oracle_any") for a in args]
+    if "--method" not in args:
+        args += ["--method", "exact"]
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--out",
+            str(tmp / "bad_prior"), *args)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1
+    assert r.stderr.startswith(f"python -m relight: error: {message}"), r.stderr
+    assert not (tmp / "bad_prior").exists() and not list(tmp.glob(".bad_prior*"))
+
+
+def test_cli_prior_centre_from_oracle_depth(cams):
+    tmp, cameras = cams
+    oracle = tmp / "oracle_centre"
+    for cam in cameras:
+        o, d = cam.rays(1)
+        write_exr(oracle / cam.name / "depth.exr", cf.shade_rays(Scene(), o, d)["depth"])
+    out = tmp / "out_centre"
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", f"oracle:{oracle}", "--prior", "centre", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    for cam in cameras:
+        o, d = cam.rays(1, dtype=np.float32)
+        depth = read_exr(oracle / cam.name / "depth.exr")
+        want = relight.relight(Scene(), o, d, depth=depth, prior="centre")
+        np.testing.assert_array_equal(read_exr(out / cam.name / "composite.exr"),
+                                      want["composite"])
+
+
 def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     """``nerf:CKPT`` loads the checkpoint once (lazily) and asks `nerf.render_camera` for
     depth and opacity at sub-sample resolution; a stand-in module records the calls."""

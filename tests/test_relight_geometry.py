@@ -1,0 +1,170 @@
+"""Geometry sources for the depth priors: what ``oracle:DIR`` and ``nerf:CKPT`` hand to
+`relight.relight`, and the command ``python -m relight --prior none`` end to end.
+
+The NeRF is a stand-in module (``nerf`` with ``load_checkpoint``, ``render_camera``,
+``density_grid`` and ``nerf.visibility.transmittance``, the signatures of the contract) that
+returns the closed form's depth, normal and labels, and a closed-form transmittance at the
+points it is given (pushed off the surface along the given normal, as the real one does); fed
+that, prior ``none`` must reproduce ``exact`` from analytic geometry.
+"""
+
+from __future__ import annotations
+
+import sys
+import types
+from pathlib import Path
+
+import closed_form as cf
+import numpy as np
+import pytest
+
+import relight
+from core.cameras import Camera, look_at, write_cameras
+from core.imageio import read_exr, write_exr
+from core.scene import Scene
+from relight.geometry import ORACLE_NONE, parse_geometry
+
+SCENE = Scene()
+SCENE_FILE = str(Path(__file__).resolve().parent.parent / "scenes" / "default.toml")
+CAM = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3)), 20, 16, name="r_0")
+
+
+def closed_form_transmittance(points, light, normals):
+    """(N,) 0/1: the segment from each point (pushed 1e-4 along its normal) to the light
+    misses the sphere."""
+    p = points + 1e-4 * normals
+    to_light = np.asarray(light) - p
+    dist = np.linalg.norm(to_light, axis=-1)
+    t = cf.intersect_sphere(p, to_light / dist[..., None], SCENE.sphere.center,
+                            SCENE.sphere.radius, t_min=0.0)
+    return np.where(t < dist, 0.0, 1.0).astype(np.float32)
+
+
+@pytest.fixture
+def fake_nerf(monkeypatch, tmp_path):
+    """(checkpoint path, calls, set_labels): a stand-in ``nerf`` package."""
+    calls = []
+    state = {"labels": True}
+
+    class Model:
+        @property
+        def has_labels(self):
+            return state["labels"]
+
+    def render_camera(model, camera, k=1):
+        calls.append(("render", camera.name, k))
+        o, d = camera.rays(k)
+        g = cf.shade_rays(SCENE, o, d)
+        out = {"rgb": np.zeros((*g["mask"].shape, 3), np.float32),
+               "depth": g["depth"].astype(np.float32),
+               "opacity": (g["mask"] > 0).astype(np.float32),
+               "normal": g["normal"].astype(np.float32)}
+        if state["labels"]:
+            out["labels"] = g["mask"].astype(np.uint8)
+        return out
+
+    def transmittance(grid, points, light, *, normals=None, offset=None):
+        calls.append(("transmittance", grid, points.shape, normals is not None))
+        return closed_form_transmittance(points, light, normals)
+
+    nerf = types.ModuleType("nerf")
+    vis = types.ModuleType("nerf.visibility")
+    vis.transmittance = transmittance
+    nerf.visibility = vis
+    nerf.load_checkpoint = lambda path: calls.append(("load",)) or Model()
+    nerf.render_camera = render_camera
+    nerf.density_grid = lambda model: calls.append(("grid",)) or "grid"
+    monkeypatch.setitem(sys.modules, "nerf", nerf)
+    monkeypatch.setitem(sys.modules, "nerf.visibility", vis)
+    ckpt = tmp_path / "nerf.pt"
+    ckpt.write_bytes(b"")
+    return ckpt, calls, lambda v: state.update(labels=v)
+
+
+def test_nerf_source_prior_none(fake_nerf):
+    ckpt, calls, _ = fake_nerf
+    src = parse_geometry(f"nerf:{ckpt}")
+    src.check("none")
+    shapes = src.maps(CAM, 2, "shapes")
+    assert set(shapes) == {"depth", "opacity"}
+    maps = src.maps(CAM, 2, "none")
+    assert set(maps) == {"depth", "opacity", "normal", "labels"}
+    assert maps["labels"].dtype == np.uint8 and maps["normal"].shape == (32, 40, 3)
+    light = SCENE.light.position
+    vis = src.visibility(CAM, 2, maps, light)
+    vis2 = src.visibility(CAM, 2, maps, (1.0, 1.0, 3.0))
+    assert vis.shape == (32, 40) and vis.dtype == np.float32
+    n_hit = int((maps["depth"] > 0).sum())
+    assert calls.count(("grid",)) == 1  # the density grid is built once
+    assert ("transmittance", "grid", (n_hit, 3), True) in calls
+    assert 0 < vis.mean() < 1 and not np.array_equal(vis, vis2)
+    o, d = CAM.rays(2, dtype=np.float32)
+    got = relight.relight(SCENE, o, d, prior="none", supersample=2, visibility=vis, **maps)
+    want = relight.relight(SCENE, o, d, supersample=2)
+    for c in relight.COMPONENTS:
+        np.testing.assert_allclose(got[c], want[c], atol=2e-5, err_msg=c)
+
+
+def test_nerf_source_without_labels_says_how_to_retrain(fake_nerf):
+    ckpt, _, set_labels = fake_nerf
+    set_labels(False)
+    src = parse_geometry(f"nerf:{ckpt}")
+    src.check("centre")
+    with pytest.raises(ValueError, match=r"^labels: checkpoint .* has no label head.*retrain"):
+        src.check("none")
+
+
+def test_oracle_source_prior_none(tmp_path):
+    o, d = CAM.rays(1)
+    g = cf.shade_rays(SCENE, o, d)
+    folder = tmp_path / "oracle"
+    write_exr(folder / CAM.name / "depth.exr", g["depth"])
+    write_exr(folder / CAM.name / "normal.exr", g["normal"])
+    write_exr(folder / CAM.name / "mask.exr", g["mask"].astype(np.float32))
+    src = parse_geometry(f"oracle:{folder}")
+    src.check("centre")
+    maps = src.maps(CAM, 1, "none")
+    np.testing.assert_array_equal(maps["labels"], g["mask"])
+    np.testing.assert_allclose(maps["normal"], g["normal"], atol=1e-7)
+    assert set(src.maps(CAM, 1, "centre")) == {"depth"}
+    for call in (lambda: src.check("none"), lambda: src.visibility(CAM, 1, maps, (0, 0, 3))):
+        with pytest.raises(ValueError) as e:
+            call()
+        assert str(e.value) == ORACLE_NONE and "nerf:CKPT" in str(e.value)
+    with pytest.raises(ValueError, match="^prior: 'centre' applies to geometry from depth"):
+        parse_geometry("analytic").check("centre")
+
+
+def test_cli_prior_none_from_the_field(fake_nerf, tmp_path, capsys):
+    """``--prior none`` with ``nerf:CKPT`` renders the field's maps once per camera and its
+    transmittance per camera, and gives ``exact``'s image when they are the truth."""
+    from relight.cli import entry
+
+    ckpt, calls, _ = fake_nerf
+    write_cameras(tmp_path / "cams.json", [CAM], ["./test/r_0"])
+    out = tmp_path / "out"
+    rc = entry(["--scene", SCENE_FILE, "--cameras", str(tmp_path / "cams.json"),
+                "--method", "exact", "--geometry", f"nerf:{ckpt}", "--prior", "none",
+                "--supersample", "2", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    assert calls.count(("render", "r_0", 2)) == 1
+    o, d = CAM.rays(2, dtype=np.float32)
+    want = relight.relight(SCENE, o, d, supersample=2)
+    for c in relight.COMPONENTS:
+        np.testing.assert_allclose(read_exr(out / CAM.name / f"{c}.exr"), want[c], atol=2e-5)
+
+
+def test_cli_prior_none_without_labels_writes_nothing(fake_nerf, tmp_path, capsys):
+    from relight.cli import entry
+
+    ckpt, _, set_labels = fake_nerf
+    set_labels(False)
+    write_cameras(tmp_path / "cams.json", [CAM], ["./test/r_0"])
+    out = tmp_path / "out"
+    rc = entry(["--scene", SCENE_FILE, "--cameras", str(tmp_path / "cams.json"),
+                "--method", "exact", "--geometry", f"nerf:{ckpt}", "--prior", "none",
+                "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert err.startswith("python -m relight: error: labels: checkpoint") and "retrain" in err
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
