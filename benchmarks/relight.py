@@ -3,7 +3,8 @@
     python benchmarks/relight.py [--repeats 15] [--sizes 800 400]
 
 For each size (square images, k = 1, float32 rays of `core.cameras.Camera.rays`, analytic
-geometry and, for ``exact``, geometry from a depth map), numpy and torch (CPU) inputs: median
+geometry and geometry from a depth map; for ``exact`` also the depth priors ``centre`` and
+``none``, the latter fed normal, labels and visibility maps), numpy and torch (CPU) inputs: median
 and best of ``repeats`` calls after two warm-up calls (the first loads or compiles the
 kernel). Each call allocates its outputs, as a user's call does. Also prints the memory
 floor: bytes read and written per image over a measured single-threaded copy bandwidth.
@@ -72,13 +73,17 @@ def main() -> None:
         cam = Camera(look_at(EYE), n, n)
         o, d = cam.rays(1, dtype=np.float32)
         depth = _depth(scene, o, d)
+        none = {"depth": depth, **_prior_maps(scene, o, d, depth), "prior": "none"}
         for method in ("exact", "approx", "stylized"):
             geos = [("analytic", {}), ("depth", {"depth": depth})]
+            if method == "exact":
+                geos += [("centre", {"depth": depth, "prior": "centre"}), ("none", none)]
             for geo, kw in geos:
                 for kind in ("numpy", "torch"):
                     if kind == "torch":
                         oo, dd = torch.from_numpy(o), torch.from_numpy(d)
-                        kk = {k: torch.from_numpy(v) for k, v in kw.items()}
+                        kk = {k: v if isinstance(v, str) else torch.from_numpy(v)
+                              for k, v in kw.items()}
                     else:
                         oo, dd, kk = o, d, kw
                     med, best, cpu = timed(lambda oo=oo, dd=dd, kk=kk, m=method:
@@ -93,6 +98,21 @@ def main() -> None:
         print(f"# floor {n}x{n}: {read / 1e6:.1f} MB read (rays) + {write / 1e6:.1f} MB written "
               f"(13 float32 + 1 byte per pixel) at {bw:.1f} GB/s copy bandwidth "
               f"= {(read + write) / (bw * 1e9) * 1e3:.2f} ms single-threaded")
+
+
+def _prior_maps(scene: Scene, o: np.ndarray, d: np.ndarray, depth: np.ndarray) -> dict:
+    """Normal (unit, from the shapes), labels (the mask) and a soft visibility (0.5 on the
+    plane, 1 on the sphere) for prior ``none``: any values do, the kernel's work is the same."""
+    import relight
+
+    mask = relight.relight(scene, o, d)["mask"]
+    p = o + depth[..., None] * d
+    n = p - np.asarray(scene.sphere.center, np.float32)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    n = np.where((mask == 2)[..., None], np.float32([0, 0, 1]), n)
+    vis = np.where(mask == 2, 0.5, 1.0)
+    return {"normal": np.ascontiguousarray(n, np.float32), "labels": mask,
+            "visibility": vis.astype(np.float32)}
 
 
 def _depth(scene: Scene, o: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -6,17 +6,23 @@
     >>> out = relight.relight(scene, rays_o, rays_d, method="exact", supersample=3)
     >>> out["composite"].shape                                # (h, w, 3)
     >>> relight.methods.get("approx").domain_warnings(scene)  # [] inside its domain
+    >>> relight.relight(scene, o, d, depth=depth, prior="centre")  # depth point, known centre
+    >>> relight.relight(scene, o, d, depth=depth, prior="none", normal=n, labels=ids,
+    ...                 visibility=transmittance)                # nothing from the shapes
 
 API: `relight.relight` (contract in `relight.api`), `relight.load_scene`
 (= `core.scene.load_scene`), `relight.methods` (registry: ``get``, ``names``, ``register``),
-`relight.geometry.parse_geometry` (``analytic``, ``oracle:DIR``, ``nerf:CKPT``) and the
-command ``python -m relight`` (`relight.cli`).
+`relight.geometry.parse_geometry` (``analytic``, ``oracle:DIR``, ``nerf:CKPT``; each source
+gives ``maps(camera, k, prior)`` once per camera and ``visibility(camera, k, maps, light)``
+per light) and the command ``python -m relight`` (`relight.cli`, ``--prior``).
 
-Modules, one idea each: `params` (the scene packed for kernels), `intersect` (ray-sphere,
-ray-plane, shadow segment), `shading` (the contract's Lambert + normalised Phong), `tricks`
-(the 2022 report's view cone, terminator plane, shadow ellipse), `methods.exact`,
-`methods.approx`, `methods.stylized` (one kernel each), `methods.store` (accumulate and store
-a pixel), `arrays` (numpy/torch at the edge), `jit` (numba options, cache invalidation).
+Modules, one idea each: `params` (the scene packed for kernels, the material table by object
+id, the geometry modes), `intersect` (ray-sphere, ray-plane, shadow segment), `shading` (the
+contract's Lambert + normalised Phong), `tricks` (the 2022 report's view cone, terminator
+plane, shadow ellipse), `methods.base` (the one pixel loop, bound to each method's sample
+function), `methods.exact`, `methods.approx`, `methods.stylized` (one ``sample`` each),
+`methods.store` (accumulate and store a pixel), `geometry` (the sources), `arrays`
+(numpy/torch at the edge), `jit` (numba options, cache invalidation).
 
 Speed. Each method is one fused numba kernel over pixels (``prange`` over rows, float32 when
 the rays are float32): one read of the rays (and depth), one write of the 13 float32 + 1 byte
