@@ -36,6 +36,11 @@ about 1-2; ms = best of 15 calls, cold = first call in a new process):
 - this loop rebound per method (generated code without writing files): bit-identical output
   to the copies, the same speed within noise (interleaved runs), cached per method (0.43 s
   cold from the cache, 3.5-5.3 s compiling once).
+Adopted, with the priors' inputs added: ``benchmarks/relight.py --threads 1`` CPU ms (one
+thread's compute, robust to the other load; load average 11-12), best of two runs, before ->
+after: exact analytic 10.53 -> 10.51, exact depth 10.92 -> 11.28, approx 10.38 -> 9.76,
+stylized 25.68 -> 26.53; exact with prior centre 10.94, prior none 10.40. Every prior runs
+in the same compiled kernel (the mode is a runtime argument), so a prior compiles nothing.
 """
 
 from __future__ import annotations
