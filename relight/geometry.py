@@ -20,7 +20,8 @@ Sources:
   so it refuses ``visibility`` and so prior ``none`` (`check`).
 - ``nerf:CKPT``: ``{"depth", "opacity"}`` (and for prior ``none`` ``normal``, ``labels``) from
   ``nerf.render_camera(model, camera, k)``; visibility from
-  ``nerf.visibility.transmittance(nerf.density_grid(model), points, light, normals=normal)``
+  ``nerf.visibility.transmittance(nerf.visibility.density_grid(model), points, light,
+  normals=normal)``
   at the depth points. The checkpoint is loaded, and its density grid built, once, on first
   use (``nerf`` is imported lazily). Prior ``none`` needs the model's label head.
 """
@@ -142,7 +143,7 @@ class Nerf:
         import nerf.visibility
 
         if self._grid is None:
-            self._grid = nerf.density_grid(self.model())
+            self._grid = nerf.visibility.density_grid(self.model())
         o, d = camera.rays(k)
         depth = maps["depth"]
         hit = depth > 0.0

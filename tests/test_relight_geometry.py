@@ -2,10 +2,11 @@
 `relight.relight`, and the command ``python -m relight --prior none`` end to end.
 
 The NeRF is a stand-in module (``nerf`` with ``load_checkpoint``, ``render_camera``,
-``density_grid`` and ``nerf.visibility.transmittance``, the signatures of the contract) that
-returns the closed form's depth, normal and labels, and a closed-form transmittance at the
-points it is given (pushed off the surface along the given normal, as the real one does); fed
-that, prior ``none`` must reproduce ``exact`` from analytic geometry.
+``nerf.visibility.density_grid`` and ``nerf.visibility.transmittance``, the contract's
+signatures) that returns the closed form's depth, normal and labels, and a closed-form
+transmittance at the points it is given (pushed 1e-4 off the surface along the given normal);
+fed that, prior ``none`` must reproduce ``exact`` from analytic geometry. One test runs the
+real `nerf.visibility.transmittance` on a density grid of the sphere.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def fake_nerf(monkeypatch, tmp_path):
     nerf.visibility = vis
     nerf.load_checkpoint = lambda path: calls.append(("load",)) or Model()
     nerf.render_camera = render_camera
-    nerf.density_grid = lambda model: calls.append(("grid",)) or "grid"
+    vis.density_grid = lambda model: calls.append(("grid",)) or "grid"
     monkeypatch.setitem(sys.modules, "nerf", nerf)
     monkeypatch.setitem(sys.modules, "nerf.visibility", vis)
     ckpt = tmp_path / "nerf.pt"
@@ -168,3 +169,61 @@ def test_cli_prior_none_without_labels_writes_nothing(fake_nerf, tmp_path, capsy
     assert rc == 2 and len(err.splitlines()) == 1
     assert err.startswith("python -m relight: error: labels: checkpoint") and "retrain" in err
     assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def sphere_grid(center, radius: float, n: int = 96) -> object:
+    """A `nerf.visibility.DensityGrid` of the scene's sphere alone: sigma 200 per world unit
+    inside it, 0 outside, on n^3 points over [-1.5, 1.5]^2 x [-0.5, 2.5]."""
+    from nerf.visibility import DensityGrid
+
+    voxel = 3.0 / (n - 1)
+    lo = np.array([-1.5, -1.5, -0.5])
+    axes = [lo[i] + voxel * np.arange(n) for i in range(3)]
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    c = np.asarray(center)
+    inside = (x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 <= radius ** 2
+    return DensityGrid(np.ascontiguousarray(np.where(inside, 200.0, 0.0), np.float32), lo, voxel)
+
+
+# measured with the grid above (96^3, voxel 0.032) at 64x64: pixels whose shadow differs
+# from the closed form's by more than 0.5: 0.85 % (the shadow's edge); the sphere moved by
+# 0.1 in the grid: 4.7 %
+SHADOW_EDGE_FRACTION = 0.02
+
+
+@pytest.mark.parametrize(("shift", "ok"), [(0.0, True), (0.1, False)])
+def test_nerf_source_with_the_real_transmittance(monkeypatch, tmp_path, shift, ok):
+    """The NeRF source's visibility through the real `nerf.visibility.transmittance`, on a
+    density grid of the sphere: its shadow is the closed form's but for the edge; a grid
+    whose sphere is moved by 0.1 is not (the floor bites)."""
+    pytest.importorskip("torch")
+    import nerf
+    import nerf.visibility
+
+    c = np.asarray(SCENE.sphere.center) + (shift, 0.0, 0.0)
+    grid = sphere_grid(c, SCENE.sphere.radius)
+
+    def render_camera(model, camera, k=1):
+        o, d = camera.rays(k)
+        g = cf.shade_rays(SCENE, o, d)
+        return {"depth": g["depth"].astype(np.float32),
+                "opacity": (g["mask"] > 0).astype(np.float32),
+                "normal": g["normal"].astype(np.float32), "labels": g["mask"].astype(np.uint8)}
+
+    class Model:
+        has_labels = True
+
+    monkeypatch.setattr(nerf, "load_checkpoint", lambda path: Model(), raising=False)
+    monkeypatch.setattr(nerf, "render_camera", render_camera, raising=False)
+    monkeypatch.setattr(nerf.visibility, "density_grid", lambda model: grid)
+    ckpt = tmp_path / "nerf.pt"
+    ckpt.write_bytes(b"")
+    src = parse_geometry(f"nerf:{ckpt}")
+    cam = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3)), 64, 64, name="v")
+    maps = src.maps(cam, 1, "none")
+    vis = src.visibility(cam, 1, maps, SCENE.light.position)
+    o, d = cam.rays(1, dtype=np.float32)
+    got = relight.relight(SCENE, o, d, prior="none", visibility=vis, **maps)
+    want = relight.relight(SCENE, o, d)
+    off = float(np.mean(np.abs(np.asarray(got["shadow"]) - want["shadow"]) > 0.5))
+    assert (off <= SHADOW_EDGE_FRACTION) == ok, off
