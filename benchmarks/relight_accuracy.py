@@ -6,7 +6,10 @@ For the report's two lights, (0, 0, 5) and (0, 2.5, 1.5), and a distant light fa
 (1, 1, 2) (intensity scaled by distance^2 so the scene is as bright as with a light 3 units
 away), renders the reference (`reference.renderer`, k x k supersampled) and relights the same
 views with every method from analytic geometry and from the reference's own depth at
-sub-sample resolution (oracle). Prints mean PSNR over the views, on display values (sRGB,
+sub-sample resolution (oracle; for ``exact`` with each depth prior: ``oracle`` = prior
+``shapes``, ``oracle+centre``, and ``oracle+none*``, fed the reference's normal and mask AOVs
+as normal and labels, and, having no field to march, the 0/1 visibility of the segment to the
+light against the sphere). Prints mean PSNR over the views, on display values (sRGB,
 clipped to [0, 1], data_range 1; shadow as it is), for the regions all / sphere / plane of the
 reference's mask, and each method's domain warnings.
 """
@@ -65,21 +68,24 @@ def main() -> None:
     base = Scene()
     ren = ReferenceRenderer(base)
     print(f"# {args.views} views, {args.res}x{args.res}, k = {k}; mean PSNR (dB) over views")
-    print(f"{'light':15} {'method':8} {'geometry':8} {'component':9} "
+    print(f"{'light':15} {'method':8} {'geometry':13} {'component':9} "
           f"{'all':>7} {'sphere':>7} {'plane':>7}")
     for lname, (pos, inten) in LIGHTS.items():
         scene = base.replace(light_position=pos, light_intensity=inten)
         ren.set_scene(scene)
-        truths, depths = [], []
+        truths, geos = [], []
         for cam in cams:
             truths.append(ren.render(cam, k=k))
-            depths.append(ren.render(cam.scaled(k), k=1, components=("depth",))["depth"])
+            geos.append(ren.render(cam.scaled(k), k=1, components=("depth", "normal", "mask")))
         for method in ("exact", "approx", "stylized"):
-            for geo in ("analytic", "oracle"):
+            geometries = ["analytic", "oracle"]
+            if method == "exact":
+                geometries += ["oracle+centre", "oracle+none*"]
+            for geo in geometries:
                 acc = {(c, r): [] for c in COMPONENTS for r in REGIONS}
-                for cam, truth, depth in zip(cams, truths, depths, strict=True):
+                for cam, truth, g in zip(cams, truths, geos, strict=True):
                     o, d = cam.rays(k, dtype=np.float32)
-                    kw = {"depth": depth} if geo == "oracle" else {}
+                    kw = _inputs(scene, geo, g, o, d)
                     out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
                     for c in COMPONENTS:
                         for r, val in REGIONS.items():
@@ -87,11 +93,33 @@ def main() -> None:
                             acc[c, r].append(psnr(truth[c], out[c], c, sel))
                 for c in COMPONENTS:
                     vals = [np.mean(acc[c, r]) for r in REGIONS]
-                    print(f"{lname:15} {method:8} {geo:8} {c:9} " +
+                    print(f"{lname:15} {method:8} {geo:13} {c:9} " +
                           " ".join(f"{v:7.1f}" for v in vals))
         for method in ("approx", "stylized"):
             for w in relight.methods.get(method).domain_warnings(scene):
                 print(f"# {lname}: {w}")
+
+
+def _inputs(scene: Scene, geo: str, g: dict, o: np.ndarray, d: np.ndarray) -> dict:
+    """`relight.relight` keywords for geometry ``geo`` from the reference AOVs ``g``."""
+    if geo == "analytic":
+        return {}
+    kw = {"depth": g["depth"]}
+    if geo == "oracle+centre":
+        kw["prior"] = "centre"
+    elif geo == "oracle+none*":
+        x = o + g["depth"][..., None] * d
+        to_light = np.asarray(scene.light.position, np.float32) - x
+        dist = np.linalg.norm(to_light, axis=-1)
+        u = to_light / np.maximum(dist, 1e-12)[..., None]
+        oc = x - np.asarray(scene.sphere.center, np.float32)
+        b = np.einsum("...i,...i", oc, u)
+        q = oc - b[..., None] * u
+        blocked = (b < 0) & (-b < dist) & (np.einsum("...i,...i", q, q) < scene.sphere.radius ** 2)
+        blocked &= g["mask"] == 2  # a sphere point's own shadow is n.l <= 0
+        kw.update(prior="none", normal=g["normal"], labels=np.rint(g["mask"]),
+                  visibility=np.where(blocked, 0.0, 1.0).astype(np.float32))
+    return kw
 
 
 if __name__ == "__main__":
