@@ -35,9 +35,10 @@ from typing import Any
 import numpy as np
 
 from core.cameras import Camera
+from relight import params
 
 KINDS = ("analytic", "oracle:DIR", "nerf:CKPT")
-PRIORS = ("shapes", "centre", "none")
+PRIORS = tuple(params.PRIORS)  # shapes, centre, none
 
 
 def _check_prior(prior: Any) -> None:

@@ -21,7 +21,7 @@ from numba import njit
 from core.scene import Scene
 from relight.intersect import plane_t, sphere_t
 from relight.jit import SCALAR
-from relight.params import CX, CY, CZ, EPS, ONE, ZERO, R
+from relight.params import ANALYTIC, CX, CY, CZ, EPS, ONE, ZERO, R
 
 MIN_SIN = 1e-2  # light elevation (sine, seen from the centre) below which the ellipse is capped
 STEEPNESS = 20.0  # the report's sigmoid steepness
@@ -87,7 +87,7 @@ def cone_hit(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, prm):
     depth <= 0); without, the exact hit (the sphere's, or its closest approach where rounding
     at the silhouette misses it, inside the cone; the plane's outside)."""
     cone = in_view_cone(ox, oy, oz, dx, dy, dz, prm)
-    if mode != 0:
+    if mode != ANALYTIC:
         if a_in < 0.5 or not t_in > 0.0:
             return cone, prm[ZERO]
         return cone, t_in

@@ -58,7 +58,7 @@ from core.scene import Scene
 from relight.intersect import unit
 from relight.jit import KERNEL, SCALAR
 from relight.methods.store import add, store, store_sample
-from relight.params import INV_SAMPLES, NONE, ONE, ZERO
+from relight.params import ANALYTIC, INV_SAMPLES, NONE, ONE, ZERO
 
 
 @njit(**SCALAR)
@@ -66,7 +66,7 @@ def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, p
     """The sample arguments of the ray at (y, x) of the (H*k, W*k) grids; d normalised."""
     dx, dy, dz = unit(d[y, x, 0], d[y, x, 1], d[y, x, 2], prm)
     z = prm[ZERO]
-    t = depth[y, x] if mode != 0 else z
+    t = depth[y, x] if mode != ANALYTIC else z
     a = opacity[y, x] if has_opacity else prm[ONE]
     if mode == NONE:
         nx, ny, nz = normal[y, x, 0], normal[y, x, 1], normal[y, x, 2]
