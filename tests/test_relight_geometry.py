@@ -15,7 +15,6 @@ import sys
 import types
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 
@@ -23,6 +22,7 @@ import relight
 from core.cameras import Camera, look_at, write_cameras
 from core.imageio import read_exr, write_exr
 from core.scene import Scene
+from reference import closed_form as cf
 from relight.geometry import ORACLE_NONE, parse_geometry
 
 SCENE = Scene()

@@ -9,7 +9,6 @@ visibility of the shadow segment against the sphere. From those ``none`` must re
 
 from __future__ import annotations
 
-import closed_form as cf
 import numpy as np
 import pytest
 from skimage.metrics import peak_signal_noise_ratio
@@ -18,6 +17,7 @@ import relight
 from core.cameras import Camera, look_at
 from core.imageio import srgb_encode
 from core.scene import Scene
+from reference import closed_form as cf
 
 K = 2
 CAMS = [Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3)), 64, 64, name="oblique"),
