@@ -25,8 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from core.atomic import atomic_write_bytes, atomic_write_text
-from core.cameras import (DEFAULT_ANGLE_X, DEFAULT_RADIUS, Camera, box_downsample,
-                          hemisphere_views, write_cameras)
+from core.cameras import (
+    DEFAULT_ANGLE_X,
+    DEFAULT_RADIUS,
+    Camera,
+    box_downsample,
+    hemisphere_views,
+    write_cameras,
+)
 from core.imageio import srgb_encode, to_png_bytes, write_exr
 from core.scene import Scene
 
