@@ -12,10 +12,12 @@ fewer voxels train more steps a second.
 
 Inputs: by default the RGBA PNGs only (photometric + opacity against the alpha) and the
 label PNGs when present. ``python -m benchmarks.nerf`` (180 s, RGBA + labels, bounds from the
-cameras) measured test PSNR 33.03 dB after 1981 steps (load average 5-8 on 2 cores) and
-32.61 dB after 1545 steps (load 11-13); median depth error 0.165 (the plane comes out about
-a voxel high: a uniform plane's height is weakly constrained by colour alone); label
-accuracy 0.996. ``depth_weight`` > 0 (opt in) adds the renders' own depth maps.
+cameras) measured test PSNR 33.45 dB after 5030 steps (load average 4), 33.03 dB after 1981
+(load 5-8), 32.61 dB after 1545 (load 11-13); median depth error 0.141 (the plane comes out
+about a voxel high, and the sphere's cast shadow is partly explained by geometry: colour
+alone constrains a uniform plane weakly); label accuracy 0.997. ``depth_weight`` > 0 (opt
+in) adds the renders' own depth maps: 2000 steps with 0.1 gave depth error 0.011 and
+normal errors 3.0 (sphere) and 3.0 degrees (plane), against 5.8 and 24.5 without.
 """
 
 from __future__ import annotations
