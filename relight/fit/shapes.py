@@ -1,0 +1,104 @@
+"""The parametric shapes from surface points: a sphere and a horizontal ground plane.
+
+- `fit_sphere`: algebraic least squares (|x|^2 = 2 c.x + r^2 - |c|^2, linear in c and
+  r^2 - |c|^2), then Gauss-Newton with Huber weights (IRLS) on the geometric residual
+  |x - c| - r, the Huber scale from the residuals' median absolute deviation.
+- `fit_height`: the Huber location of the points' z (IRLS from the median).
+- `fit_extent`: the half side of the square plane from where the images show its edge:
+  above the furthest plane point seen, below the nearest point where a ray that hit nothing
+  crosses the plane's height.
+- `label_points`: labels for a source without a label map: the plane is the dominant
+  height of upward-facing points, the sphere the points above it.
+Points are (P, 3) float64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from relight.fit.errors import FitError
+
+HUBER_K = 1.345  # Huber's constant for 95% efficiency, in units of the robust scale
+MIN_POINTS = 50
+
+
+def _robust_scale(res: np.ndarray) -> float:
+    return max(1.4826 * float(np.median(np.abs(res - np.median(res)))), 1e-6)
+
+
+def _huber_w(res: np.ndarray, scale: float) -> np.ndarray:
+    a = np.abs(res) / (HUBER_K * scale)
+    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-12))
+
+
+def fit_sphere(points: np.ndarray, iters: int = 30) -> tuple[np.ndarray, float, float]:
+    """(centre (3,), radius, robust rms of |x - c| - r) of (P, 3) points on a sphere."""
+    if len(points) < MIN_POINTS:
+        raise FitError(f"sphere: only {len(points)} surface points seen (need at least "
+                       f"{MIN_POINTS}) to fit its centre and radius")
+    x = np.asarray(points, np.float64)
+    a = np.column_stack([2.0 * x, np.ones(len(x))])
+    sol, *_ = np.linalg.lstsq(a, np.einsum("ij,ij->i", x, x), rcond=None)
+    c = sol[:3]
+    r = float(np.sqrt(max(sol[3] + c @ c, 1e-12)))
+    for _ in range(iters):
+        diff = x - c
+        dist = np.linalg.norm(diff, axis=1)
+        res = dist - r
+        w = _huber_w(res, _robust_scale(res))
+        u = diff / np.maximum(dist, 1e-12)[:, None]
+        jac = np.column_stack([-u, -np.ones(len(x))])  # d res / d (c, r)
+        jw = jac * w[:, None]
+        step = np.linalg.solve(jw.T @ jac + 1e-12 * np.eye(4), -jw.T @ res)
+        c, r = c + step[:3], r + float(step[3])
+        if np.abs(step).max() < 1e-10:
+            break
+    res = np.linalg.norm(x - c, axis=1) - r
+    return c, float(r), _robust_scale(res)
+
+
+def fit_height(z: np.ndarray, iters: int = 50) -> tuple[float, float]:
+    """(height, robust scale) of the plane from the (P,) z of its points."""
+    if len(z) < MIN_POINTS:
+        raise FitError(f"plane: only {len(z)} surface points seen (need at least "
+                       f"{MIN_POINTS}) to fit its height")
+    z = np.asarray(z, np.float64)
+    h = float(np.median(z))
+    s = _robust_scale(z - h)
+    for _ in range(iters):
+        w = _huber_w(z - h, s)
+        h_new = float(np.sum(w * z) / np.sum(w))
+        if abs(h_new - h) < 1e-12:
+            break
+        h = h_new
+    return h, s
+
+
+def fit_extent(plane_points: np.ndarray, empty_o: np.ndarray, empty_d: np.ndarray,
+               height: float) -> tuple[float, float]:
+    """(lower, upper) bounds on the half side of the plane; upper is inf where no image
+    shows the edge. Chebyshev distances from the plane's centre (0, 0, height)."""
+    lower = float(np.max(np.abs(plane_points[:, :2]))) if len(plane_points) else 0.0
+    dz = empty_d[:, 2]
+    down = dz < -1e-9
+    if not down.any():
+        return lower, np.inf
+    t = (height - empty_o[down, 2]) / dz[down]
+    p = empty_o[down, :2] + t[:, None] * empty_d[down, :2]
+    cheb = np.max(np.abs(p), axis=1)
+    cheb = cheb[(t > 0) & (cheb > lower)]
+    return lower, float(cheb.min()) if len(cheb) else np.inf
+
+
+def label_points(points: np.ndarray, normals: np.ndarray, tol: float = 0.03) -> np.ndarray:
+    """(P,) uint8 labels, 2 plane / 1 sphere / 0 neither, from geometry alone."""
+    up = normals[:, 2] > 0.95
+    if up.sum() < MIN_POINTS:
+        raise FitError("plane: no upward-facing surface seen to label as the ground")
+    z = points[up, 2]
+    hist, edges = np.histogram(z, bins=np.arange(z.min(), z.max() + 0.01, 0.005))
+    h0 = float(edges[np.argmax(hist)] + 0.0025)
+    lab = np.zeros(len(points), np.uint8)
+    lab[points[:, 2] > h0 + tol] = 1
+    lab[(np.abs(points[:, 2] - h0) <= tol) & (normals[:, 2] > 0.8)] = 2
+    return lab
