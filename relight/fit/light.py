@@ -3,9 +3,10 @@
 For a candidate position p, every pixel's diffuse shading is linear in the unknowns of its
 object: L = rho A + rho / pi I g with g = max(0, n.l) V / d^2, so per object and channel the
 best (rho A, rho) is a closed-form line fit of L against g, and the candidate's score is the
-residual left (plane pixels, and sphere pixels without the brightest ones, where the highlight
-is). Candidates: the sphere's centre plus distances (1.2 r to 15, 10 steps) times 300 directions on a
-Fibonacci sphere, kept above the plane; then three shrinking local grids around the best.
+residual left (plane pixels, and sphere pixels without the brightest ones, where the
+highlight is). Candidates: the sphere's centre plus 10 distances (1.2 r to 15) times 300
+directions on a Fibonacci sphere, kept above the plane; then four shrinking local grids
+around the best.
 The hard shadow of the sphere is in g, so the cast shadow's place on the plane is matched.
 """
 

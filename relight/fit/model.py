@@ -69,7 +69,9 @@ def subsample_geometry(cameras: list[Camera], view: np.ndarray, pix: np.ndarray,
     ns = (x - c) / radius
     n = np.where((lab == 1)[..., None], ns, np.array([0.0, 0.0, 1.0]))
     foot = t / cameras[0].focal / k
-    tt = (lambda a: torch.as_tensor(a, dtype=DT))
+
+    def tt(a):
+        return torch.as_tensor(a, dtype=DT)
     return SubSamples(tt(x), tt(n), tt(-d), tt(lab == 1), tt(lab == 2),
                       tt(np.maximum(foot, 1e-4) * 0.5))
 

@@ -6,8 +6,9 @@ carries one label (no silhouette or object-boundary pixel, whose colour mixes tw
 Every array has one row per kept pixel: ``o``, ``d`` (P, 3) float64 ray origin and unit
 direction, ``radiance`` (P, 3), ``point`` = o + depth d (P, 3), ``normal`` (P, 3),
 ``label`` (P,) uint8 (0 where the provider gives no labels), ``view`` (P,) int32 index,
-``pix`` (P, 2) int32 column and row, ``footprint`` (P,) world size of the pixel at the point. ``empty_o``/``empty_d`` are the rays
-of pixels where nothing was hit (alpha 0), for the plane's extent.
+``pix`` (P, 2) int32 column and row, ``footprint`` (P,) world size of the pixel at the
+point. ``empty_o``/``empty_d`` (E, 3) are the rays of pixels where nothing was hit (alpha 0),
+for the plane's extent.
 """
 
 from __future__ import annotations

@@ -3,8 +3,9 @@
 Stages (all on the fitted sphere and plane, geometry at k x k sub-samples per pixel):
 1. `relight.fit.light.search`: the light position by a coarse-to-fine search, diffuse only.
 2. Diffuse and ambient: albedo per object, ambient A and the light position by L-BFGS on a
-   robust (Huber) loss, the brightest sphere pixels (the highlight) left out. An 8-bit channel at 255 saturated:
-   its residual counts only where the prediction is below it (censored). Shadowed pixels
+   robust (Huber) loss, the brightest sphere pixels (the highlight) left out. An 8-bit
+   channel at 255 saturated: its residual counts only where the prediction is below it
+   (censored). Shadowed pixels
    (no sub-sample lit under the current light: only rho A is seen there) and lit pixels are
    two terms of equal weight, so the few shadowed pixels pin rho A and the many lit ones
    the albedo and the light.
