@@ -18,7 +18,7 @@ from relight.fit.errors import FitError
 from relight.fit.model import Pixels, subsample_geometry
 from relight.fit.rays import first_hit
 from relight.fit.samples import gather
-from relight.fit.shapes import fit_extent, fit_height, fit_sphere, label_points
+from relight.fit.shapes import fit_extent, fit_height, fit_sphere, label_points, refine_extent
 from relight.fit.solve import solve
 from relight.fit.views import load_views
 
@@ -78,7 +78,7 @@ def _fit(data, geometry, intensity, supersample: int, seed: int) -> FitResult:
         c = np.array([c[0], c[1], h + r])
     lo, hi = fit_extent(smp.point[labels == 2], smp.empty_o, smp.empty_d, h)
     if np.isfinite(hi):
-        extent = 0.5 * (lo + hi)
+        extent = refine_extent(views, h, c, r, lo, hi)
     else:
         extent = lo
         notes.append(f"plane.extent: no image shows the plane's edge; wrote the furthest "

@@ -6,7 +6,7 @@
 - `fit_height`: the Huber location of the points' z (IRLS from the median).
 - `fit_extent`: the half side of the square plane from where the images show its edge:
   above the furthest plane point seen, below the nearest point where a ray that hit nothing
-  crosses the plane's height.
+  crosses the plane's height; `refine_extent` then matches the coverage of the edge pixels.
 - `label_points`: labels for a source without a label map: the plane is the dominant
   height of upward-facing points, the sphere the points above it.
 Points are (P, 3) float64.
@@ -102,3 +102,36 @@ def label_points(points: np.ndarray, normals: np.ndarray, tol: float = 0.03) -> 
     lab[points[:, 2] > h0 + tol] = 1
     lab[(np.abs(points[:, 2] - h0) <= tol) & (normals[:, 2] > 0.8)] = 2
     return lab
+
+
+def refine_extent(views, height: float, centre, radius: float, lo: float, hi: float,
+                  k: int = 4, steps: int = 400) -> float:
+    """The half side that best explains the coverage (alpha) of the pixels on the plane's
+    edge: each pixel's predicted alpha is the fraction of its k x k sub-sample rays that
+    cross the plane's height inside the square; pixels whose sub-samples see the sphere are
+    left out. Searched on ``steps`` values in [lo, hi] (finite bounds from `fit_extent`)."""
+    from relight.fit.rays import sphere_t
+
+    cheb_all, alpha_all = [], []
+    for v in views:
+        o, d = v.camera.rays(k)
+        hk, wk = d.shape[:2]
+        dz = d[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dz < -1e-9, (height - o[..., 2]) / dz, np.inf)
+        p = o[..., :2] + np.where(np.isfinite(t), t, 0.0)[..., None] * d[..., :2]
+        cheb = np.where(np.isfinite(t), np.max(np.abs(p), axis=-1), np.inf)
+        hits_sphere = np.isfinite(sphere_t(o, d, centre, radius))
+        cheb = cheb.reshape(hk // k, k, wk // k, k).transpose(0, 2, 1, 3).reshape(
+            hk // k, wk // k, k * k)
+        sph = hits_sphere.reshape(hk // k, k, wk // k, k).any(axis=(1, 3))
+        near = (cheb.min(-1) <= hi) & (cheb.max(-1) >= lo) & ~sph
+        cheb_all.append(cheb[near])
+        alpha_all.append(v.alpha[near])
+    cheb, alpha = np.concatenate(cheb_all), np.concatenate(alpha_all)
+    if not len(cheb):
+        return 0.5 * (lo + hi)
+    es = np.linspace(lo, hi, steps)
+    cost = [float(np.sum(((cheb <= e).mean(-1) - alpha) ** 2)) for e in es]
+    best = np.flatnonzero(np.asarray(cost) <= min(cost) + 1e-12)
+    return float(es[best].mean())
