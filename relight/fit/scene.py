@@ -25,6 +25,7 @@ from relight.fit.views import load_views
 DEFAULT_INTENSITY = (8.0, 8.0, 8.0)  # the scene file's default light intensity
 MAX_SPHERE = 3000  # pixels used for the material fit, per object
 MAX_PLANE = 5000
+MAX_VIEWS = 12
 SHAPE_TOL = 0.02  # a pixel is used for shading when its point is this close to its shape
 
 
@@ -38,21 +39,24 @@ class FitResult:
     stats: dict[str, float] = field(default_factory=dict)
 
 
-def fit_scene(data, geometry, *, intensity=None, supersample: int = 3,
-              seed: int = 0) -> FitResult:
+def fit_scene(data, geometry, *, intensity=None, supersample: int = 3, seed: int = 0,
+              max_views: int = MAX_VIEWS) -> FitResult:
     """Recover the scene of dataset folder ``data`` with surface points from ``geometry``
     (a provider: `relight.fit.geometry`). ``intensity`` (3,) is the training light's
     intensity (the scale of albedo against intensity is otherwise ambiguous); None takes the
-    scene file's default (8, 8, 8) and says so in the notes. Raises `FitError`."""
+    scene file's default (8, 8, 8) and says so in the notes. At most ``max_views`` training
+    views are used, evenly spread over the list (the geometry source renders each once).
+    Raises `FitError`."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # small tensors: one thread is faster, and kind to a busy CPU
     try:
-        return _fit(data, geometry, intensity, supersample, seed)
+        return _fit(data, geometry, intensity, supersample, seed, max_views)
     finally:
         torch.set_num_threads(threads)
 
 
-def _fit(data, geometry, intensity, supersample: int, seed: int) -> FitResult:
+def _fit(data, geometry, intensity, supersample: int, seed: int,
+         max_views: int) -> FitResult:
     t0 = time.perf_counter()
     notes: list[str] = []
     if intensity is None:
@@ -63,6 +67,8 @@ def _fit(data, geometry, intensity, supersample: int, seed: int) -> FitResult:
     if inten.shape != (3,) or not np.all(np.isfinite(inten)) or (inten <= 0).any():
         raise FitError(f"intensity: expected 3 positive numbers, got {intensity!r}")
     views = load_views(data)
+    if len(views) > max_views:
+        views = [views[i] for i in np.linspace(0, len(views) - 1, max_views).round().astype(int)]
     smp = gather(views, geometry)
     t_maps = time.perf_counter()
     labels = smp.label if smp.has_labels else label_points(smp.point, smp.normal)
@@ -76,7 +82,8 @@ def _fit(data, geometry, intensity, supersample: int, seed: int) -> FitResult:
             raise FitError(f"sphere.center: the fitted sphere sinks {h - c[2] + r:.3f} into "
                            "the fitted plane; the surface points are not a sphere on a plane")
         c = np.array([c[0], c[1], h + r])
-    lo, hi = fit_extent(smp.point[labels == 2], smp.empty_o, smp.empty_d, h)
+    on_plane = (labels == 2) & (np.abs(smp.point[:, 2] - h) <= 3 * pl_rms + 0.005)
+    lo, hi = fit_extent(smp.point[on_plane], smp.empty_o, smp.empty_d, h)
     if np.isfinite(hi):
         extent = refine_extent(views, h, c, r, lo, hi)
     else:

@@ -1,9 +1,11 @@
 """The parametric shapes from surface points: a sphere and a horizontal ground plane.
 
-- `fit_sphere`: algebraic least squares (|x|^2 = 2 c.x + r^2 - |c|^2, linear in c and
-  r^2 - |c|^2), then Gauss-Newton with Huber weights (IRLS) on the geometric residual
-  |x - c| - r, the Huber scale from the residuals' median absolute deviation.
-- `fit_height`: the Huber location of the points' z (IRLS from the median).
+- `fit_sphere`: RANSAC over algebraic 4-point spheres (|x|^2 = 2 c.x + r^2 - |c|^2, linear
+  in c and r^2 - |c|^2) for the start, then Gauss-Newton with skipped-Huber weights (IRLS:
+  Huber within ``REJECT`` robust scales, 0 beyond) on the geometric residual |x - c| - r, the
+  scale from the residuals' median absolute deviation. Floaters and mislabelled points of a
+  NeRF are thereby ignored, not averaged in.
+- `fit_height`: the skipped-Huber location of the points' z (IRLS from the median).
 - `fit_extent`: the half side of the square plane from where the images show its edge:
   above the furthest plane point seen, below the nearest point where a ray that hit nothing
   crosses the plane's height; `refine_extent` then matches the coverage of the edge pixels.
@@ -20,15 +22,43 @@ from relight.fit.errors import FitError
 
 HUBER_K = 1.345  # Huber's constant for 95% efficiency, in units of the robust scale
 MIN_POINTS = 50
+REJECT = 4.0  # residuals beyond this many robust scales get no weight
+RANSAC_TRIALS = 400
+RANSAC_TOL = 0.01  # world units: an inlier of a RANSAC candidate
 
 
 def _robust_scale(res: np.ndarray) -> float:
     return max(1.4826 * float(np.median(np.abs(res - np.median(res)))), 1e-6)
 
 
+def _near_scale(res: np.ndarray, near: float = 5 * RANSAC_TOL) -> float:
+    """The robust scale of the residuals within ``near`` (all of them if too few are)."""
+    sel = res[np.abs(res) < near]
+    return _robust_scale(sel if len(sel) >= MIN_POINTS else res)
+
+
 def _huber_w(res: np.ndarray, scale: float) -> np.ndarray:
     a = np.abs(res) / (HUBER_K * scale)
-    return np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-12))
+    w = np.where(a <= 1.0, 1.0, 1.0 / np.maximum(a, 1e-12))
+    return np.where(np.abs(res) <= REJECT * scale, w, 0.0)
+
+
+def _ransac_sphere(x: np.ndarray, seed: int = 0) -> tuple[np.ndarray, float]:
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, len(x), (RANSAC_TRIALS, 4))
+    p = x[pick]  # (T, 4, 3)
+    a = np.concatenate([2.0 * p, np.ones((RANSAC_TRIALS, 4, 1))], axis=-1)
+    b = np.einsum("tki,tki->tk", p, p)
+    ok = np.abs(np.linalg.det(a)) > 1e-9
+    sol = np.linalg.solve(a[ok], b[ok][..., None])[..., 0]  # (T', 4)
+    c = sol[:, :3]
+    r2 = sol[:, 3] + np.einsum("ti,ti->t", c, c)
+    ok2 = r2 > 0
+    c, r = c[ok2], np.sqrt(r2[ok2])
+    sub = x if len(x) <= 5000 else x[rng.choice(len(x), 5000, replace=False)]
+    res = np.abs(np.linalg.norm(sub[None] - c[:, None], axis=-1) - r[:, None])
+    best = int(np.argmax((res < RANSAC_TOL).sum(1)))
+    return c[best], float(r[best])
 
 
 def fit_sphere(points: np.ndarray, iters: int = 30) -> tuple[np.ndarray, float, float]:
@@ -37,15 +67,12 @@ def fit_sphere(points: np.ndarray, iters: int = 30) -> tuple[np.ndarray, float, 
         raise FitError(f"sphere: only {len(points)} surface points seen (need at least "
                        f"{MIN_POINTS}) to fit its centre and radius")
     x = np.asarray(points, np.float64)
-    a = np.column_stack([2.0 * x, np.ones(len(x))])
-    sol, *_ = np.linalg.lstsq(a, np.einsum("ij,ij->i", x, x), rcond=None)
-    c = sol[:3]
-    r = float(np.sqrt(max(sol[3] + c @ c, 1e-12)))
+    c, r = _ransac_sphere(x)
     for _ in range(iters):
         diff = x - c
         dist = np.linalg.norm(diff, axis=1)
         res = dist - r
-        w = _huber_w(res, _robust_scale(res))
+        w = _huber_w(res, _near_scale(res))
         u = diff / np.maximum(dist, 1e-12)[:, None]
         jac = np.column_stack([-u, -np.ones(len(x))])  # d res / d (c, r)
         jw = jac * w[:, None]
@@ -54,7 +81,7 @@ def fit_sphere(points: np.ndarray, iters: int = 30) -> tuple[np.ndarray, float, 
         if np.abs(step).max() < 1e-10:
             break
     res = np.linalg.norm(x - c, axis=1) - r
-    return c, float(r), _robust_scale(res)
+    return c, float(r), _near_scale(res)
 
 
 def fit_height(z: np.ndarray, iters: int = 50) -> tuple[float, float]:
