@@ -18,7 +18,14 @@ from relight.fit.errors import FitError
 from relight.fit.model import Pixels, subsample_geometry
 from relight.fit.rays import first_hit
 from relight.fit.samples import gather
-from relight.fit.shapes import fit_extent, fit_height, fit_sphere, label_points, refine_extent
+from relight.fit.shapes import (
+    fit_extent,
+    fit_height,
+    fit_sphere,
+    label_points,
+    refine_extent,
+    refine_radius,
+)
 from relight.fit.solve import solve
 from relight.fit.views import load_views
 
@@ -90,6 +97,13 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
         extent = lo
         notes.append(f"plane.extent: no image shows the plane's edge; wrote the furthest "
                      f"plane point seen, {lo:.3f} (a lower bound)")
+    r_depth = r
+    r, n_sil = refine_radius(views, c, r, h, extent)
+    if n_sil < 50:
+        notes.append(f"sphere.radius: from the surface points only ({n_sil} silhouette pixels "
+                     "against the background)")
+    elif c[2] - r < h:
+        c = np.array([c[0], c[1], h + r])
     t_shapes = time.perf_counter()
     # pixels whose ray hits, on the fitted shapes, what the source says it hit
     t_hit, lab_hit = first_hit(smp.o, smp.d, c, r, h, extent + 1e-6)
@@ -122,7 +136,8 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
             "ambient": {"radiance": np.maximum(m.ambient, 0).tolist()}})
     except SceneError as e:
         raise FitError(f"the recovered scene is not valid: {e}") from None
-    stats = {"pixels": float(len(smp)), "pixels_shading": float(len(idx)),
+    stats = {"pixels": float(len(smp)), "radius_depth": r_depth, "silhouette": float(n_sil),
+             "pixels_shading": float(len(idx)),
              "sphere_rms": sph_rms, "plane_rms": pl_rms, "extent_lo": lo, "extent_hi": hi,
              "shadowed": float(m.shadowed), "highlight": float(m.highlight),
              "seconds_maps": t_maps - t0, "seconds_shapes": t_shapes - t_maps,

@@ -9,6 +9,8 @@
 - `fit_extent`: the half side of the square plane from where the images show its edge:
   above the furthest plane point seen, below the nearest point where a ray that hit nothing
   crosses the plane's height; `refine_extent` then matches the coverage of the edge pixels.
+- `refine_radius`: the radius that best explains the alpha of the sphere's silhouette
+  against the background (a NeRF's depth is biased along the ray; the silhouette is not).
 - `label_points`: labels for a source without a label map: the plane is the dominant
   height of upward-facing points, the sphere the points above it.
 Points are (P, 3) float64.
@@ -162,3 +164,44 @@ def refine_extent(views, height: float, centre, radius: float, lo: float, hi: fl
     cost = [float(np.sum(((cheb <= e).mean(-1) - alpha) ** 2)) for e in es]
     best = np.flatnonzero(np.asarray(cost) <= min(cost) + 1e-12)
     return float(es[best].mean())
+
+
+def _blocks(a: np.ndarray, k: int) -> np.ndarray:
+    """(h*k, w*k) sub-sample values -> (h, w, k*k) per pixel."""
+    hk, wk = a.shape[:2]
+    return a.reshape(hk // k, k, wk // k, k).transpose(0, 2, 1, 3).reshape(hk // k, wk // k,
+                                                                           k * k)
+
+
+def refine_radius(views, centre, radius: float, height: float, extent: float, k: int = 4,
+                  span: float = 0.06, steps: int = 241) -> tuple[float, int]:
+    """(radius, pixels used): the radius that best explains the coverage (alpha) of pixels on
+    the sphere's silhouette against the background, the centre kept. A sub-sample ray is
+    covered where it passes within the radius of the centre or hits the plane; only pixels
+    with a sub-sample within ``span`` of the silhouette, and none of those on the plane,
+    count. Depth from a NeRF is biased along the ray; the silhouette is not. Returns the
+    given radius and 0 when no such pixel is seen."""
+    from relight.fit.rays import plane_t
+
+    c = np.asarray(centre, np.float64)
+    qs, pls, als = [], [], []
+    for v in views:
+        o, d = v.camera.rays(k)
+        oc = o - c
+        b = np.einsum("...i,...i->...", oc, d)
+        q = np.linalg.norm(oc - b[..., None] * d, axis=-1)
+        q = np.where(b < 0.0, q, np.inf)  # the centre in front of the camera
+        pl = np.isfinite(plane_t(o, d, height, extent))
+        qb, pb = _blocks(q, k), _blocks(pl, k)
+        edge = np.abs(qb - radius) < span
+        use = edge.any(-1) & ~(edge & pb).any(-1)
+        qs.append(qb[use])
+        pls.append(pb[use])
+        als.append(v.alpha[use])
+    q, pl, alpha = np.concatenate(qs), np.concatenate(pls), np.concatenate(als)
+    if len(q) < MIN_POINTS:
+        return radius, int(len(q))
+    rs = np.linspace(radius - span, radius + span, steps)
+    cost = [float(np.sum((((q <= rr) | pl).mean(-1) - alpha) ** 2)) for rr in rs]
+    best = np.flatnonzero(np.asarray(cost) <= min(cost) + 1e-12)
+    return float(rs[best].mean()), int(len(q))
