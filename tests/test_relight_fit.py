@@ -214,3 +214,29 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, truth_data):
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "has no alpha channel; expected an RGBA PNG" in r.stderr
     assert not out.exists()
+
+
+def _sphere_with_floaters(seed: int = 0):
+    rng = np.random.default_rng(seed)
+    c, r = np.array([0.6, -0.4, 0.7]), 0.7
+    u = rng.normal(size=(3000, 3))
+    pts = c + r * u / np.linalg.norm(u, axis=1, keepdims=True)
+    pts = pts + rng.normal(0.0, 0.008, pts.shape)  # depth noise like a NeRF's
+    floaters = rng.uniform([-1, -1.5, 0.05], [2, 1, 1.8], (1000, 3))  # 25% outliers
+    return np.concatenate([pts, floaters]), c, r
+
+
+def test_sphere_fit_ignores_floaters():
+    from relight.fit.shapes import fit_sphere
+
+    pts, c, r = _sphere_with_floaters()
+    fc, fr, _ = fit_sphere(pts)
+    assert np.linalg.norm(fc - c) < 0.005 and abs(fr - r) < 0.005
+
+
+def test_plain_least_squares_is_pulled_by_floaters():
+    pts, c, r = _sphere_with_floaters()
+    a = np.column_stack([2.0 * pts, np.ones(len(pts))])
+    sol, *_ = np.linalg.lstsq(a, np.einsum("ij,ij->i", pts, pts), rcond=None)
+    fr = np.sqrt(sol[3] + sol[:3] @ sol[:3])
+    assert np.linalg.norm(sol[:3] - c) > 0.01 or abs(fr - r) > 0.01
