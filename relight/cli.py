@@ -2,6 +2,7 @@
 
     python -m relight --scene S.toml --cameras C.json --method M --geometry G --out DIR
                       [--supersample K] [--prior shapes|centre|none]
+    python -m relight fit --ckpt CKPT --data DATA --out FIT.toml [--intensity R G B]
 
 ``--prior`` (geometry from depth only; default ``shapes``) says what the method takes from the
 scene file's shapes (DESIGN.md "Methods"); ``none`` needs ``nerf:CKPT`` (a field to march for
@@ -102,4 +103,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def entry(argv: Sequence[str] | None = None) -> int:
-    return run(main, argv, PROG)
+    """``python -m relight [fit] ...``: ``fit`` recovers a scene file (`relight.fit.cli`)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["fit"]:
+        from relight.fit.cli import main as fit_main
+
+        return fit_main(args[1:])
+    return run(main, args, PROG)

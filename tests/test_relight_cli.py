@@ -175,3 +175,16 @@ def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     got = relight.relight(scene, o, d, supersample=2, **maps)
     want = relight.relight(scene, o, d, supersample=2)
     np.testing.assert_allclose(got["composite"], want["composite"], atol=1e-5)
+
+
+def test_cli_fit_subcommand_dispatches(tmp_path):
+    """``python -m relight fit`` reaches relight.fit's CLI: its own usage and its own errors."""
+    r = subprocess.run([sys.executable, "-m", "relight", "fit", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "python -m relight fit" in r.stdout and "--intensity" in r.stdout
+    out = tmp_path / "fit.toml"
+    r = subprocess.run([sys.executable, "-m", "relight", "fit", "--ckpt", str(tmp_path / "no.pt"),
+                        "--data", str(tmp_path), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "ckpt" in r.stderr and not out.exists()
