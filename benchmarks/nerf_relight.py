@@ -1,0 +1,349 @@
+"""Relighting from a NeRF on unseen views, against Mitsuba, for each depth prior.
+
+    python -m benchmarks.nerf_relight --data DIR --ckpt CKPT --scene TRUE.toml \
+        [--res 100 --k 2 --views 4 --diagnose]
+
+Given: the NeRF checkpoint (trained on whatever its ``inputs`` say), the dataset's training
+cameras (to pick unseen views) and the true scene (the materials and the truth). Evaluation
+cameras lie on the training cameras' radius, each at least ``--min-angle`` (5) and at most 15
+degrees from the nearest training camera (printed per view): unseen, between training views. Relit to 3 new lights and, under the first of them, one
+new sphere colour (4 conditions, none of them the training light). The truth is
+`reference.renderer` (Mitsuba) at the same k; the relight is ``exact`` from ``nerf:CKPT``
+with prior ``shapes``, ``centre`` and ``none``.
+
+Columns: composite, diffuse and shadow PSNR pooled over views x conditions (display values:
+sRGB-encoded, clipped to [0, 1], skimage, data_range 1; shadow as it is), the worst view's
+composite (pooled over its conditions), sphere and plane normal error (mean angle in degrees
+against the truth's normal AOV at the sub-samples the truth marks sphere / plane and the
+source gives a normal; prior ``shapes`` snaps onto the shapes: '-'), mean absolute depth
+error over the truth's foreground sub-samples, and the seconds a user waits per view: NeRF
+render + shadow rays + relight for the first light, then shadow rays + relight for each
+further light with the geometry cached (load average printed: timings under load).
+
+``--diagnose`` adds prior ``none`` with one NeRF input at a time replaced by the truth's
+(depth, normal, labels, visibility), and the variants measured to improve it from the NeRF's
+own data (normals from a robust local fit of the depth points, shadow-ray start offsets).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core.cameras import Camera, hemisphere_views, load_cameras
+from core.imageio import srgb_encode
+from core.scene import Scene
+
+LIGHTS = (((0.0, 0.0, 4.5), (9.0, 9.0, 9.0)),
+          ((-2.2, 1.6, 2.0), (8.0, 8.0, 8.0)),
+          ((2.4, 2.0, 1.6), (8.0, 8.0, 8.0)))
+NEW_SPHERE_ALBEDO = (0.15, 0.45, 0.8)
+PRIORS = ("shapes", "centre", "none")
+
+
+def conditions(scene: Scene) -> list[tuple[str, Scene]]:
+    """The relighting targets: 3 new lights, then a new sphere colour under the first."""
+    out = []
+    for i, (pos, inten) in enumerate(LIGHTS):
+        if np.allclose(pos, scene.light.position):
+            raise ValueError(f"scene: light.position {pos} is one of the evaluation lights")
+        out.append((f"L{i + 1}", scene.replace(light_position=pos, light_intensity=inten)))
+    out.append(("L1+col", out[0][1].replace(sphere_albedo=NEW_SPHERE_ALBEDO)))
+    return out
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles in degrees between rows of (..., 3) ``a`` and (m, 3) ``b``: (..., m)."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(a @ b.T, -1.0, 1.0)))
+
+
+def unseen_cameras(train: list[Camera], n: int, res: int, *, min_angle: float = 5.0,
+                   max_angle: float = 15.0, seed: int = 123) -> list[tuple[Camera, float]]:
+    """``n`` cameras at the training cameras' mean radius (about the origin), each at least
+    ``min_angle`` degrees from every training camera and at most ``max_angle`` from the
+    nearest (between training views, not beyond them): [(camera, min angle)]."""
+    origins = np.stack([c.origin for c in train])
+    radius = float(np.linalg.norm(origins, axis=1).mean())
+    out = []
+    for m in hemisphere_views(64 * n, radius=radius, seed=seed):
+        ang = float(angle_deg(m[:3, 3], origins).min())
+        if min_angle <= ang <= max_angle:
+            out.append((Camera(m, res, res, train[0].camera_angle_x, f"e{len(out)}"), ang))
+            if len(out) == n:
+                return out
+    raise ValueError(f"views: found only {len(out)} cameras {min_angle} degrees from training")
+
+
+def display(x: np.ndarray, comp: str) -> np.ndarray:
+    x = np.asarray(x, np.float64)
+    return x if comp == "shadow" else srgb_encode(x)
+
+
+def pooled_psnr(pairs: list[tuple[np.ndarray, np.ndarray]], comp: str) -> float:
+    """PSNR (dB) of all pixels of (truth, test) pairs together (display values,
+    data_range 1): 10 log10(1 / pooled MSE), which is skimage's PSNR of the concatenation."""
+    from skimage.metrics import peak_signal_noise_ratio
+
+    a = np.concatenate([display(t, comp).ravel() for t, _ in pairs])
+    b = np.concatenate([np.clip(display(x, comp), 0.0, 1.0).ravel() for _, x in pairs])
+    if np.array_equal(a, b):
+        return float("inf")
+    return float(peak_signal_noise_ratio(a, b, data_range=1.0))
+
+
+def normal_error(normal: np.ndarray, truth_normal: np.ndarray, sel: np.ndarray) -> float:
+    """Mean angle (degrees) between (h, w, 3) normals over ``sel`` where ``normal`` != 0."""
+    sel = sel & (np.linalg.norm(normal, axis=-1) > 0.5)
+    if not sel.any():
+        return float("nan")
+    c = np.einsum("ni,ni->n", normal[sel], truth_normal[sel])
+    c = c / np.linalg.norm(normal[sel], axis=-1) / np.linalg.norm(truth_normal[sel], axis=-1)
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))).mean())
+
+
+def centre_normals(scene: Scene, o, d, depth, labels) -> np.ndarray:
+    """Prior ``centre``'s normals: sphere points (by label) from the known centre, plane +z."""
+    p = o + depth[..., None] * d
+    n = np.zeros_like(p)
+    sph = p - np.asarray(scene.sphere.center)
+    n[labels == 1] = (sph / np.linalg.norm(sph, axis=-1, keepdims=True))[labels == 1]
+    n[labels == 2] = (0.0, 0.0, 1.0)
+    return n
+
+
+def exact_visibility(scene: Scene, o, d, depth, mask) -> np.ndarray:
+    """0/1 visibility of the segment from each depth point to the light against the sphere
+    (the truth's: plane points only; a sphere point's own shadow is n.l <= 0)."""
+    x = o + depth[..., None] * d
+    to_light = np.asarray(scene.light.position) - x
+    dist = np.linalg.norm(to_light, axis=-1)
+    u = to_light / np.maximum(dist, 1e-12)[..., None]
+    oc = x - np.asarray(scene.sphere.center)
+    b = np.einsum("...i,...i", oc, u)
+    q = oc - b[..., None] * u
+    blocked = (b < 0) & (-b < dist) & (np.einsum("...i,...i", q, q) < scene.sphere.radius ** 2)
+    return np.where(blocked & (mask == 2), 0.0, 1.0).astype(np.float32)
+
+
+def fit_normals(maps: dict, o: np.ndarray, d: np.ndarray, window: int) -> np.ndarray:
+    from nerf.fit_normals import depth_fit_normals
+
+    depth = maps["depth"]
+    valid = (depth > 0) & (maps.get("labels", depth > 0) > 0)
+    return depth_fit_normals(o + depth[..., None] * d, valid, d, maps.get("labels"),
+                             window=window)
+
+
+def transmittance(src, o, d, maps: dict, light, offset: float | None = None) -> np.ndarray:
+    """The NeRF's transmittance from the depth points of ``maps`` to ``light``, (h, w)."""
+    import nerf.visibility as nv
+
+    if src._grid is None:
+        src._grid = nv.density_grid(src.model())
+    depth = maps["depth"]
+    hit = depth > 0
+    vis = np.ones(depth.shape, np.float32)
+    vis[hit] = nv.transmittance(src._grid, o[hit] + depth[hit][:, None] * d[hit],
+                                np.asarray(light, np.float64), normals=maps["normal"][hit],
+                                offset=None if offset is None else offset * src._grid.voxel)
+    return vis
+
+
+class Views:
+    """Per evaluation view: the truth (per condition, at k), the truth's geometry at the
+    sub-samples, and the NeRF's maps (rendered once, timed)."""
+
+    def __init__(self, scene: Scene, conds, cams, k: int, src):
+        from reference.renderer import ReferenceRenderer
+
+        ren = ReferenceRenderer(scene)
+        self.k, self.cams, self.conds, self.src = k, cams, conds, src
+        self.geo, self.truth, self.maps, self.render_s = [], [], [], []
+        for cam in cams:
+            self.geo.append(ren.render(cam.scaled(k), k=1, components=("depth", "normal", "mask")))
+        for _, sc in conds:
+            ren.set_scene(sc)
+            self.truth.append([ren.render(cam, k=k, components=("composite", "diffuse",
+                                                                 "shadow", "mask"))
+                               for cam in cams])
+        src.model()
+        src.maps(cams[0], k, "none")  # warm-up (kernels, normal grid), not timed
+        for cam in cams:
+            t = time.perf_counter()
+            self.maps.append(src.maps(cam, k, "none"))
+            self.render_s.append(time.perf_counter() - t)
+
+
+def relight_views(v: Views, prior: str, variant=None) -> dict:
+    """Relight every view x condition; ``variant(i, cam, o, d, maps, geo, scene) -> kwargs``
+    replaces prior ``none``'s inputs. Returns the table row's numbers."""
+    import relight
+
+    pairs = {c: [] for c in ("composite", "diffuse", "shadow")}
+    per_view = [[] for _ in v.cams]
+    t_first, t_next = [], []
+    nerr = {1: [], 2: []}
+    derr = []
+    for i, cam in enumerate(v.cams):
+        o, d = cam.rays(v.k, dtype=np.float32)
+        maps, geo = v.maps[i], v.geo[i]
+        fg = geo["mask"] > 0
+        for j, (_, sc) in enumerate(v.conds):
+            t = time.perf_counter()
+            if prior == "none":
+                if variant is None:
+                    kw = dict(maps)
+                    kw["visibility"] = v.src.visibility(cam, v.k, maps, sc.light.position)
+                else:
+                    kw = variant(i, cam, o, d, maps, geo, sc)
+            else:
+                kw = {"depth": maps["depth"], "opacity": maps["opacity"]}
+            out = relight.relight(sc, o, d, method="exact", prior=prior, supersample=v.k,
+                                  **{n: kw[n] for n in ("depth", "opacity", "normal",
+                                                        "labels", "visibility") if n in kw})
+            dt = time.perf_counter() - t
+            (t_first if j == 0 else t_next).append(dt + (v.render_s[i] if j == 0 else 0.0))
+            truth = v.truth[j][i]
+            for c in pairs:
+                pairs[c].append((truth[c], out[c]))
+            per_view[i].append((truth["composite"], out["composite"]))
+            if j == 0:
+                kw0 = kw
+        dep = kw0["depth"]
+        derr.append(np.abs(dep[fg] - geo["depth"][fg]))
+        if prior != "shapes":
+            n = (kw0["normal"] if prior == "none" else
+                 centre_normals(v.conds[0][1], o, d, dep, maps["labels"]))
+            for lab in nerr:
+                nerr[lab].append(normal_error(n, geo["normal"], geo["mask"] == lab))
+    return {
+        "composite": pooled_psnr(pairs["composite"], "composite"),
+        "worst": min(pooled_psnr(p, "composite") for p in per_view),
+        "diffuse": pooled_psnr(pairs["diffuse"], "diffuse"),
+        "shadow": pooled_psnr(pairs["shadow"], "shadow"),
+        "n_sphere": float(np.mean(nerr[1])) if nerr[1] else float("nan"),
+        "n_plane": float(np.mean(nerr[2])) if nerr[2] else float("nan"),
+        "depth": float(np.concatenate(derr).mean()),
+        "t_first": float(np.mean(t_first)), "t_next": float(np.mean(t_next)),
+    }
+
+
+HEAD = (f"{'prior / inputs':34} {'comp':>6} {'worst':>6} {'diff':>6} {'shadow':>6} "
+        f"{'n_sph':>6} {'n_pl':>6} {'depth':>6} {'t1 s':>6} {'t+ s':>6}")
+
+
+def row(name: str, r: dict) -> str:
+    def f(x):
+        return "     -" if not np.isfinite(x) else f"{x:6.2f}"
+    return (f"{name:34} {r['composite']:6.2f} {r['worst']:6.2f} {r['diffuse']:6.2f} "
+            f"{r['shadow']:6.2f} {f(r['n_sphere'])} {f(r['n_plane'])} {r['depth']:6.3f} "
+            f"{r['t_first']:6.2f} {r['t_next']:6.2f}")
+
+
+def swap(what: str):
+    """A prior-``none`` variant: one NeRF input replaced by the truth's."""
+    def variant(i, cam, o, d, maps, geo, sc):
+        kw = dict(maps)
+        if what in ("depth", "all"):
+            kw["depth"] = geo["depth"]
+        if what in ("normal", "all"):
+            kw["normal"] = geo["normal"]
+        if what in ("labels", "all"):
+            kw["labels"] = np.rint(geo["mask"]).astype(np.uint8)
+        if what in ("visibility", "all"):
+            kw["visibility"] = exact_visibility(sc, o, d, kw["depth"], kw["labels"])
+        else:
+            kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position)
+        return kw
+    return variant
+
+
+def improved(window: int | None = None, offset: float | None = None):
+    """A prior-``none`` variant from the NeRF's own maps: fitted normals and/or offset."""
+    cache: dict = {}
+
+    def variant(i, cam, o, d, maps, geo, sc):
+        kw = dict(maps)
+        if window is not None:
+            if i not in cache:
+                cache[i] = fit_normals(maps, o.astype(np.float64), d.astype(np.float64), window)
+            kw["normal"] = cache[i]
+        kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position, offset)
+        return kw
+    return variant
+
+
+_SRC: list = []
+
+
+def main(argv: list[str] | None = None) -> int:
+    from core.scene import load_scene
+    from relight.geometry import parse_geometry
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.nerf_relight",
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, type=Path)
+    ap.add_argument("--ckpt", required=True, type=Path)
+    ap.add_argument("--scene", required=True, type=Path)
+    ap.add_argument("--res", type=int, default=100)
+    ap.add_argument("--k", type=int, default=2)
+    ap.add_argument("--views", type=int, default=4)
+    ap.add_argument("--min-angle", type=float, default=5.0)
+    ap.add_argument("--diagnose", action="store_true")
+    args = ap.parse_args(argv)
+    for name in ("res", "k", "views"):
+        if getattr(args, name) < 1:
+            print(f"{name}: expected a positive integer", file=sys.stderr)
+            return 2
+    try:
+        scene = load_scene(args.scene)
+        train = load_cameras(args.data / "transforms_train.json")
+        src = parse_geometry(f"nerf:{args.ckpt}")
+        src.check("none")
+        conds = conditions(scene)
+        cams = unseen_cameras(train, args.views, args.res, min_angle=args.min_angle)
+    except (ValueError, FileNotFoundError) as e:
+        print(str(e).splitlines()[0], file=sys.stderr)
+        return 2
+    _SRC[:] = [src]
+    import nerf
+
+    ck = nerf.checkpoint.read_checkpoint(args.ckpt)
+    print(f"# checkpoint {args.ckpt}: {ck['stats'].get('steps', '?')} steps, trained on "
+          f"{ck.get('inputs', '?')}")
+    print(f"# {len(cams)} views {args.res}x{args.res}, k = {args.k}, min angle to training "
+          f"(deg): " + ", ".join(f"{c.name} {a:.1f}" for c, a in cams))
+    print("# conditions: " + "; ".join(f"{n} light {tuple(s.light.position)}"
+                                       for n, s in conds) + f"; L1+col sphere albedo "
+          f"{NEW_SPHERE_ALBEDO}")
+    v = Views(scene, conds, [c for c, _ in cams], args.k, src)
+    print(f"# load average {os.getloadavg()[0]:.2f}; NeRF render {np.mean(v.render_s):.2f} s"
+          f" a view (timings under that load)")
+    print(HEAD)
+    for prior in PRIORS:
+        print(row(prior, relight_views(v, prior)), flush=True)
+    if args.diagnose:
+        print("# prior none, one input from the truth (the rest the NeRF's)")
+        for what in ("depth", "normal", "labels", "visibility", "all"):
+            print(row(f"none, truth {what}", relight_views(v, "none", swap(what))), flush=True)
+        print("# prior none from the NeRF's own maps: fitted normals (window px), shadow-ray "
+              "offset (voxels; default 1.5)")
+        for win in (5, 9, 15):
+            print(row(f"none, fit normals w{win}", relight_views(v, "none", improved(win))),
+                  flush=True)
+        for off in (0.75, 3.0):
+            print(row(f"none, offset {off}", relight_views(v, "none", improved(None, off))),
+                  flush=True)
+    print(f"# load average {os.getloadavg()[0]:.2f} at the end")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
