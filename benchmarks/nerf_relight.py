@@ -1,14 +1,14 @@
 """Relighting from a NeRF on unseen views, against Mitsuba, for each depth prior.
 
     python -m benchmarks.nerf_relight --data DIR --ckpt CKPT --scene TRUE.toml \
-        [--res 100 --k 2 --views 4 --diagnose]
+        [--res 100 --k 2 --views 4 --diagnose --improve]
 
 Given: the NeRF checkpoint (trained on whatever its ``inputs`` say), the dataset's training
 cameras (to pick unseen views) and the true scene (the materials and the truth). Evaluation
 cameras lie on the training cameras' radius, each at least ``--min-angle`` (5) and at most 15
-degrees from the nearest training camera (printed per view): unseen, between training views. Relit to 3 new lights and, under the first of them, one
-new sphere colour (4 conditions, none of them the training light). The truth is
-`reference.renderer` (Mitsuba) at the same k; the relight is ``exact`` from ``nerf:CKPT``
+degrees from the nearest training camera (printed per view): unseen, between training views.
+Relit to 3 new lights and, under the first of them, one new sphere colour (4 conditions,
+none of them the training light). The truth is `reference.renderer` (Mitsuba) at the same k; the relight is ``exact`` from ``nerf:CKPT``
 with prior ``shapes``, ``centre`` and ``none``.
 
 Columns: composite, diffuse and shadow PSNR pooled over views x conditions (display values:
@@ -20,9 +20,12 @@ error over the truth's foreground sub-samples, and the seconds a user waits per 
 render + shadow rays + relight for the first light, then shadow rays + relight for each
 further light with the geometry cached (load average printed: timings under load).
 
-``--diagnose`` adds prior ``none`` with one NeRF input at a time replaced by the truth's
-(depth, normal, labels, visibility), and the variants measured to improve it from the NeRF's
-own data (normals from a robust local fit of the depth points, shadow-ray start offsets).
+``--diagnose`` adds prior ``none`` with one NeRF input at a time (and two pairs) replaced by
+the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the
+sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given);
+``--improve`` the variants measured to improve it from the NeRF's own data: normals (and
+points) from a robust local plane or sphere fit of the depth points (`nerf.fit_normals`),
+shadow-ray start offsets. The fit's seconds are not in the timing columns.
 """
 
 from __future__ import annotations
@@ -132,13 +135,16 @@ def exact_visibility(scene: Scene, o, d, depth, mask) -> np.ndarray:
     return np.where(blocked & (mask == 2), 0.0, 1.0).astype(np.float32)
 
 
-def fit_normals(maps: dict, o: np.ndarray, d: np.ndarray, window: int) -> np.ndarray:
+def fit_normals(maps: dict, o: np.ndarray, d: np.ndarray, window: int,
+                model: str = "plane") -> tuple[np.ndarray, np.ndarray]:
+    """`nerf.fit_normals.depth_fit_normals` of the maps' depth points (per label):
+    (normals (h, w, 3), depth shift onto the fit (h, w))."""
     from nerf.fit_normals import depth_fit_normals
 
     depth = maps["depth"]
-    valid = (depth > 0) & (maps.get("labels", depth > 0) > 0)
-    return depth_fit_normals(o + depth[..., None] * d, valid, d, maps.get("labels"),
-                             window=window)
+    valid = (depth > 0) & (maps["labels"] > 0)
+    return depth_fit_normals(o + depth[..., None] * d, valid, d, maps["labels"],
+                             window=window, model=model, surface=True)
 
 
 def transmittance(src, o, d, maps: dict, light, offset: float | None = None) -> np.ndarray:
@@ -251,13 +257,14 @@ def swap(what: str):
     """A prior-``none`` variant: one NeRF input replaced by the truth's."""
     def variant(i, cam, o, d, maps, geo, sc):
         kw = dict(maps)
-        if what in ("depth", "all"):
+        parts = ("depth", "normal", "labels", "visibility") if what == "all" else what.split("+")
+        if "depth" in parts:
             kw["depth"] = geo["depth"]
-        if what in ("normal", "all"):
+        if "normal" in parts:
             kw["normal"] = geo["normal"]
-        if what in ("labels", "all"):
+        if "labels" in parts:
             kw["labels"] = np.rint(geo["mask"]).astype(np.uint8)
-        if what in ("visibility", "all"):
+        if "visibility" in parts:
             kw["visibility"] = exact_visibility(sc, o, d, kw["depth"], kw["labels"])
         else:
             kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position)
@@ -265,16 +272,25 @@ def swap(what: str):
     return variant
 
 
-def improved(window: int | None = None, offset: float | None = None):
-    """A prior-``none`` variant from the NeRF's own maps: fitted normals and/or offset."""
-    cache: dict = {}
+_FITS: dict = {}
 
+
+def improved(window: int | None = None, offset: float | None = None, model: str = "plane",
+             depth: bool = False):
+    """A prior-``none`` variant from the NeRF's own maps: normals (and with ``depth`` the
+    points, moved along the ray onto the fit) from a robust local fit of the depth points,
+    and/or another shadow-ray offset (voxels)."""
     def variant(i, cam, o, d, maps, geo, sc):
         kw = dict(maps)
         if window is not None:
-            if i not in cache:
-                cache[i] = fit_normals(maps, o.astype(np.float64), d.astype(np.float64), window)
-            kw["normal"] = cache[i]
+            key = (i, window, model)
+            if key not in _FITS:
+                _FITS[key] = fit_normals(maps, o.astype(np.float64), d.astype(np.float64),
+                                         window, model)
+            kw["normal"] = _FITS[key][0]
+            if depth:
+                kw["depth"] = np.where(maps["depth"] > 0, np.maximum(
+                    maps["depth"] + _FITS[key][1], 1e-3), 0.0).astype(np.float32)
         kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position, offset)
         return kw
     return variant
@@ -296,7 +312,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--k", type=int, default=2)
     ap.add_argument("--views", type=int, default=4)
     ap.add_argument("--min-angle", type=float, default=5.0)
-    ap.add_argument("--diagnose", action="store_true")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="prior none with one NeRF input at a time from the truth")
+    ap.add_argument("--improve", action="store_true",
+                    help="prior none with the variants from the NeRF's own maps")
     args = ap.parse_args(argv)
     for name in ("res", "k", "views"):
         if getattr(args, name) < 1:
@@ -331,16 +350,24 @@ def main(argv: list[str] | None = None) -> int:
         print(row(prior, relight_views(v, prior)), flush=True)
     if args.diagnose:
         print("# prior none, one input from the truth (the rest the NeRF's)")
-        for what in ("depth", "normal", "labels", "visibility", "all"):
+        for what in ("depth", "normal", "labels", "visibility", "depth+visibility",
+                     "normal+visibility", "all"):
             print(row(f"none, truth {what}", relight_views(v, "none", swap(what))), flush=True)
-        print("# prior none from the NeRF's own maps: fitted normals (window px), shadow-ray "
-              "offset (voxels; default 1.5)")
-        for win in (5, 9, 15):
-            print(row(f"none, fit normals w{win}", relight_views(v, "none", improved(win))),
-                  flush=True)
-        for off in (0.75, 3.0):
-            print(row(f"none, offset {off}", relight_views(v, "none", improved(None, off))),
-                  flush=True)
+    if args.improve:
+        print("# prior none from the NeRF's own maps: normals (+ points) from a robust local "
+              "plane / sphere fit of the depth points (window px at the sub-samples), "
+              "shadow-ray offset (voxels; default 1.5)")
+        for name, var in (("plane fit normals w9", improved(9)),
+                          ("plane fit normals w15", improved(15)),
+                          ("sphere fit normals w15", improved(15, model="sphere")),
+                          ("sphere fit normals+depth w15", improved(15, model="sphere",
+                                                                   depth=True)),
+                          ("sphere fit normals w21", improved(21, model="sphere")),
+                          ("sphere fit normals+depth w21", improved(21, model="sphere",
+                                                                   depth=True)),
+                          ("offset 0.75", improved(None, 0.75)),
+                          ("offset 3.0", improved(None, 3.0))):
+            print(row(f"none, {name}", relight_views(v, "none", var)), flush=True)
     print(f"# load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 

@@ -6,9 +6,9 @@ weighted PCA: the normal is the eigenvector of the smallest eigenvalue of the we
 covariance (``model="plane"``), or the gradient at the pixel's point of an algebraic sphere
 fitted to them (``model="sphere"``: Pratt's fit, u0 + u.x + u4 |x|^2 = 0 with
 |u|^2 - 4 u0 u4 = 1, which becomes a plane as u4 -> 0; the local fit of point-set surfaces
-by algebraic spheres), turned to face the camera. Robust: after the plain fit, ``iterations`` rounds of
-Cauchy reweighting by each neighbour's distance to the current plane (scale ``scale`` world
-units) push out floaters and the other side of a depth step. Uses only the depth map (and the
+by algebraic spheres), turned to face the camera. Robust: after the plain fit,
+``iterations`` rounds of Cauchy reweighting by each neighbour's distance to the current fit
+(scale ``scale`` world units) push out floaters and the other side of a depth step. Uses only the depth map (and the
 labels), nothing about the shapes.
 """
 
@@ -44,8 +44,8 @@ _PRATT_INV = np.linalg.inv(np.array([[0, 0, 0, 0, -2], [0, 1, 0, 0, 0], [0, 0, 1
 
 def _sphere_fit(q: np.ndarray, wgt: np.ndarray, c: np.ndarray, h: float):
     """Weighted Pratt sphere fit of patches ``q`` (n, m, 3) (weights (n, m)) in coordinates
-    centred on ``c`` (n, 3) and scaled by ``h``: returns (normal at c (n, 3), signed distance
-    function of the patch points (n, m))."""
+    centred on ``c`` (n, 3) and scaled by ``h``: returns the unit gradient at c (n, 3), the
+    signed distances of the patch points (n, m) and of c itself (n,), along the gradient."""
     x = (q - c[:, None]) / h
     z = np.concatenate([np.ones(x.shape[:2] + (1,)), x, (x * x).sum(-1, keepdims=True)], -1)
     mm = np.einsum("nm,nmi,nmj->nij", wgt, z, z)
@@ -57,19 +57,21 @@ def _sphere_fit(q: np.ndarray, wgt: np.ndarray, c: np.ndarray, h: float):
     n = g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-12)
     grad = u[:, None, 1:4] + 2.0 * u[:, None, 4:5] * x
     dist = (z @ u[..., None])[..., 0] / np.maximum(np.linalg.norm(grad, axis=-1), 1e-12) * h
-    return n, dist
+    return n, dist, u[:, 0] / np.maximum(np.linalg.norm(g, axis=-1), 1e-12) * h
 
 
 def depth_fit_normals(points: np.ndarray, valid: np.ndarray, view_dirs: np.ndarray,
                       labels: np.ndarray | None = None, *, window: int = DEFAULT_WINDOW,
                       scale: float = DEFAULT_SCALE, iterations: int = DEFAULT_ITERATIONS,
-                      model: str = "plane") -> np.ndarray:
+                      model: str = "plane", surface: bool = False):
     """(h, w, 3) unit world normals (0 where ``valid`` is False).
 
     ``points`` (h, w, 3) world surface points (o + depth * d), ``valid`` (h, w) bool,
     ``view_dirs`` (h, w, 3) ray directions (the normal is flipped to face against them),
     ``labels`` (h, w) object ids or None; ``window`` odd patch size in pixels;
-    ``model`` ``plane`` or ``sphere`` (module docstring).
+    ``model`` ``plane`` or ``sphere`` (module docstring). With ``surface`` also returns
+    (h, w) the signed distance along each ray from the pixel's point to the fitted surface
+    (add it to the depth to put the point on the fit; 0 where not valid).
     """
     if model not in ("plane", "sphere"):
         raise ValueError(f"model: expected 'plane' or 'sphere', got {model!r}")
@@ -80,8 +82,9 @@ def depth_fit_normals(points: np.ndarray, valid: np.ndarray, view_dirs: np.ndarr
     pts = np.where(valid[..., None], points, 0.0).astype(np.float64)
     idx = np.flatnonzero(valid.ravel())
     out = np.zeros((h * w, 3), np.float32)
+    shift = np.zeros(h * w, np.float32)
     if idx.size == 0:
-        return out.reshape(h, w, 3)
+        return (out.reshape(h, w, 3), shift.reshape(h, w)) if surface else out.reshape(h, w, 3)
     # the patches of the valid pixels only, in chunks (memory: chunk * window^2 * 3)
     wp = _windows(pts, r).reshape(h * w, -1, 3)
     wv = _windows(valid, r).reshape(h * w, -1)
@@ -98,7 +101,7 @@ def depth_fit_normals(points: np.ndarray, valid: np.ndarray, view_dirs: np.ndarr
         n = None
         for it in range(iterations + 1):
             if model == "sphere":
-                n, dist = _sphere_fit(q, wgt, c, 0.1)
+                n, dist, sdist = _sphere_fit(q, wgt, c, 0.1)
                 wgt = m / (1.0 + (dist / scale) ** 2)
                 continue
             sw = wgt.sum(1, keepdims=True)
@@ -113,4 +116,12 @@ def depth_fit_normals(points: np.ndarray, valid: np.ndarray, view_dirs: np.ndarr
         flip = np.einsum("ni,ni->n", n, d) > 0
         n[flip] = -n[flip]
         out[i] = n
+        if surface:  # the fit's plane (or sphere's tangent plane) at the pixel
+            mu = ((wgt[..., None] * q).sum(1) / np.maximum(wgt.sum(1), 1e-12)[:, None]
+                  if model == "plane" else c - np.where(flip, -1.0, 1.0)[:, None] * n
+                  * sdist[:, None])
+            cos = np.minimum(np.einsum("ni,ni->n", n, d), -0.05)
+            shift[i] = np.einsum("ni,ni->n", mu - c, n) / cos
+    if surface:
+        return out.reshape(h, w, 3), shift.reshape(h, w)
     return out.reshape(h, w, 3)
