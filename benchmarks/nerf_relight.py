@@ -7,18 +7,18 @@ Given: the NeRF checkpoint (trained on whatever its ``inputs`` say), the dataset
 cameras (to pick unseen views) and the true scene (the materials and the truth). Evaluation
 cameras lie on the training cameras' radius, each at least ``--min-angle`` (5) and at most 15
 degrees from the nearest training camera (printed per view): unseen, between training views.
-Relit to 3 new lights and, under the first of them, one new sphere colour (4 conditions,
-none of them the training light). The truth is `reference.renderer` (Mitsuba) at the same k; the relight is ``exact`` from ``nerf:CKPT``
-with prior ``shapes``, ``centre`` and ``none``.
+Relit to 3 new lights and, under the first of them, one new sphere colour (4 conditions, none
+of them the training light). The truth is `reference.renderer` (Mitsuba) at the same k; the
+relight is ``exact`` from ``nerf:CKPT`` with prior ``shapes``, ``centre`` and ``none``.
 
 Columns: composite, diffuse and shadow PSNR pooled over views x conditions (display values:
 sRGB-encoded, clipped to [0, 1], skimage, data_range 1; shadow as it is), the worst view's
 composite (pooled over its conditions), sphere and plane normal error (mean angle in degrees
-against the truth's normal AOV at the sub-samples the truth marks sphere / plane and the
-source gives a normal; prior ``shapes`` snaps onto the shapes: '-'), mean absolute depth
-error over the truth's foreground sub-samples, and the seconds a user waits per view: NeRF
-render + shadow rays + relight for the first light, then shadow rays + relight for each
-further light with the geometry cached (load average printed: timings under load).
+against the truth's normal AOV at the sub-samples the truth marks sphere / plane and the source
+gives a normal; prior ``shapes`` snaps onto the shapes: '-'), mean absolute depth error over
+the truth's foreground sub-samples, and the seconds a user waits per view: NeRF render + shadow
+rays + relight for the first light, then shadow rays + relight for each further light with the
+geometry cached (load average printed: timings under load).
 
 ``--diagnose`` adds prior ``none`` with one NeRF input at a time (and two pairs) replaced by
 the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the

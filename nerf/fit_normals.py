@@ -4,12 +4,12 @@ For every pixel with a point, the neighbours in a ``window`` x ``window`` patch 
 have a point and (when ``labels`` are given) the same object id are fitted with a plane by
 weighted PCA: the normal is the eigenvector of the smallest eigenvalue of the weighted
 covariance (``model="plane"``), or the gradient at the pixel's point of an algebraic sphere
-fitted to them (``model="sphere"``: Pratt's fit, u0 + u.x + u4 |x|^2 = 0 with
-|u|^2 - 4 u0 u4 = 1, which becomes a plane as u4 -> 0; the local fit of point-set surfaces
-by algebraic spheres), turned to face the camera. Robust: after the plain fit,
-``iterations`` rounds of Cauchy reweighting by each neighbour's distance to the current fit
-(scale ``scale`` world units) push out floaters and the other side of a depth step. Uses only the depth map (and the
-labels), nothing about the shapes.
+fitted to them (``model="sphere"``: Pratt's fit, u0 + u.x + u4 |x|^2 = 0 with |u|^2 - 4 u0 u4 =
+1, which becomes a plane as u4 -> 0; the local fit of point-set surfaces by algebraic spheres),
+turned to face the camera. Robust: after the plain fit, ``iterations`` rounds of Cauchy
+reweighting by each neighbour's distance to the current fit (scale ``scale`` world units) push
+out floaters and the other side of a depth step. Uses only the depth map (and the labels),
+nothing about the shapes.
 """
 
 from __future__ import annotations
