@@ -1,0 +1,94 @@
+"""A real NeRF, trained on RGBA (+ label PNGs) only, relit with prior ``none`` on unseen views.
+
+One module fixture renders a Mitsuba dataset of the default scene (64 x 64, 36 views),
+trains the default NeRF for a fixed step count (the value does not depend on the machine's
+load; about 60 s at load 4 on 2 cores), and renders two views 5-15 degrees from every
+training camera. The relit composite (a new light, exact, prior ``none``: the NeRF's depth
+points, normals, labels and transmittance, nothing from the scene's shapes) is held to a
+floor under the measured value; the negative twin scales the NeRF's depth by 1.05 (the
+transmittance recomputed from the moved points) and must fall below it.
+
+Measured (06:19 UTC, load average 10): 24.43 dB; depth x 1.05: 15.81 dB. Normals turned 10
+degrees gave 24.93 dB, above the unperturbed value (these normals are 8-10 degrees off
+already, so a fixed turn is not reliably worse): not a twin that bites, so not used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks.nerf_relight import LIGHTS, pooled_psnr, unseen_cameras
+from core.cameras import load_cameras
+from core.scene import Scene
+
+STEPS = 1500
+RES, K = 48, 2
+# measured: see the module docstring of benchmarks/nerf_relight.py for the definition
+MEASURED_DB = 24.43  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 22.5      # 1.93 dB under it
+
+
+@pytest.fixture(scope="module")
+def relit(tmp_path_factory):
+    import nerf
+    from reference.dataset import write_dataset
+    from reference.renderer import ReferenceRenderer
+    from relight.geometry import parse_geometry
+
+    root = tmp_path_factory.mktemp("nerf_relight")
+    scene = Scene()
+    write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
+    stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
+                       progress=False)
+    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
+    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
+    train = load_cameras(root / "data" / "transforms_train.json")
+    cams = [c for c, _ in unseen_cameras(train, 2, RES)]
+    lit = scene.replace(light_position=LIGHTS[0][0], light_intensity=LIGHTS[0][1])
+    ren = ReferenceRenderer(lit)
+    truths = [ren.render(c, k=K, components=("composite",))["composite"] for c in cams]
+    src = parse_geometry(f"nerf:{root / 'm.pt'}")
+    maps = [src.maps(c, K, "none") for c in cams]
+    return lit, cams, truths, src, maps
+
+
+def _turn(n: np.ndarray, deg: float) -> np.ndarray:
+    """(..., 3) unit normals each turned by ``deg`` degrees (about an axis normal to it)."""
+    a = np.cross(n, np.array([0.3, -0.5, 0.81]))
+    a /= np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    t = np.radians(deg)
+    out = n * np.cos(t) + np.cross(a, n) * np.sin(t)
+    return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
+
+
+def _psnr(relit, perturb: str | None = None) -> float:
+    import relight
+
+    scene, cams, truths, src, maps = relit
+    pairs = []
+    for cam, truth, m in zip(cams, truths, maps, strict=True):
+        m = dict(m)
+        if perturb == "depth":
+            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
+        elif perturb == "normal":
+            m["normal"] = _turn(m["normal"], 10.0)
+        m["visibility"] = src.visibility(cam, K, m, scene.light.position)
+        o, d = cam.rays(K, dtype=np.float32)
+        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=K, **m)
+        pairs.append((truth, out["composite"]))
+    return pooled_psnr(pairs, "composite")
+
+
+@pytest.mark.slow
+def test_prior_none_composite_floor(relit):
+    got = _psnr(relit)
+    print(f"prior none composite {got:.2f} dB")
+    assert got >= FLOOR_DB
+
+
+@pytest.mark.slow
+def test_depth_five_percent_long_falls_below_floor(relit):
+    got = _psnr(relit, "depth")
+    print(f"depth x 1.05 composite {got:.2f} dB")
+    assert got < FLOOR_DB
