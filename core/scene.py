@@ -1,4 +1,4 @@
-"""The scene: a sphere resting on a square ground plane, lit by one point light.
+"""The scene: spheres and triangle meshes on a square ground plane, lit by one point light.
 
 One frozen, validated description used by `reference`, `relight`, `nerf` and `validation`.
 It is read from the TOML file of the contract (``docs/DESIGN.md``); every key shown
@@ -7,6 +7,13 @@ module imports neither Mitsuba nor torch.
 
     >>> scene = load_scene("scene.toml")
     >>> moved = scene.replace(light_position=(0.0, 0.0, 5.0), sphere_albedo=(0.1, 0.2, 0.9))
+    >>> scene.spheres, scene.meshes        # tuples; scene.sphere is scene.spheres[0]
+    >>> [(o.id, o.kind, o.name) for o in scene.objects()]   # (1, 'sphere', 'sphere'), ...
+
+``[sphere]`` or ``[[sphere]]`` (any number, at least one) and ``[[mesh]]`` (`core.mesh`).
+Field names in messages: the first sphere is ``sphere``, the others ``sphere[i]`` (i its
+index in the file), meshes ``mesh[i]``. Object ids (`objects`): 0 nothing, 1 the first
+sphere, 2 the plane, then 3, 4, ... the other spheres and then the meshes, in file order.
 """
 
 from __future__ import annotations
@@ -15,8 +22,9 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+from core.mesh import Mesh, load_mesh
 from core.tomlfile import read_toml
 
 Vec3 = tuple[float, float, float]
@@ -101,24 +109,53 @@ class Ambient:
 _SECTIONS = {"sphere": Sphere, "plane": Plane, "light": Light, "ambient": Ambient}
 
 
+def sphere_name(i: int) -> str:
+    """The field name of the i-th sphere of the file: ``sphere``, ``sphere[1]``, ..."""
+    return "sphere" if i == 0 else f"sphere[{i}]"
+
+
+class SceneObject(NamedTuple):
+    """One object of the scene: its id (mask and label value), kind (``sphere``, ``plane``,
+    ``mesh``), field name (``sphere``, ``plane``, ``sphere[1]``, ``mesh[0]``) and the
+    `Sphere`, `Plane` or `Mesh` itself (its ``albedo``; spheres and meshes also
+    ``specular`` and ``shininess``)."""
+
+    id: int
+    kind: str
+    name: str
+    shape: Any
+
+
 @dataclass(frozen=True)
 class Scene:
-    """Sphere on a plane under a point light. Validated on construction.
+    """Spheres and meshes on a plane under a point light. Validated on construction.
 
-    Raises `SceneError` (a `ValueError`) naming the field for: wrong types or lengths,
-    non-finite or negative values, a sphere below the plane (``center.z - radius < height``),
-    a light inside the sphere or not above the plane.
+    ``sphere`` is the first sphere, ``more_spheres`` the others (``spheres`` gives all),
+    ``meshes`` the `core.mesh.Mesh` objects. Raises `SceneError` (a `ValueError`) naming the
+    field for: wrong types or lengths, non-finite or negative values, a sphere below the
+    plane (``center.z - radius < height``) or a mesh below it (its lowest vertex), a light
+    not above the plane, inside a sphere or inside a mesh's bounding box.
     """
 
     sphere: Sphere = field(default_factory=Sphere)
     plane: Plane = field(default_factory=Plane)
     light: Light = field(default_factory=Light)
     ambient: Ambient = field(default_factory=Ambient)
+    more_spheres: tuple[Sphere, ...] = ()
+    meshes: tuple[Mesh, ...] = ()
 
     def __post_init__(self) -> None:
         for name, cls in _SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise SceneError(f"{name}: expected a {cls.__name__}, got {getattr(self, name)!r}")
+        object.__setattr__(self, "more_spheres", tuple(self.more_spheres))
+        object.__setattr__(self, "meshes", tuple(self.meshes))
+        for i, sp in enumerate(self.more_spheres, start=1):
+            if not isinstance(sp, Sphere):
+                raise SceneError(f"{sphere_name(i)}: expected a Sphere, got {sp!r}")
+        for i, m in enumerate(self.meshes):
+            if not isinstance(m, Mesh):
+                raise SceneError(f"mesh[{i}]: expected a Mesh, got {m!r}")
         sp, pl, li = self.sphere, self.plane, self.light
         bottom = sp.center[2] - sp.radius
         if bottom < pl.height - 1e-12:
@@ -134,47 +171,112 @@ class Scene:
             raise SceneError(
                 f"light.position: inside the sphere (distance to centre {dist:g} <= radius "
                 f"{sp.radius:g}); expected a point outside it")
+        for i, other in enumerate(self.more_spheres, start=1):
+            name, bottom = sphere_name(i), other.center[2] - other.radius
+            if bottom < pl.height - 1e-12:
+                raise SceneError(
+                    f"{name}.center: sphere below the plane (center.z - radius = {bottom:g} "
+                    f"< plane.height = {pl.height:g}); expected center.z >= height + radius")
+            dist = math.dist(li.position, other.center)
+            if dist <= other.radius:
+                raise SceneError(
+                    f"light.position: inside {name} (distance to centre {dist:g} <= radius "
+                    f"{other.radius:g}); expected a point outside it")
+        for i, m in enumerate(self.meshes):
+            lo, hi = m.bounds
+            if lo[2] < pl.height - 1e-6:  # float32 PLY coordinates resting on it
+                raise SceneError(
+                    f"mesh[{i}].translate: mesh below the plane (lowest z = {lo[2]:g} < "
+                    f"plane.height = {pl.height:g}); expected every vertex at z >= height")
+            if all(lo[j] <= li.position[j] <= hi[j] for j in range(3)):
+                box = ", ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo, hi, strict=True))
+                raise SceneError(
+                    f"light.position: inside the bounding box of mesh[{i}] ({box}); "
+                    f"expected a point outside it")
+
+    # -- objects ------------------------------------------------------------------------------
+    @property
+    def spheres(self) -> tuple[Sphere, ...]:
+        """Every sphere, the first (``sphere``) first."""
+        return (self.sphere, *self.more_spheres)
+
+    def objects(self) -> tuple[SceneObject, ...]:
+        """Every object in id order: 1 first sphere, 2 plane, 3, ... other spheres, meshes."""
+        objs = [SceneObject(1, "sphere", "sphere", self.sphere),
+                SceneObject(2, "plane", "plane", self.plane)]
+        for i, sp in enumerate(self.more_spheres, start=1):
+            objs.append(SceneObject(len(objs) + 1, "sphere", sphere_name(i), sp))
+        for i, m in enumerate(self.meshes):
+            objs.append(SceneObject(len(objs) + 1, "mesh", f"mesh[{i}]", m))
+        return tuple(objs)
+
+    @property
+    def is_single_sphere(self) -> bool:
+        """One sphere and no mesh: the scene the 2022 report's tricks are defined for."""
+        return not self.more_spheres and not self.meshes
 
     # -- construction -----------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Scene:
-        """Build from the TOML structure; unknown sections or keys are errors naming them."""
+    def from_dict(cls, data: dict[str, Any], base: str | Path = ".") -> Scene:
+        """Build from the TOML structure; unknown sections or keys are errors naming them.
+        ``base`` is the folder mesh files are relative to (the scene file's)."""
         if not isinstance(data, dict):
             raise SceneError(f"scene: expected a table of sections, got {type(data).__name__}")
-        parts = {}
+        parts: dict[str, Any] = {}
         for key, value in data.items():
+            if key == "mesh":
+                tables = value if isinstance(value, list) else [value]
+                parts["meshes"] = tuple(load_mesh(t, Path(base), f"mesh[{i}]")
+                                        for i, t in enumerate(tables))
+                continue
             if key not in _SECTIONS:
                 raise SceneError(
-                    f"{key}: unknown section; expected one of {', '.join(_SECTIONS)}")
+                    f"{key}: unknown section; expected one of {', '.join(_SECTIONS)}, mesh")
             sec = _SECTIONS[key]
-            if not isinstance(value, dict):
-                raise SceneError(f"{key}: expected a table, got {value!r}")
-            allowed = [f.name for f in fields(sec)]
-            for k in value:
-                if k not in allowed:
-                    raise SceneError(
-                        f"{key}.{k}: unknown key; expected one of {', '.join(allowed)}")
-            parts[key] = sec(**value)
+            if key == "sphere" and isinstance(value, list):
+                if not value:
+                    raise SceneError("sphere: expected at least one sphere")
+                spheres = [_section(sphere_name(i), sec, t) for i, t in enumerate(value)]
+                parts["sphere"], parts["more_spheres"] = spheres[0], tuple(spheres[1:])
+                continue
+            parts[key] = _section(key, sec, value)
         return cls(**parts)
 
-    def to_dict(self) -> dict[str, dict[str, Any]]:
-        return {name: {k: list(v) if isinstance(v, tuple) else v
-                       for k, v in asdict(getattr(self, name)).items()} for name in _SECTIONS}
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML structure (a one-sphere, mesh-free scene gives exactly the four
+        sections; more spheres make ``sphere`` a list, meshes add ``mesh``)."""
+        def plain(obj):
+            return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(obj).items()}
+        out: dict[str, Any] = {name: plain(getattr(self, name)) for name in _SECTIONS}
+        if self.more_spheres:
+            out["sphere"] = [plain(s) for s in self.spheres]
+        if self.meshes:
+            out["mesh"] = [m.to_dict() for m in self.meshes]
+        return out
 
     def to_toml(self) -> str:
-        """TOML text that `load_scene` reads back to an equal scene."""
+        """TOML text that `load_scene` reads back to an equal scene (mesh files by their
+        absolute path)."""
+        def value(v):
+            if isinstance(v, str):
+                return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            if isinstance(v, list):
+                return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+            return repr(float(v))
+
         lines = []
         for name, sec in self.to_dict().items():
-            lines.append(f"[{name}]")
-            for k, v in sec.items():
-                val = "[" + ", ".join(repr(float(x)) for x in v) + "]" if isinstance(v, list) \
-                    else repr(float(v))
-                lines.append(f"{k} = {val}")
-            lines.append("")
+            tables = sec if isinstance(sec, list) else [sec]
+            head = f"[[{name}]]" if isinstance(sec, list) else f"[{name}]"
+            for t in tables:
+                lines.append(head)
+                lines += [f"{k} = {value(v)}" for k, v in t.items()]
+                lines.append("")
         return "\n".join(lines)
 
     def replace(self, **changes: Any) -> Scene:
-        """A copy with fields changed, named ``<section>_<key>``: ``light_position=...``."""
+        """A copy with fields changed, named ``<section>_<key>``: ``light_position=...``
+        (``sphere_*`` is the first sphere)."""
         sections: dict[str, dict[str, Any]] = {}
         for key, value in changes.items():
             sec, _, k = key.partition("_")
@@ -187,12 +289,32 @@ class Scene:
     # -- derived quantities used everywhere ---------------------------------------------------
     @property
     def key(self) -> str:
-        """A short stable hash of every value, for caches."""
+        """A short stable hash of every value (and of every mesh file's bytes), for caches."""
         import hashlib
 
-        return hashlib.sha256(self.to_toml().encode()).hexdigest()[:16]
+        text = self.to_toml() + "".join(m.digest for m in self.meshes)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _section(name: str, sec: type, value: Any):
+    """``sec(**value)`` with unknown keys refused and messages naming ``name``."""
+    if not isinstance(value, dict):
+        raise SceneError(f"{name}: expected a table, got {value!r}")
+    allowed = [f.name for f in fields(sec)]
+    for k in value:
+        if k not in allowed:
+            raise SceneError(f"{name}.{k}: unknown key; expected one of {', '.join(allowed)}")
+    if sec is not Sphere or name == "sphere":
+        return sec(**value)
+    try:
+        return sec(**value)
+    except SceneError as e:  # Sphere names itself "sphere."; this one is sphere[i]
+        msg = str(e)
+        raise SceneError(name + msg[len("sphere"):] if msg.startswith("sphere.") else msg) \
+            from None
 
 
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene TOML file. Raises `SceneError` with a one-line message."""
-    return Scene.from_dict(read_toml(path, what="scene", error=SceneError))
+    return Scene.from_dict(read_toml(path, what="scene", error=SceneError),
+                           base=Path(path).parent)
