@@ -19,8 +19,11 @@ The main output is ``diffuse + specular`` (what ``direct`` returns). AOVs (`aov_
     shadow   (1)  1 where the ray hits and is lit (V = 1 and n.l > 0), else 0
     depth    (1)  ``si.t`` (from the ray origin, which Mitsuba's camera puts on the near
                   plane: the caller adds ``near_clip / cos``), 0 where nothing is hit
-    normal   (3)  the geometric normal, 0 where nothing is hit
-    mask     (1)  0 none, 1 the shape registered as the sphere, 2 anything else hit
+    normal   (3)  the shading normal (``si.sh_frame.n``: a sphere's or the plane's own
+                  normal, a mesh's interpolated vertex normal), 0 where nothing is hit
+    mask     (1)  0 none, else the id registered for the shape hit (`set_objects`: 1 the
+                  first sphere, 2 the plane, 3, ... the others); with only `set_sphere`,
+                  1 that sphere and 2 anything else
 
 Property ``outputs``: ``"all"`` (default), ``"shading"`` (albedo to shadow) or ``"geometry"``
 (depth, normal, mask: no light sample, no shadow ray). Supersampled with a box filter the
@@ -75,11 +78,20 @@ class ComponentIntegrator(mi.SamplingIntegrator):
         self.outputs = str(props["outputs"]) if "outputs" in props else "all"
         aov_layout(self.outputs)  # validates
         self.sphere_id = None  # set by `set_sphere`; the mask's 1
+        self.object_ids: list[tuple[object, float]] = []  # set by `set_objects`
 
     def set_sphere(self, shape) -> None:
         """Remember which shape of the scene is the sphere (for ``mask``)."""
         self.sphere_id = dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))
         dr.make_opaque(self.sphere_id)
+
+    def set_objects(self, shapes: dict[int, object]) -> None:
+        """Object id -> Mitsuba shape, for ``mask`` (ids in `core.scene.Scene.objects`)."""
+        self.object_ids = []
+        for oid, shape in sorted(shapes.items()):
+            ptr = dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))
+            dr.make_opaque(ptr)
+            self.object_ids.append((ptr, float(oid)))
 
     def aov_names(self) -> list[str]:
         return _channel_names(self.outputs)
@@ -109,14 +121,20 @@ class ComponentIntegrator(mi.SamplingIntegrator):
         diffuse = dr.select(visible, bsdf.eval(ctx_d, si, wo, visible) * em_weight, zero)
         specular = dr.select(visible, bsdf.eval(ctx_g, si, wo, visible) * em_weight, zero)
         albedo = dr.select(hit, bsdf.eval_diffuse_reflectance(si, hit), zero)
-        lit = visible & (dr.dot(si.n, ds.d) > 0.0)
+        lit = visible & (dr.dot(si.sh_frame.n, ds.d) > 0.0)
         aovs = [albedo.x, albedo.y, albedo.z, diffuse.x, diffuse.y, diffuse.z,
                 specular.x, specular.y, specular.z, dr.select(lit, mi.Float(1.0), 0.0)]
         return diffuse + specular, aovs
 
     def _geometry(self, si, hit):
-        n = dr.select(hit, si.n, mi.Vector3f(0.0))
-        if self.sphere_id is None:
+        n = dr.select(hit, si.sh_frame.n, mi.Vector3f(0.0))
+        if self.object_ids:
+            shape = dr.reinterpret_array(mi.UInt32, si.shape)
+            mask = mi.Float(0.0)
+            for ptr, oid in self.object_ids:
+                mask = dr.select(shape == ptr, mi.Float(oid), mask)
+            mask = dr.select(hit, mask, 0.0)
+        elif self.sphere_id is None:
             mask = dr.select(hit, mi.Float(2.0), 0.0)
         else:
             is_sphere = dr.reinterpret_array(mi.UInt32, si.shape) == self.sphere_id

@@ -8,7 +8,8 @@
 Components (``out[name]``): ``ambient``, ``diffuse``, ``specular``, ``composite`` (h, w, 3);
 ``shadow`` (h, w), the fraction of the k x k sub-samples that hit and are lit; geometry of the
 pixel-centre ray: ``depth`` (h, w) Euclidean distance (0 where nothing is hit), ``normal``
-(h, w, 3), ``mask`` (h, w) in {0 none, 1 sphere, 2 plane}.
+(h, w, 3), ``mask`` (h, w): 0 none, 1 the first sphere, 2 the plane, 3, 4, ... the other
+spheres and then the meshes (`core.scene.Scene.objects`).
 
 How: one pass of `reference.integrator.ComponentIntegrator` with the ``stratified`` sampler
 (``jitter = false``, ``k * k`` samples per pixel, so spp = 1, 4, 16, 64 for k = 1, 2, 4, 8) and
@@ -21,7 +22,8 @@ Kernels: the scene is built once per geometry. Light and colours change through
 `mitsuba.traverse` + ``update()`` on opaque parameters, and one sensor per image size is kept
 and moved with its ``to_world``, so renders after the first of a given size and k compile
 nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history). A new
-sphere centre or radius rebuilds the scene and compiles one kernel for it.
+sphere centre or radius, or another set of objects, rebuilds the scene and compiles one kernel
+for it.
 """
 
 from __future__ import annotations
@@ -78,11 +80,12 @@ class ReferenceRenderer:
     def _build(self, scene: Scene) -> None:
         self._mi_scene = mi.load_dict(ms.scene_dict(scene))
         self._params = mi.traverse(self._mi_scene)
-        sphere = [s for s in self._mi_scene.shapes() if s.id() == "sphere"][0]
+        by_name = {s.id(): s for s in self._mi_scene.shapes()}
+        objects = {oid: by_name[name] for oid, name in ms.shape_ids(scene).items()}
         self._integrators = {}
         for outputs in ("all", "shading", "geometry"):
             integ = mi.load_dict({"type": "components", "outputs": outputs})
-            integ.set_sphere(sphere)
+            integ.set_objects(objects)
             self._integrators[outputs] = integ
         self._geometry = ms.geometry_key(scene)
         self._values = {}
@@ -106,7 +109,8 @@ class ReferenceRenderer:
 
     def set_scene(self, scene: Scene) -> None:
         """Switch to ``scene``: cheap (no rebuild, no new kernel) if only the light, the
-        colours, k_s, N or A differ; a rebuild if the sphere or the plane moved or resized."""
+        colours, k_s, N or A differ; a rebuild if a sphere, a mesh or the plane moved or
+        resized, or the objects are others."""
         if not isinstance(scene, Scene):
             raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
         if ms.geometry_key(scene) != self._geometry:

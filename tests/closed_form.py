@@ -5,12 +5,17 @@ For tests only: written from the formulas of the contract, sharing no code with
 Everything in float64.
 
 For a hit point x with normal n, albedo rho, view direction v (towards the camera):
-l = (p_L - x)/|p_L - x|, d = |p_L - x|, V = 1 if x -> p_L is unblocked (only the sphere can
-block it: the light and the sphere are above the plane), E = I max(0, n.l) / d^2 V,
+l = (p_L - x)/|p_L - x|, d = |p_L - x|, V = 1 if x -> p_L is unblocked (only a sphere can
+block it: the light and the spheres are above the plane; a sphere never blocks its own lit
+side, so a sphere point is tested against the other spheres), E = I max(0, n.l) / d^2 V,
 r = 2 (n.l) n - l, and
 
     ambient = rho A,  diffuse = rho / pi E,  specular = k_s (N + 2)/(2 pi) max(0, r.v)^N E
-    (sphere only), composite = their sum, shadow = [hit and V = 1 and n.l > 0].
+    (spheres only), composite = their sum, shadow = [hit and V = 1 and n.l > 0].
+
+Any number of spheres (`core.scene.Scene.spheres`), each with its own material; the mask
+holds the object ids of `core.scene.Scene.objects` (1 first sphere, 2 plane, 3, ... others).
+Meshes are not in this closed form (`trace` refuses a scene with one).
 
 `render` box-averages k x k sub-samples (the pixel centres of the k-times-larger image) and
 takes depth, normal and mask from the pixel-centre rays.
@@ -46,38 +51,56 @@ def intersect_plane(o: np.ndarray, d: np.ndarray, height: float, extent: float) 
     return np.where(ok, t, np.inf)
 
 
+def _spheres(scene) -> list[tuple[int, object]]:
+    """(object id, sphere) of every sphere; refuses meshes."""
+    if getattr(scene, "meshes", ()):
+        raise ValueError("closed_form: spheres and the plane only, the scene has meshes")
+    return [(o.id, o.shape) for o in scene.objects() if o.kind == "sphere"]
+
+
 def trace(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
-    """First hit: ``t`` (inf on a miss), ``mask`` (0/1 sphere/2 plane), ``x``, ``n``."""
-    sp, pl = scene.sphere, scene.plane
-    ts = intersect_sphere(o, d, sp.center, sp.radius)
-    tp = intersect_plane(o, d, pl.height, pl.extent)
-    on_sphere = ts <= tp
-    t = np.minimum(ts, tp)
-    hit = np.isfinite(t)
-    mask = np.where(hit, np.where(on_sphere, 1, 2), 0)
+    """First hit: ``t`` (inf on a miss), ``mask`` (object id, 0 none), ``x``, ``n``."""
+    pl = scene.plane
+    t = intersect_plane(o, d, pl.height, pl.extent)
+    mask = np.where(np.isfinite(t), 2, 0)
+    n = np.zeros(o.shape[:-1] + (3,))
+    for oid, sp in _spheres(scene):
+        ts = intersect_sphere(o, d, sp.center, sp.radius)
+        nearer = ts <= t
+        t = np.where(nearer, ts, t)
+        mask = np.where(nearer & np.isfinite(ts), oid, mask)
+    hit = mask > 0
     x = o + np.where(hit, t, 0.0)[..., None] * d
-    n_sphere = (x - np.asarray(sp.center)) / sp.radius
-    n = np.where((mask == 1)[..., None], n_sphere, 0.0)
+    for oid, sp in _spheres(scene):
+        n = np.where((mask == oid)[..., None], (x - np.asarray(sp.center)) / sp.radius, n)
     n = np.where((mask == 2)[..., None], np.array([0.0, 0.0, 1.0]), n)
     return {"t": t, "mask": mask, "x": x, "n": n}
 
 
 def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
     """Every component per ray: RGB (..., 3) and ``shadow`` (...); geometry too."""
-    sp, pl, li = scene.sphere, scene.plane, scene.light
+    pl, li = scene.plane, scene.light
     g = trace(scene, o, d)
     mask, x, n = g["mask"], g["x"], g["n"]
     hit = mask > 0
-    rho = np.where((mask == 1)[..., None], np.asarray(sp.albedo), np.asarray(pl.albedo))
-    rho = np.where(hit[..., None], rho, 0.0)
+    rho = np.where(hit[..., None], np.asarray(pl.albedo), 0.0)
+    lobe_k = np.zeros(mask.shape)
+    lobe_n = np.ones(mask.shape)
+    for oid, sp in _spheres(scene):
+        on = mask == oid
+        rho = np.where(on[..., None], np.asarray(sp.albedo), rho)
+        lobe_k = np.where(on, sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi), lobe_k)
+        lobe_n = np.where(on, sp.shininess, lobe_n)
 
     to_light = np.asarray(li.position) - x
     dist = np.linalg.norm(to_light, axis=-1)
     l = to_light / dist[..., None]
     n_dot_l = np.sum(n * l, axis=-1)
-    # Shadow ray x -> p_L against the sphere (a plane point's only possible occluder).
-    t_block = intersect_sphere(x, l, sp.center, sp.radius, t_min=1e-6)
-    blocked = (mask == 2) & (t_block < dist)
+    # Shadow ray x -> p_L against every sphere but the one the point lies on.
+    blocked = np.zeros(mask.shape, dtype=bool)
+    for oid, sp in _spheres(scene):
+        t_block = intersect_sphere(x, l, sp.center, sp.radius, t_min=1e-6)
+        blocked |= hit & (mask != oid) & (t_block < dist)
     V = (~blocked).astype(np.float64)
     E = np.asarray(li.intensity) * (np.maximum(n_dot_l, 0.0) * V / dist**2)[..., None]
     E = np.where(hit[..., None], E, 0.0)
@@ -85,8 +108,7 @@ def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
     v = -d / np.linalg.norm(d, axis=-1, keepdims=True)
     r = 2.0 * n_dot_l[..., None] * n - l
     r_dot_v = np.maximum(np.sum(r * v, axis=-1), 0.0)
-    lobe = sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi) * r_dot_v**sp.shininess
-    lobe = np.where(mask == 1, lobe, 0.0)
+    lobe = lobe_k * r_dot_v**lobe_n
 
     ambient = rho * np.asarray(scene.ambient.radiance)
     diffuse = rho / np.pi * E
