@@ -41,7 +41,7 @@ def _header(data: bytes) -> tuple[str, list, int]:
         if not words or words[0] in ("comment", "obj_info"):
             continue
         if words[0] == "format":
-            if len(words) != 3 or words[1] not in _FORMATS:
+            if len(words) != 3 or words[1] not in _FORMATS or words[2] != "1.0":
                 raise PlyError(f"unsupported format line {raw.strip()!r}")
             fmt = words[1]
         elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
