@@ -72,7 +72,7 @@ def shade_ray(ox, oy, oz, dx, dy, dz, sph, sph_id, mat, light, amb, plane, lo, h
 @njit(**KERNEL)
 def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count, v0, e1, e2,
            tri_obj, tri_n, amb, dif, spe, com, shd, mask, depth, normal):
-    """o, d (H*k, W*k, 3) float64 rays (d any length); outputs (H, W[, 3]) written in place."""
+    """o, d (H*k, W*k, 3) float32 or float64 rays (d any length); outputs (H, W[, 3]) written in place."""
     h, w = shd.shape
     mid = k // 2
     scale = 1.0 / (k * k)
@@ -105,14 +105,46 @@ def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count
             shd[i, j] = lit * scale
 
 
+@njit(**KERNEL)
+def cast_kernel(o, d, sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_obj, tri_n,
+                mask, depth):
+    """First hits only (the ray casting part of `kernel`): o, d (H, W, 3) float64 rays;
+    mask (H, W) uint8 and depth (H, W) float32 written in place."""
+    h, w = depth.shape
+    for i in prange(h):
+        stack = np.empty(STACK, np.int32)
+        for j in range(w):
+            dx, dy, dz = d[i, j, 0], d[i, j, 1], d[i, j, 2]
+            inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+            hit = first_hit(o[i, j, 0], o[i, j, 1], o[i, j, 2], dx * inv, dy * inv, dz * inv,
+                            sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_obj,
+                            tri_n, stack)
+            mask[i, j] = hit[0]
+            depth[i, j] = hit[1]
+
+
+def cast(scene: Scene, rays_o, rays_d) -> tuple[np.ndarray, np.ndarray]:
+    """First hits of (H, W, 3) rays: (mask (H, W) uint8 object ids, depth (H, W) float32)."""
+    o = np.ascontiguousarray(rays_o, dtype=np.float64)
+    d = np.ascontiguousarray(rays_d, dtype=np.float64)
+    p = pack_scene(scene)
+    b = p.bvh
+    mask = np.zeros(d.shape[:2], np.uint8)
+    depth = np.zeros(d.shape[:2], np.float32)
+    cast_kernel(o, d, p.spheres, p.sphere_ids, p.plane, b.lo, b.hi, b.first, b.count, b.v0,
+                b.e1, b.e2, p.tri_obj, p.tri_n, mask, depth)
+    return mask, depth
+
+
 def render_exact(scene: Scene, rays_o, rays_d, k: int = 1) -> dict[str, np.ndarray]:
     """Shade (H*k, W*k, 3) rays of ``scene`` into (H, W) components (module docstring)."""
     if not isinstance(scene, Scene):
         raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 64:
         raise ValueError(f"supersample: expected an integer k in [1, 64], got {k!r}")
-    o = np.ascontiguousarray(rays_o, dtype=np.float64)
-    d = np.ascontiguousarray(rays_d, dtype=np.float64)
+    dtype = np.float32 if np.asarray(rays_d).dtype == np.float32 else np.float64
+    o = np.ascontiguousarray(rays_o, dtype=dtype)  # read as given, computed in float64
+    d = np.ascontiguousarray(rays_d, dtype=dtype)
     if d.ndim != 3 or d.shape[-1] != 3 or o.shape != d.shape or d.shape[0] % k \
             or d.shape[1] % k:
         raise ValueError(f"rays_d: expected (h*{k}, w*{k}, 3) rays matching rays_o, got "

@@ -1,0 +1,124 @@
+"""Accuracy and speed of ``exact`` on any scene (`relight.shapes.exact.render_exact`).
+
+    python benchmarks/shapes.py [--res 128] [--speed-res 800] [--repeats 7] [--no-mitsuba]
+
+Accuracy (PSNR, display values, ``shadow`` as it is): on ``scenes/two_spheres.toml`` against
+the independent closed form (``tests/closed_form.py``), and on ``scenes/torus.toml`` against
+Mitsuba (`reference.renderer`), both at k = 3 on the three views of
+``tests/test_reference_accuracy.py``; the reference against the closed form on two spheres.
+Speed at ``speed-res`` square, k = 1, float32 camera rays, analytic geometry: the full
+``exact`` (every component, shadow rays included) and its ray casting alone (first hits,
+`relight.shapes.exact.cast`), median and best of ``repeats`` calls after a warm-up, with the
+load average and numba's thread count (timings on a shared machine are noisy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import closed_form as cf  # noqa: E402
+from test_reference_accuracy import cameras, psnr  # noqa: E402
+
+from core.cameras import Camera, look_at  # noqa: E402
+from core.scene import load_scene  # noqa: E402
+
+COMPONENTS = ("ambient", "diffuse", "specular", "shadow", "composite")
+
+
+def timed(fn, repeats: int) -> tuple[float, float]:
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return 1e3 * float(np.median(ts)), 1e3 * min(ts)
+
+
+def accuracy_rows(res: int, mitsuba: bool) -> list[str]:
+    from relight.shapes.exact import render_exact
+
+    rows = []
+    pairs = [("two_spheres", "exact", "closed form")]
+    if mitsuba:
+        pairs += [("two_spheres", "reference", "closed form"), ("torus", "exact", "Mitsuba")]
+    renderers = {}
+    for name, what, against in pairs:
+        scene = load_scene(ROOT / "scenes" / f"{name}.toml")
+        worst = {c: np.inf for c in COMPONENTS}
+        for cam in cameras(res):
+            o, d = cam.rays(3)
+            if what == "exact":
+                ours = render_exact(scene, o, d, 3)
+            else:
+                ours = ref_render(renderers, scene, cam)
+            truth = cf.render(scene, cam, 3) if against == "closed form" \
+                else ref_render(renderers, scene, cam)
+            for c in COMPONENTS:
+                worst[c] = min(worst[c], psnr(truth[c], ours[c], c))
+        rows.append(f"| {name} | {what} vs {against} | " +
+                    " | ".join(f"{worst[c]:.1f}" for c in COMPONENTS) + " |")
+    return rows
+
+
+def ref_render(cache, scene, cam):
+    from reference.renderer import ReferenceRenderer
+
+    key = scene.key
+    if key not in cache:
+        cache.clear()
+        cache[key] = ReferenceRenderer(scene)
+    return cache[key].render(cam, k=3)
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--res", type=int, default=128)
+    p.add_argument("--speed-res", type=int, default=800)
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--no-mitsuba", action="store_true")
+    a = p.parse_args()
+    import numba
+
+    from relight.shapes.exact import cast, render_exact
+    from relight.shapes.pack import _BVH_CACHE, pack_scene
+
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}, "
+          f"numba threads {numba.get_num_threads()}")
+    print(f"\nworst PSNR (dB) over 3 views, {a.res}x{a.res}, k = 3")
+    print("| scene | compared | " + " | ".join(COMPONENTS) + " |")
+    print("|---|---|" + "---|" * len(COMPONENTS))
+    for row in accuracy_rows(a.res, not a.no_mitsuba):
+        print(row, flush=True)
+    cam = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3), up=(0.0, 0.0, 1.0)),
+                 a.speed_res, a.speed_res, name="speed")
+    o, d = (x.astype(np.float32) for x in cam.rays(1))
+    print(f"\nspeed, {a.speed_res}x{a.speed_res}, k = 1, ms (median / best of {a.repeats})")
+    print("| scene | exact, all components | ray casting only | BVH build |")
+    print("|---|---|---|---|")
+    for name in ("default", "two_spheres", "torus"):
+        scene = load_scene(ROOT / "scenes" / f"{name}.toml")
+        full = timed(lambda s=scene: render_exact(s, o, d, 1), a.repeats)
+        only = timed(lambda s=scene: cast(s, o, d), a.repeats)
+        _BVH_CACHE.clear()
+        t = time.perf_counter()
+        pack_scene(scene)
+        build = 1e3 * (time.perf_counter() - t)
+        print(f"| {name} | {full[0]:.1f} / {full[1]:.1f} | {only[0]:.1f} / {only[1]:.1f} | "
+              f"{build:.1f} |", flush=True)
+    print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
