@@ -72,7 +72,8 @@ def shade_ray(ox, oy, oz, dx, dy, dz, sph, sph_id, mat, light, amb, plane, lo, h
 @njit(**KERNEL)
 def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count, v0, e1, e2,
            tri_obj, tri_n, amb, dif, spe, com, shd, mask, depth, normal):
-    """o, d (H*k, W*k, 3) float32 or float64 rays (d any length); outputs (H, W[, 3]) written in place."""
+    """o, d (H*k, W*k, 3) float32 or float64 rays (d any length); outputs (H, W[, 3])
+    written in place."""
     h, w = shd.shape
     mid = k // 2
     scale = 1.0 / (k * k)
@@ -83,11 +84,12 @@ def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count
             for a in range(k):
                 for b in range(k):
                     y, x = i * k + a, j * k + b
-                    dx, dy, dz = d[y, x, 0], d[y, x, 1], d[y, x, 2]
+                    dx, dy, dz = float(d[y, x, 0]), float(d[y, x, 1]), float(d[y, x, 2])
                     inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-                    s = shade_ray(o[y, x, 0], o[y, x, 1], o[y, x, 2], dx * inv, dy * inv,
-                                  dz * inv, sph, sph_id, mat, light, amb_in, plane, lo, hi,
-                                  first, count, v0, e1, e2, tri_obj, tri_n, stack)
+                    ox, oy, oz = float(o[y, x, 0]), float(o[y, x, 1]), float(o[y, x, 2])
+                    s = shade_ray(ox, oy, oz, dx * inv, dy * inv, dz * inv, sph, sph_id, mat,
+                                  light, amb_in, plane, lo, hi, first, count, v0, e1, e2,
+                                  tri_obj, tri_n, stack)
                     a0, a1, a2 = a0 + s[5], a1 + s[6], a2 + s[7]
                     f0, f1, f2 = f0 + s[8], f1 + s[9], f2 + s[10]
                     s0, s1, s2 = s0 + s[11], s1 + s[12], s2 + s[13]
@@ -114,19 +116,20 @@ def cast_kernel(o, d, sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_
     for i in prange(h):
         stack = np.empty(STACK, np.int32)
         for j in range(w):
-            dx, dy, dz = d[i, j, 0], d[i, j, 1], d[i, j, 2]
+            dx, dy, dz = float(d[i, j, 0]), float(d[i, j, 1]), float(d[i, j, 2])
             inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-            hit = first_hit(o[i, j, 0], o[i, j, 1], o[i, j, 2], dx * inv, dy * inv, dz * inv,
-                            sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_obj,
-                            tri_n, stack)
+            ox, oy, oz = float(o[i, j, 0]), float(o[i, j, 1]), float(o[i, j, 2])
+            hit = first_hit(ox, oy, oz, dx * inv, dy * inv, dz * inv, sph, sph_id, plane, lo,
+                            hi, first, count, v0, e1, e2, tri_obj, tri_n, stack)
             mask[i, j] = hit[0]
             depth[i, j] = hit[1]
 
 
 def cast(scene: Scene, rays_o, rays_d) -> tuple[np.ndarray, np.ndarray]:
     """First hits of (H, W, 3) rays: (mask (H, W) uint8 object ids, depth (H, W) float32)."""
-    o = np.ascontiguousarray(rays_o, dtype=np.float64)
-    d = np.ascontiguousarray(rays_d, dtype=np.float64)
+    dtype = np.float32 if np.asarray(rays_d).dtype == np.float32 else np.float64
+    o = np.ascontiguousarray(rays_o, dtype=dtype)
+    d = np.ascontiguousarray(rays_d, dtype=dtype)
     p = pack_scene(scene)
     b = p.bvh
     mask = np.zeros(d.shape[:2], np.uint8)
