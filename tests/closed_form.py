@@ -77,8 +77,11 @@ def trace(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
     return {"t": t, "mask": mask, "x": x, "n": n}
 
 
-def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
-    """Every component per ray: RGB (..., 3) and ``shadow`` (...); geometry too."""
+def shade_rays(scene, o: np.ndarray, d: np.ndarray,
+               occluders: tuple[int, ...] | None = None) -> dict[str, np.ndarray]:
+    """Every component per ray: RGB (..., 3) and ``shadow`` (...); geometry too.
+    ``occluders``: the sphere ids whose shadows count (default all; tests drop some to show
+    what a missing shadow costs)."""
     pl, li = scene.plane, scene.light
     g = trace(scene, o, d)
     mask, x, n = g["mask"], g["x"], g["n"]
@@ -99,6 +102,8 @@ def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
     # Shadow ray x -> p_L against every sphere but the one the point lies on.
     blocked = np.zeros(mask.shape, dtype=bool)
     for oid, sp in _spheres(scene):
+        if occluders is not None and oid not in occluders:
+            continue
         t_block = intersect_sphere(x, l, sp.center, sp.radius, t_min=1e-6)
         blocked |= hit & (mask != oid) & (t_block < dist)
     V = (~blocked).astype(np.float64)
@@ -119,11 +124,12 @@ def shade_rays(scene, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
             "depth": np.where(hit, g["t"], 0.0), "normal": n, "mask": mask}
 
 
-def render(scene, camera: Camera, k: int = 3) -> dict[str, np.ndarray]:
+def render(scene, camera: Camera, k: int = 3,
+           occluders: tuple[int, ...] | None = None) -> dict[str, np.ndarray]:
     """Closed-form image of ``camera``: shading box-averaged over k x k, geometry at the
     pixel centre. Same names and shapes as `reference.renderer.ReferenceRenderer.render`."""
     o, d = camera.rays(k)
-    sub = shade_rays(scene, o, d)
+    sub = shade_rays(scene, o, d, occluders)
     out = {c: box_downsample(sub[c], k)
            for c in ("ambient", "diffuse", "specular", "composite", "shadow")}
     o1, d1 = camera.rays(1)
