@@ -3,7 +3,7 @@
     python benchmarks/shapes.py [--res 128] [--speed-res 800] [--repeats 7] [--no-mitsuba]
 
 Accuracy (PSNR, display values, ``shadow`` as it is): on ``scenes/two_spheres.toml`` against
-the independent closed form (``tests/closed_form.py``), and on ``scenes/torus.toml`` against
+the independent closed form (``reference/closed_form.py``), and on ``scenes/torus.toml`` against
 Mitsuba (`reference.renderer`), both at k = 3 on the three views of
 ``tests/test_reference_accuracy.py``; the reference against the closed form on two spheres.
 Speed at ``speed-res`` square, k = 1, float32 camera rays, analytic geometry: the full
@@ -26,11 +26,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-import closed_form as cf  # noqa: E402
 from test_reference_accuracy import cameras, psnr  # noqa: E402
 
 from core.cameras import Camera, look_at  # noqa: E402
 from core.scene import load_scene  # noqa: E402
+from reference import closed_form as cf  # noqa: E402
 
 COMPONENTS = ("ambient", "diffuse", "specular", "shadow", "composite")
 

@@ -4,7 +4,7 @@ The independent check of the truth: written from the formulas of the contract, s
 code with the rest of `reference` or with `relight` (only the camera rays of `core.cameras`,
 which are the contract's convention), and importing neither Mitsuba nor torch. The tests and
 ``benchmarks/reference.py`` measure Mitsuba's renders and `relight` against it. Everything in
-float64; the default scene's single sphere and plane only.
+float64; any number of spheres and the plane (no meshes).
 
 For a hit point x with normal n, albedo rho, view direction v (towards the camera):
 l = (p_L - x)/|p_L - x|, d = |p_L - x|, V = 1 if x -> p_L is unblocked (only a sphere can

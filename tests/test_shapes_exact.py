@@ -1,6 +1,6 @@
 """``exact`` from analytic geometry on any scene (`relight.shapes.exact.render_exact`).
 
-Against the independent closed form (``tests/closed_form.py``) on the two-sphere scene and
+Against the independent closed form (``reference/closed_form.py``) on the two-sphere scene and
 the one-sphere default, at >= 60 dB composite; against the numpy Moller-Trumbore cast of
 ``tests/test_shapes_mesh_reference.py`` for the torus's depth, normal and mask; against
 Mitsuba on the torus scene at >= 50 dB composite. Each floor has a negative twin.
@@ -11,13 +11,13 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 from test_reference_accuracy import cameras, psnr
 from test_shapes_mesh_reference import trace, views
 
 from core.scene import load_scene
+from reference import closed_form as cf
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 K = 3

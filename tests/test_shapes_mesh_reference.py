@@ -2,7 +2,7 @@
 
 The independent side: Moller-Trumbore against every triangle of the scene's mesh (float32
 vertices, as Mitsuba gets them), the closed form's ray-sphere and ray-plane
-(``tests/closed_form.py``); the normal of a mesh hit is the barycentric interpolation of the
+(``reference/closed_form.py``); the normal of a mesh hit is the barycentric interpolation of the
 vertex normals, normalised (Mitsuba's shading normal). On the pixel-centre rays of small views
 (a few hundred rays), away from silhouettes: the mask exactly, depth within 1e-4, normal within
 1e-4. Negative twin: flat face normals miss the normal floor.
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 
 from core.cameras import Camera, hemisphere_views, look_at
 from core.scene import load_scene
+from reference import closed_form as cf
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 RES = 20

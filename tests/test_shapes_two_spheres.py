@@ -20,12 +20,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 from test_reference_accuracy import cameras, psnr
 
 from core.scene import Scene, Sphere, load_scene
+from reference import closed_form as cf
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 K = 3
