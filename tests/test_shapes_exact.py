@@ -105,3 +105,33 @@ def test_a_slightly_moved_torus_fails_the_mesh_floor(torus_reference):
     worst = min(psnr(ref["composite"], exact(moved, cam)["composite"], "composite")
                 for cam, ref in zip(cams, refs, strict=True))
     assert worst < 50.0
+
+
+def test_bvh_closest_and_any_hit_equal_brute_force():
+    """Random rays through the torus: the BVH finds the brute-force nearest triangle (and an
+    any-hit exactly when there is one); an empty tree hits nothing (and returns)."""
+    from test_shapes_mesh_reference import moller_trumbore
+
+    from relight.shapes.bvh import any_hit, build_bvh, closest_hit
+    from relight.shapes.pack import _empty_bvh
+
+    m = load_scene(SCENES / "torus.toml").meshes[0]
+    b = build_bvh(m.vertices, m.faces)
+    rng = np.random.default_rng(4)
+    o = rng.uniform(-1.5, 1.5, (300, 3)) + np.array([0.0, 0.0, 1.0])
+    target = rng.uniform(-0.8, 0.8, (300, 3)) * np.array([1.0, 1.0, 0.3]) + m.translate
+    d = (target - o) / np.linalg.norm(target - o, axis=-1, keepdims=True)
+    t_ref, face, _, _ = moller_trumbore(o, d, m.vertices, m.faces)
+    assert np.isfinite(t_ref).sum() > 100  # most rays aim at the torus
+    stack = np.empty(64, np.int32)
+    for i in range(len(o)):
+        t, j, _, _ = closest_hit(*o[i], *d[i], 1e30, *b[:7], stack)
+        hit = any_hit(*o[i], *d[i], 1e30, *b[:7], stack)
+        if np.isfinite(t_ref[i]):
+            assert j >= 0 and b.tri[j] == face[i] and abs(t - t_ref[i]) < 1e-9
+            assert hit
+        else:
+            assert j == -1 and not hit
+    e = _empty_bvh()
+    assert closest_hit(0.0, 0.0, 3.0, 0.0, 0.0, -1.0, 1e30, *e[:7], stack)[1] == -1
+    assert not any_hit(0.0, 0.0, 3.0, 0.0, 0.0, -1.0, 1e30, *e[:7], stack)

@@ -3,8 +3,9 @@
     >>> bvh = build_bvh(vertices, faces)      # vertices (V, 3) float64, faces (F, 3) int
     >>> # inside a kernel: closest_hit(ox, ..., bvh arrays, stack) / any_hit(...)
 
-Build: median split of the triangle centroids along the longest axis of their bounding box,
-at most `LEAF` triangles per leaf. Nodes are flat arrays: ``lo``, ``hi`` (M, 3) float64
+Build: triangles sorted by centroid along the longest axis of their centroids' box, split
+where the surface area heuristic is lowest (`_sah_split`), at most `LEAF` triangles per
+leaf. Nodes are flat arrays: ``lo``, ``hi`` (M, 3) float64
 bounds; ``first`` (M,) int32 (an inner node's left child, the right one is ``first + 1``, or a
 leaf's first triangle) and ``count`` (M,) int32 (0 for an inner node); a tree of no
 triangles is one node with ``first = -1``. Triangles are stored in
@@ -24,7 +25,7 @@ from relight.shapes.jit import CALLED, SCALAR
 
 LEAF = 4
 BIG = 1e30  # a miss (no infinities: the kernels are compiled with fast math)
-STACK = 64  # deeper than any tree of up to 2^31 triangles built by median splits
+STACK = 64  # pending nodes of one traversal (at most the depth + 1)
 
 
 class Bvh(NamedTuple):
@@ -39,7 +40,41 @@ class Bvh(NamedTuple):
 
 
 @njit(cache=True)
-def _build(tlo, thi, cen, leaf):
+def _area(lo, hi):
+    ex, ey, ez = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    return ex * ey + ey * ez + ez * ex
+
+
+@njit(cache=True)
+def _sah_split(tlo, thi, order, s, e):
+    """The split index in (s, e) of triangles sorted along one axis that minimises the
+    surface area heuristic: area(left) * n_left + area(right) * n_right."""
+    n = e - s
+    left = np.empty(n)
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for i in range(n):
+        t = order[s + i]
+        for a in range(3):
+            lo[a] = min(lo[a], tlo[t, a])
+            hi[a] = max(hi[a], thi[t, a])
+        left[i] = _area(lo, hi) * (i + 1)
+    lo[:] = np.inf
+    hi[:] = -np.inf
+    best, at = np.inf, s + n // 2
+    for i in range(n - 1, 0, -1):
+        t = order[s + i]
+        for a in range(3):
+            lo[a] = min(lo[a], tlo[t, a])
+            hi[a] = max(hi[a], thi[t, a])
+        cost = left[i - 1] + _area(lo, hi) * (n - i)
+        if cost < best:
+            best, at = cost, s + i
+    return at
+
+
+@njit(cache=True)
+def _build(tlo, thi, cen, leaf, sah):
     n = len(cen)
     order = np.arange(n)
     m = max(2 * n, 1)
@@ -50,11 +85,13 @@ def _build(tlo, thi, cen, leaf):
     st_node = np.empty(m, np.int64)
     st_s = np.empty(m, np.int64)
     st_e = np.empty(m, np.int64)
-    st_node[0], st_s[0], st_e[0] = 0, 0, n
-    sp, used = 1, 1
+    st_d = np.empty(m, np.int64)
+    st_node[0], st_s[0], st_e[0], st_d[0] = 0, 0, n, 1
+    sp, used, depth = 1, 1, 1
     while sp > 0:
         sp -= 1
-        node, s, e = st_node[sp], st_s[sp], st_e[sp]
+        node, s, e, dep = st_node[sp], st_s[sp], st_e[sp], st_d[sp]
+        depth = max(depth, dep)
         clo = np.full(3, np.inf)
         chi = np.full(3, -np.inf)
         for a in range(3):
@@ -73,21 +110,26 @@ def _build(tlo, thi, cen, leaf):
             continue
         sub = order[s:e]
         order[s:e] = sub[np.argsort(cen[sub, axis], kind="mergesort")]
-        mid = s + (e - s) // 2
+        mid = _sah_split(tlo, thi, order, s, e) if sah else s + (e - s) // 2
         first[node], count[node] = used, 0
-        st_node[sp], st_s[sp], st_e[sp] = used, s, mid
-        st_node[sp + 1], st_s[sp + 1], st_e[sp + 1] = used + 1, mid, e
+        st_node[sp], st_s[sp], st_e[sp], st_d[sp] = used, s, mid, dep + 1
+        st_node[sp + 1], st_s[sp + 1], st_e[sp + 1], st_d[sp + 1] = used + 1, mid, e, dep + 1
         sp += 2
         used += 2
-    return lo[:used].copy(), hi[:used].copy(), first[:used].copy(), count[:used].copy(), order
+    return (lo[:used].copy(), hi[:used].copy(), first[:used].copy(), count[:used].copy(),
+            order, depth)
 
 
 def build_bvh(vertices: np.ndarray, faces: np.ndarray) -> Bvh:
-    """The BVH of triangles ``faces`` (F, 3) over ``vertices`` (V, 3); deterministic."""
+    """The BVH of triangles ``faces`` (F, 3) over ``vertices`` (V, 3); deterministic. Its
+    depth stays below `STACK` (a traversal keeps at most depth + 1 pending nodes)."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)
     p = v[f]  # (F, 3, 3)
-    lo, hi, first, count, order = _build(p.min(axis=1), p.max(axis=1), p.mean(axis=1), LEAF)
+    args = (p.min(axis=1), p.max(axis=1), p.mean(axis=1), LEAF)
+    lo, hi, first, count, order, depth = _build(*args, True)
+    if depth >= STACK - 1:  # an unbalanced SAH tree: median splits keep the depth ~log2 F
+        lo, hi, first, count, order, depth = _build(*args, False)
     q = p[order]
     c = np.ascontiguousarray
     return Bvh(lo, hi, first, count, c(q[:, 0]), c(q[:, 1] - q[:, 0]), c(q[:, 2] - q[:, 0]),
