@@ -1,11 +1,12 @@
 """Accuracy and speed of ``exact`` on any scene (`relight.shapes.exact.render_exact`).
 
-    python benchmarks/shapes.py [--res 128] [--speed-res 800] [--repeats 7] [--no-mitsuba]
+    python -m benchmarks.shapes [--res 128] [--speed-res 800] [--repeats 7] [--no-mitsuba]
 
 Accuracy (PSNR, display values, ``shadow`` as it is): on ``scenes/two_spheres.toml`` against
 the independent closed form (``reference/closed_form.py``), and on ``scenes/torus.toml`` against
-Mitsuba (`reference.renderer`), both at k = 3 on the three views of
-``tests/test_reference_accuracy.py``; the reference against the closed form on two spheres.
+Mitsuba (`reference.renderer`), both at k = 3 on three views (two seeded hemisphere views
+and one from nearly straight above, as the reference accuracy tests use); the reference
+against the closed form on two spheres.
 Speed at ``speed-res`` square, k = 1, float32 camera rays, analytic geometry: the full
 ``exact`` (every component, shadow rays included) and its ray casting alone (first hits,
 `relight.shapes.exact.cast`), median and best of ``repeats`` calls after a warm-up, with the
@@ -16,23 +17,36 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from skimage.metrics import peak_signal_noise_ratio
+
+from core.cameras import Camera, hemisphere_views, look_at
+from core.imageio import srgb_encode
+from core.scene import load_scene
+from reference import closed_form as cf
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
-
-from test_reference_accuracy import cameras, psnr  # noqa: E402
-
-from core.cameras import Camera, look_at  # noqa: E402
-from core.scene import load_scene  # noqa: E402
-from reference import closed_form as cf  # noqa: E402
-
 COMPONENTS = ("ambient", "diffuse", "specular", "shadow", "composite")
+
+
+def cameras(res: int) -> list[Camera]:
+    views = [Camera(m, res, res, name=f"h{i}") for i, m in enumerate(hemisphere_views(2,
+                                                                                       seed=7))]
+    top = Camera(look_at((0.3, -0.2, 4.03), (0.0, 0.0, 0.3), up=(0.0, 1.0, 0.0)), res,
+                 res * 3 // 4, name="top")
+    return views + [top]
+
+
+def psnr(ref: np.ndarray, test: np.ndarray, component: str) -> float:
+    """PSNR on display values (sRGB-encoded, clipped), ``shadow`` as it is."""
+    enc = (lambda x: x.astype(np.float64)) if component == "shadow" else srgb_encode
+    a, b = enc(ref), enc(test)
+    if np.array_equal(a, b):
+        return float("inf")
+    return float(peak_signal_noise_ratio(a, b, data_range=1.0))
 
 
 def timed(fn, repeats: int) -> tuple[float, float]:
