@@ -1,7 +1,7 @@
 """Write a torus as a binary PLY (float32 positions and exact unit normals, int32 faces).
 
-    python scripts/make_mesh.py --out scenes/torus.ply [--major 0.5] [--minor 0.2]
-                                [--segments 96] [--rings 48]
+    python -m scripts.make_mesh --out scenes/torus.ply [--major 0.5] [--minor 0.2]
+                               [--segments 96] [--rings 48]
 
 The torus lies in the z = 0 plane around the origin: the tube's centre circle has radius
 ``major``, the tube radius ``minor``; vertex (i, j) is at angle 2 pi i / segments around the
@@ -19,9 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from core.ply import write_ply  # noqa: E402
+from core.ply import write_ply
 
 MAX_BYTES = 1 << 20
 

@@ -178,8 +178,8 @@ def test_light_just_outside_the_bounding_box_is_valid(tmp_path):
 
 def test_generator_reproduces_the_committed_torus(tmp_path):
     out = tmp_path / "torus.ply"
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_mesh.py"), "--out",
-                        str(out)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "scripts.make_mesh", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     committed = (SCENES / "torus.ply").read_bytes()
     assert out.read_bytes() == committed
@@ -197,9 +197,8 @@ def test_generator_reproduces_the_committed_torus(tmp_path):
     (["--segments", "4000", "--rings", "4000"], "--segments: the mesh would take"),
 ])
 def test_generator_refuses_bad_arguments(tmp_path, args, match):
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_mesh.py"), "--out",
-                        str(tmp_path / "t.ply"), *args], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run([sys.executable, "-m", "scripts.make_mesh", "--out", str(tmp_path / "t.ply"),
+                        *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 2 and match in r.stderr and r.stderr.count("\n") == 1
     assert not (tmp_path / "t.ply").exists()
 
