@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.cameras import Camera
+from core.cameras import Camera, hemisphere_views
 from core.scene import Scene
 from validation.cache import verify
 from validation.config import GEOMETRIES, METHODS, MatrixConfig, config_from_dict
@@ -51,7 +51,17 @@ class FakeBackend:
     def oracle_depth(self, ref, camera: Camera, k: int) -> np.ndarray:
         return np.full((camera.h * k, camera.w * k), 4.0)
 
-    def relight(self, scene: Scene, camera: Camera, k: int, method: str, geometry):
+    def oracle_normal(self, ref, camera: Camera, k: int) -> np.ndarray:
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (camera.h * k, camera.w * k, 3))
+
+    def training_views(self, views: int, seed: int):
+        return hemisphere_views(views, seed=seed)
+
+    def visibility(self, model, scene, geometry, camera, k):
+        return None
+
+    def relight(self, scene: Scene, camera: Camera, k: int, method: str, geometry,
+                prior: str = "shapes"):
         out = self._paint(scene, camera)
         if method == "approx":
             out["shadow"] = out["shadow"] + 0.1
@@ -80,8 +90,11 @@ class FakeBackend:
 
     def render_nerf(self, model, camera: Camera, k: int):
         hk, wk = camera.h * k, camera.w * k
-        return {"rgb": np.full((hk, wk, 3), 0.25), "depth": np.full((hk, wk), 4.0),
-                "opacity": np.ones((hk, wk))}
+        # the normal is 10 degrees off +z: the fake NeRF's normal error
+        t = np.radians(10.0)
+        return {"rgb": np.full((hk, wk, 3), 0.25), "depth": np.full((hk, wk), 4.2),
+                "opacity": np.ones((hk, wk)),
+                "normal": np.broadcast_to(np.array([np.sin(t), 0.0, np.cos(t)]), (hk, wk, 3))}
 
     def source_digest(self, packages) -> str:
         return "fake-code"
@@ -125,14 +138,16 @@ def test_every_method_geometry_component_region_appears(one_run):
     out, _ = one_run
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    for col in ("light", "colour", "view", "method", "geometry", "component", "region",
-                "psnr", "ssim", "seconds", "max_abs_err", "nonfinite", "out_of_domain"):
+    for col in ("light", "colour", "view", "method", "geometry", "prior", "component",
+                "region", "psnr", "ssim", "seconds", "max_abs_err", "nonfinite",
+                "out_of_domain", "geometry_seconds", "visibility_seconds"):
         assert col in rows[0]
-    combos = {(r["method"], r["geometry"], r["component"], r["region"]) for r in rows}
-    assert combos == {(m, g, c, r) for m in METHODS for g in GEOMETRIES
+    combos = {(r["method"], r["geometry"], r["prior"], r["component"], r["region"])
+              for r in rows}
+    assert combos == {(m, g, "shapes", c, r) for m in METHODS for g in GEOMETRIES
                       for c in COMPONENTS for r in REGIONS}
-    # 2 lights x 1 colour x 2 views x 3 x 3 x 5 x 3
-    assert len(rows) == 2 * 2 * 3 * 3 * 5 * 3
+    # 2 lights x 1 colour x 2 views x 3 methods x 4 geometries x 5 x 3
+    assert len(rows) == 2 * 2 * 3 * 4 * 5 * 3
     assert (out / "metrics.json").is_file() and (out / "report.html").is_file()
 
 
@@ -184,7 +199,7 @@ def test_corrupt_cache_entry_is_rebuilt(tmp_path):
     cfg = fake_config(tmp_path, sweeps=False)
     fb = FakeBackend()
     run(cfg, tmp_path / "o1", backend=fb, progress=False, log=lambda m: None)
-    assert (fb.dataset_builds, fb.nerf_trainings) == (1, 1)
+    assert (fb.dataset_builds, fb.nerf_trainings) == (1, 2)  # nerf and nerf+depth
     ckpts = list((tmp_path / "cache" / "nerf").glob("*/model.ckpt"))
     ckpts[0].write_bytes(b"truncated")
     fb2 = FakeBackend()
@@ -200,7 +215,7 @@ def test_report_images_all_exist(one_run):
     assert len(srcs) > 20
     missing = [s for s in srcs if not (out / s).is_file()]
     assert not missing, f"report.html images missing: {missing[:5]}"
-    for needed in ("images/speed_accuracy.png", "images/nerf_training.png",
+    for needed in ("images/speed_accuracy.png", "images/training_nerf.png",
                    "images/failure_az90.png"):
         assert needed in srcs
 
@@ -213,7 +228,7 @@ def test_sweeps_cover_their_grid_and_count_invalid(one_run):
     assert light == {(90.0, 1.5), (90.0, 20.0), (0.0, 1.5), (0.0, 20.0)}
     assert sw["invalid"] == 0
     # the NeRF's own view is scored on the cells under its training light and colour
-    assert [d["cell"] for d in res["cells"] if "nerf_view" in d] == ["a__y__v000", "a__y__v001"]
+    assert [d["cell"] for d in res["cells"] if d["nerf_view"]] == ["a__y__v000", "a__y__v001"]
     assert {r["sweep"] for r in sw["rows"]} == {"light", "shininess", "depth_noise",
                                                  "camera_elevation", "resolution",
                                                  "degenerate", "nerf_budget"}

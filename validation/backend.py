@@ -2,7 +2,8 @@
 
 The matrix and the sweeps talk to a `Backend`; `RealBackend` forwards to the three packages
 (imported on first use, so reading a config imports neither Mitsuba nor torch). Unit tests
-pass a small fake with the same methods.
+pass a small fake with the same methods. `warm_up` compiles relight's kernels in a child
+process while the NeRF trains (``python -m validation.backend METHOD...``).
 
 Shapes: a camera of w x h at supersample k has (h*k, w*k) sub-sample geometry maps; every
 image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
@@ -11,6 +12,10 @@ image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
 from __future__ import annotations
 
 import hashlib
+import inspect
+import signal
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -27,8 +32,13 @@ class Backend(Protocol):
     def reference_render(self, ref: Any, scene: Scene, camera: Camera, k: int
                          ) -> dict[str, np.ndarray]: ...
     def oracle_depth(self, ref: Any, camera: Camera, k: int) -> np.ndarray: ...
+    def oracle_normal(self, ref: Any, camera: Camera, k: int) -> np.ndarray: ...
+    def training_views(self, views: int, seed: int) -> list[np.ndarray]: ...
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
-                geometry: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]: ...
+                geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
+                ) -> dict[str, np.ndarray]: ...
+    def visibility(self, model: Any, scene: Scene, geometry: dict[str, np.ndarray],
+                   camera: Camera, k: int) -> np.ndarray | None: ...
     def domain_warnings(self, scene: Scene, method: str) -> list[str]: ...
     def build_dataset(self, scene: Scene, views: int, res: int, seed: int, out: Path
                       ) -> None: ...
@@ -56,13 +66,36 @@ class RealBackend:
     def __init__(self, *, progress: bool = True) -> None:
         self._ref = None
         self.progress = progress  # the NeRF trainer's progress bar
+        self._ray_key: tuple | None = None
+        self._ray_val: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __getstate__(self) -> dict[str, Any]:  # sent to Dask workers: settings only
+        return {"progress": self.progress}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)
 
     # -- reference -------------------------------------------------------------------------
     def reference(self, scene: Scene):
+        """The process's one `ReferenceRenderer` (its kernels compile once), set to
+        ``scene``."""
         from reference.renderer import ReferenceRenderer
 
-        self._ref = ReferenceRenderer(scene)
+        if self._ref is None:
+            self._ref = ReferenceRenderer(scene)
+        else:
+            self._ref.set_scene(scene)
         return self._ref
+
+    def set_threads(self, n: int) -> None:
+        """Compute threads of this process (numba, Dr.Jit, torch)."""
+        import drjit as dr
+        import numba
+        import torch
+
+        numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))
+        dr.set_thread_count(n)
+        torch.set_num_threads(n)
 
     def reference_render(self, ref, scene: Scene, camera: Camera, k: int
                          ) -> dict[str, np.ndarray]:
@@ -73,13 +106,43 @@ class RealBackend:
         """(h*k, w*k) Euclidean depth at the sub-samples (a render k times larger)."""
         return np.asarray(ref.render(camera.scaled(k), k=1, components=("depth",))["depth"])
 
+    def oracle_normal(self, ref, camera: Camera, k: int) -> np.ndarray:
+        """(h*k, w*k, 3) Mitsuba's world normals at the sub-samples (0 where nothing)."""
+        return np.asarray(ref.render(camera.scaled(k), k=1, components=("normal",))["normal"])
+
+    def training_views(self, views: int, seed: int) -> list[np.ndarray]:
+        """(4, 4) c2w of every view of the NeRF's dataset (train, val and test)."""
+        from reference.dataset import dataset_cameras
+
+        return [c.c2w for cams in dataset_cameras(views, 8, seed).values() for c in cams]
+
     # -- relight ---------------------------------------------------------------------------
+    def _rays(self, camera: Camera, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's sub-sample rays, built once per camera (every case of a cell)."""
+        key = (camera.name, camera.w, camera.h, camera.camera_angle_x, k,
+               camera.c2w.tobytes())
+        if self._ray_key != key:
+            self._ray_key, self._ray_val = key, camera.rays(k)
+        return self._ray_val
+
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
-                geometry: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
+                geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
+                ) -> dict[str, np.ndarray]:
+        """The relit pixels (h, w[, 3]). ``geometry``: {"depth", "opacity", and for the
+        priors that use them "normal", "labels", "visibility"} at sub-samples."""
         import relight
 
-        o, d = camera.rays(k)
+        o, d = self._rays(camera, k)
         kw: dict[str, Any] = {}
+        if prior != "shapes":
+            params = inspect.signature(relight.relight).parameters
+            if "prior" not in params:
+                raise ValueError(f"matrix.priors: this relight has no prior {prior!r} "
+                                 f"(only the shapes snap)")
+            kw["prior"] = prior
+            for name in ("normal", "labels", "visibility"):
+                if geometry is not None and name in geometry and name in params:
+                    kw[name] = geometry[name]
         if geometry is not None:
             # float64 and C-contiguous like the rays, opacity always given (ones for oracle
             # depth): every depth-based call then has one signature, so relight's compiled
@@ -106,10 +169,18 @@ class RealBackend:
 
     def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int,
                    config: dict[str, Any]) -> dict[str, Any]:
+        """nerf.train; ``config["steps"]`` is the fixed step count, ``budget_s`` a cap (0:
+        none). Passed as ``steps=``/``depth_weight=`` where nerf.train takes them."""
         import nerf
 
+        kw: dict[str, Any] = {}
+        params = inspect.signature(nerf.train).parameters
+        config = dict(config)
+        for name in ("steps", "depth_weight"):
+            if name in params and name in config:
+                kw[name] = config.pop(name)
         return _jsonable(nerf.train(data_dir, out_path, budget_s=budget_s or None, seed=seed,
-                                    config=config, progress=self.progress))
+                                    config=config, progress=self.progress, **kw))
 
     def load_nerf(self, path: Path):
         import nerf
@@ -117,11 +188,32 @@ class RealBackend:
         return nerf.load_checkpoint(path)
 
     def render_nerf(self, model, camera: Camera, k: int) -> dict[str, np.ndarray]:
-        """{"rgb": (h*k, w*k, 3), "depth": (h*k, w*k), "opacity": (h*k, w*k)} numpy."""
+        """{"rgb": (h*k, w*k, 3), "depth", "opacity": (h*k, w*k), "normal": (h*k, w*k, 3)
+        and, with a label head, "labels": (h*k, w*k)} numpy."""
         import nerf
 
         out = nerf.render_camera(model, camera, k=k)
         return {n: _numpy(v) for n, v in out.items()}
+
+    def visibility(self, model, scene: Scene, geometry: dict[str, np.ndarray],
+                   camera: Camera, k: int) -> np.ndarray | None:
+        """(h*k, w*k) transmittance from each surface point to the light through the
+        field's density grid, or None where nerf has no shadow rays."""
+        try:
+            from nerf.visibility import transmittance
+
+            import nerf
+        except ImportError:
+            return None
+        grid = getattr(model, "_density_grid", None)
+        if grid is None:
+            grid = nerf.density_grid(model)
+            model._density_grid = grid
+        o, d = self._rays(camera, k)
+        pts = o + d * geometry["depth"][..., None]
+        vis = transmittance(grid, pts, np.asarray(scene.light.position),
+                            normals=geometry.get("normal"))
+        return np.asarray(vis, np.float32)
 
     def source_digest(self, packages: tuple[str, ...]) -> str:
         return source_digest(packages)
@@ -160,3 +252,60 @@ def _jsonable(x):
     if isinstance(x, (str, int, float, bool)) or x is None:
         return x
     return str(x)
+
+
+# -- compiling relight's kernels while the NeRF trains -----------------------------------------
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def start_warm_up(methods: tuple[str, ...]) -> subprocess.Popen | None:
+    """Start compiling ``methods`` (relight's numba kernels are cached on disk) in a child
+    that dies with its parent; None if it cannot start."""
+    try:
+        return subprocess.Popen([sys.executable, "-m", "validation.backend", *methods],
+                                cwd=REPO_ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True,
+                                preexec_fn=_die_with_parent)
+    except OSError:
+        return None
+
+
+def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str | None:
+    """None if the child compiled, else why not (the matrix then compiles them itself)."""
+    if child is None:
+        return "not started"
+    try:
+        _, err = child.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.communicate()
+        return f"timed out after {timeout:g} s"
+    if child.returncode != 0:
+        tail = (err or "").strip().splitlines()[-1:] or ["no message"]
+        return f"exit {child.returncode}: {tail[0]}"
+    return None
+
+
+def compile_kernels(methods: list[str]) -> None:
+    """Call every method once on 8x8 pixels at supersample 2, without and with depth, with
+    the argument types the matrix uses (float64 rays, depth and opacity)."""
+    import relight
+    from core.cameras import look_at
+
+    cam = Camera(look_at((3.0, -2.0, 2.0)), 8, 8)
+    o, d = cam.rays(2)
+    depth = np.full(o.shape[:2], 4.0)
+    for m in methods:
+        relight.relight(Scene(), o, d, method=m, supersample=2)
+        relight.relight(Scene(), o, d, method=m, supersample=2, depth=depth,
+                        opacity=np.ones_like(depth))
+
+
+if __name__ == "__main__":
+    compile_kernels(sys.argv[1:])

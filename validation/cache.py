@@ -5,6 +5,8 @@ produced it (a JSON-able key: parameters, scene, code digest). Its ``manifest.js
 key and the sha256 of every file; an entry is used only if it verifies. Builds happen in a
 private ``.<hash>.<pid>.partial`` folder renamed into place when complete, so a killed build
 leaves no entry, only a partial folder that a later run removes once its owner is gone.
+A build holds the key's lock (``ROOT/.locks/.<kind>-<hash>.lock``): concurrent runs or workers
+that need the same entry build it once, the others wait for it.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from core.atomic import atomic_write_text
+from validation.store import locked
 
 MANIFEST = "manifest.json"
 
@@ -107,6 +110,12 @@ class Cache:
         entry = self.path(kind, key)
         if verify(entry):
             return entry
+        with locked(self.root / ".locks" / f".{kind}-{entry.name}.lock"):
+            if verify(entry):  # built by whoever held the lock before us
+                return entry
+            return self._build(kind, key, entry, build)
+
+    def _build(self, kind: str, key: Any, entry: Path, build: Callable[[Path], None]) -> Path:
         self.clean_partials(kind)
         entry.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=entry.parent,

@@ -4,14 +4,18 @@ A TOML file validated like the scene (`core.scene`): every key below is accepted
 other key is an error naming it, and a bad value is a one-line `ConfigError` naming the field.
 Two presets ship in ``validation/presets/`` (``quick``, ``full``).
 
-    [matrix]            resolution, supersample, views, view_seed, methods, geometries,
-                        scene (path, relative to the repository root), cache_dir, grid_cells
+    [matrix]            resolution, supersample, views, view_seed, methods, geometries
+                        (analytic, oracle, nerf = RGBA only, nerf+depth = with the depth
+                        loss), priors (shapes, centre, none), min_view_angle_deg, scene
+                        (path, relative to the repository root), cache_dir, grid_cells
     [[lights]]          name, position               (at least one)
     [[colours]]         name, albedo                 (sphere albedo; at least one)
-    [training]          light, views, resolution, seed, budget_s (0: no time limit, the
-                        step cap ``nerf.steps`` decides, so training is deterministic),
-                        nerf (table for nerf.train)
-    [speed]             spp (Mitsuba samples per pixel, perfect squares), view
+    [training]          light, views, resolution, seed, steps (a fixed step count: the
+                        same NeRF every run), budget_s (a wall-clock cap; 0: none; the report
+                        says when it cut training short), depth_weight (nerf+depth only),
+                        nerf (table for nerf.train, checked when the config is read)
+    [speed]             spp (Mitsuba samples per pixel, perfect squares), view, truth_spp
+                        (>= 256: the curve's own truth), max_samples
     [sweeps]            enabled, resolution, supersample, elevation_deg, distance,
                         azimuth_deg, depth_noise, shininess, camera_elevation_deg,
                         resolutions, nerf_budgets_s (light distances are in sphere radii,
@@ -23,37 +27,27 @@ Number lists may be written out, or as ``{linspace = [a, b, n]}`` / ``{geomspace
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from core.scene import SceneError, _num, _vec3  # the scene's validators, shared
 from core.tomlfile import read_toml
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 METHODS = ("exact", "approx", "stylized")
-GEOMETRIES = ("analytic", "oracle", "nerf")
+GEOMETRIES = ("analytic", "oracle", "nerf", "nerf+depth")
+NERF_SOURCES = ("nerf", "nerf+depth")  # nerf: RGBA only; nerf+depth: also the depth maps
+PRIORS = ("shapes", "centre", "none")
 
 
 class ConfigError(ValueError):
     """An invalid matrix configuration; the message names the field."""
 
 
-# -- value checks --------------------------------------------------------------------------
-def _num(name: str, v: Any, *, lo: float | None = None, hi: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, numbers.Real):
-        raise ConfigError(f"{name}: expected a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}: expected a finite number, got {v}")
-    if lo is not None and v < lo:
-        raise ConfigError(f"{name}: expected a number >= {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise ConfigError(f"{name}: expected a number <= {hi:g}, got {v:g}")
-    return v
-
-
+# -- value checks: numbers and vectors are core.scene's own; the rest are the matrix's --------
+# core's checks raise SceneError; `config_from_dict` turns that into a ConfigError (one line).
 def _int(name: str, v: Any, *, lo: int = 1, hi: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise ConfigError(f"{name}: expected an integer, got {v!r}")
@@ -67,12 +61,6 @@ def _bool(name: str, v: Any) -> bool:
     if not isinstance(v, bool):
         raise ConfigError(f"{name}: expected true or false, got {v!r}")
     return v
-
-
-def _vec3(name: str, v: Any, *, lo: float | None = None, hi: float | None = None):
-    if not isinstance(v, list) or len(v) != 3:
-        raise ConfigError(f"{name}: expected a list of 3 numbers, got {v!r}")
-    return tuple(_num(f"{name}[{i}]", x, lo=lo, hi=hi) for i, x in enumerate(v))
 
 
 def _str(name: str, v: Any) -> str:
@@ -155,14 +143,27 @@ class Training:
     views: int = 40
     resolution: int = 100
     seed: int = 0
-    budget_s: float = 90.0
+    budget_s: float = 90.0  # a cap on the wall clock; 0: none
+    steps: int | None = None  # a fixed step count (reproducible); None: nerf's own cap
+    depth_weight: float = 0.1  # the depth loss of the nerf+depth source (nerf: 0)
     nerf: dict[str, Any] = field(default_factory=dict)
+
+    def nerf_options(self, source: str) -> dict[str, Any]:
+        """The nerf.train config for one NeRF source: ``steps`` and the depth weight set."""
+        opts = dict(self.nerf)
+        if self.steps is not None:
+            opts["steps"] = self.steps
+        weight = self.nerf.get("depth_weight", self.depth_weight)
+        opts["depth_weight"] = weight if source == "nerf+depth" else 0.0
+        return opts
 
 
 @dataclass(frozen=True)
 class Speed:
     spp: tuple[int, ...] = (1, 4, 16, 64)
     view: int = 0  # which matrix view is timed
+    truth_spp: int = 256  # the spp curve's own truth (>= 256 samples a pixel)
+    max_samples: int = 41_000_000  # resolution^2 x truth_spp above this: a smaller series
 
 
 @dataclass(frozen=True)
@@ -191,6 +192,8 @@ class MatrixConfig:
     geometries: tuple[str, ...] = GEOMETRIES
     cache_dir: str = ".cache"
     grid_cells: int = 2  # how many cells get image grids in the report
+    priors: tuple[str, ...] = ("shapes",)  # what depth-based exact may take from the shapes
+    min_view_angle_deg: float = 5.0  # every matrix view at least this far from training views
     lights: tuple[NamedLight, ...] = (NamedLight("report", (0.0, 2.5, 1.5)),)
     colours: tuple[NamedColour, ...] = (NamedColour("yellow", (0.8, 0.7, 0.05)),)
     training: Training = field(default_factory=Training)
@@ -216,7 +219,7 @@ class MatrixConfig:
 
 _SECTIONS = ("matrix", "lights", "colours", "training", "speed", "sweeps")
 _MATRIX_KEYS = ("scene", "resolution", "supersample", "views", "view_seed", "methods",
-                "geometries", "cache_dir", "grid_cells")
+                "geometries", "cache_dir", "grid_cells", "priors", "min_view_angle_deg")
 _SWEEP_LISTS = {"elevation_deg": (-90.0, 90.0), "distance": (1.0, None),
                 "azimuth_deg": (None, None), "depth_noise": (0.0, None),
                 "shininess": (1.0, None), "camera_elevation_deg": (0.0, 90.0),
@@ -224,7 +227,31 @@ _SWEEP_LISTS = {"elevation_deg": (-90.0, 90.0), "distance": (1.0, None),
 
 
 def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConfig:
-    """Validate the TOML structure. Raises `ConfigError` naming the first bad field."""
+    """Validate the TOML structure, the NeRF options included. Raises `ConfigError` naming
+    the first bad field."""
+    try:
+        cfg = _from_dict(data, source)
+    except SceneError as e:  # core's number checks
+        raise ConfigError(str(e)) from None
+    if any(g in NERF_SOURCES for g in cfg.geometries):
+        check_nerf_options(cfg.training)
+    return cfg
+
+
+def check_nerf_options(t: Training) -> None:
+    """``[training.nerf]`` as nerf.train will read it (imports the nerf package: torch)."""
+    from nerf.config import ConfigError as NerfConfigError
+    from nerf.config import NerfConfig
+
+    for source in NERF_SOURCES:
+        try:
+            NerfConfig.from_dict(t.nerf_options(source))
+        except (NerfConfigError, TypeError, ValueError) as e:
+            msg = str(e).removeprefix("config.")
+            raise ConfigError(f"training.nerf.{msg}") from None
+
+
+def _from_dict(data: dict[str, Any], source: str) -> MatrixConfig:
     if not isinstance(data, dict):
         raise ConfigError("config: expected a table of sections")
     for k in data:
@@ -241,6 +268,8 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
         "grid_cells": lambda n, v: _int(n, v, lo=0),
         "methods": lambda n, v: _choices(n, v, METHODS),
         "geometries": lambda n, v: _choices(n, v, GEOMETRIES),
+        "priors": lambda n, v: _choices(n, v, PRIORS),
+        "min_view_angle_deg": lambda n, v: _num(n, v, lo=0.0, hi=45.0),
     }
     for k, v in m.items():
         kw[k] = checks[k](f"matrix.{k}", v)
@@ -268,7 +297,8 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
 
     if "training" in data:
         t = _table("training", data["training"],
-                   ("light", "views", "resolution", "seed", "budget_s", "nerf"))
+                   ("light", "views", "resolution", "seed", "budget_s", "steps",
+                    "depth_weight", "nerf"))
         tk: dict[str, Any] = {}
         for k, v in t.items():
             n = f"training.{k}"
@@ -280,6 +310,10 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
                 tk[k] = _int(n, v, lo=8, hi=4096)
             elif k == "seed":
                 tk[k] = _int(n, v, lo=0)
+            elif k == "steps":
+                tk[k] = _int(n, v, lo=1)
+            elif k == "depth_weight":
+                tk[k] = _num(n, v, lo=0.0)
             elif k == "budget_s":
                 tk[k] = _num(n, v, lo=0.0)
                 if 0.0 < tk[k] < 1.0:
@@ -292,7 +326,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
         kw["training"] = Training(**tk)
 
     if "speed" in data:
-        s = _table("speed", data["speed"], ("spp", "view"))
+        s = _table("speed", data["speed"], ("spp", "view", "truth_spp", "max_samples"))
         sk: dict[str, Any] = {}
         if "spp" in s:
             spp = s["spp"]
@@ -306,6 +340,13 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
             sk["spp"] = vals
         if "view" in s:
             sk["view"] = _int("speed.view", s["view"], lo=0)
+        if "truth_spp" in s:
+            sk["truth_spp"] = _int("speed.truth_spp", s["truth_spp"], lo=256, hi=4096)
+            if math.isqrt(sk["truth_spp"]) ** 2 != sk["truth_spp"]:
+                raise ConfigError(f"speed.truth_spp: expected a perfect square, got "
+                                  f"{sk['truth_spp']}")
+        if "max_samples" in s:
+            sk["max_samples"] = _int("speed.max_samples", s["max_samples"], lo=256 * 64)
         kw["speed"] = Speed(**sk)
 
     if "sweeps" in data:

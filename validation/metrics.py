@@ -1,20 +1,24 @@
 """Image metrics per shading component and region, as the contract defines them.
 
-PSNR and SSIM come from scikit-image on display values: linear radiance sRGB-encoded and
-clipped to [0, 1], ``data_range = 1``; ``shadow`` is compared as it is. A region is a boolean
-pixel mask from the reference's ``mask`` AOV (``all``, ``sphere`` = 1, ``plane`` = 2). PSNR is
-taken over the region's pixels; SSIM is the mean of the full-image SSIM map over the region.
+PSNR and SSIM are scikit-image's (SSIM computed by `validation.ssim`, equal to it) on
+display values: linear radiance sRGB-encoded and clipped to [0, 1], ``data_range = 1``;
+``shadow`` is compared as it is. A region is a boolean pixel mask from the reference's
+``mask`` AOV (``all``, ``sphere`` = 1, ``plane`` = 2). PSNR is taken over the region's
+pixels; SSIM is the mean of the full-image SSIM map over the region.
 The linear max-abs error and the count of non-finite pixels come beside them.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.imageio import srgb_encode
+from validation.ssim import TruthStats
+from validation.ssim import ssim_map as fast_ssim_map
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 REGIONS = ("all", "sphere", "plane")
@@ -59,12 +63,13 @@ def psnr(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
 
     NaN if the region is empty.
     """
-    from skimage.metrics import mean_squared_error
+    return _psnr(mse(truth, test, region))
 
-    if not region.any():
+
+def _psnr(m: float) -> float:
+    if math.isnan(m):
         return math.nan
-    mse = float(mean_squared_error(truth[region], test[region]))
-    return math.inf if mse == 0.0 else 10.0 * math.log10(1.0 / mse)
+    return math.inf if m == 0.0 else 10.0 * math.log10(1.0 / m)
 
 
 def mse(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
@@ -74,17 +79,9 @@ def mse(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
 
 
 def ssim_map(truth: np.ndarray, test: np.ndarray) -> np.ndarray:
-    """scikit-image's SSIM map (h, w), averaged over channels; images (h, w[, 3]) >= 7x7.
-
-    Computed in float32 (twice as fast; SSIM moves by ~1e-8), reduced in float64.
-    """
-    from skimage.metrics import structural_similarity
-
-    channel_axis = -1 if truth.ndim == 3 else None
-    _, s = structural_similarity(truth.astype(np.float32), test.astype(np.float32),
-                                 data_range=1.0, channel_axis=channel_axis, full=True)
-    s = s.astype(np.float64)
-    return s.mean(axis=-1) if s.ndim == 3 else s
+    """scikit-image's SSIM map (h, w), averaged over channels; images (h, w[, 3]) >= 7x7
+    (`validation.ssim`: the same numbers, fused, float64)."""
+    return fast_ssim_map(truth, test)
 
 
 @dataclass(frozen=True)
@@ -98,6 +95,10 @@ class Measurement:
     nonfinite: int
 
 
+def _region_mean(img: np.ndarray, m: np.ndarray) -> float:
+    return float(img[m].mean())
+
+
 def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.ndarray,
             components: tuple[str, ...] = COMPONENTS, cache: dict | None = None
             ) -> list[Measurement]:
@@ -105,7 +106,9 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
 
     ``truth``/``test``: {component: (h, w, 3) linear RGB or (h, w) shadow}; ``mask``: (h, w).
     ``cache``: a dict kept across calls with the same ``truth`` and ``mask`` (one cell's
-    methods x geometries), so the truth's display values and regions are computed once.
+    cases), so the truth's display values, SSIM window means and regions are computed once,
+    and an image met before (the same bytes) is measured once. One SSIM map and one squared
+    error map per component; the region values are means over them.
     """
     cache = {} if cache is None else cache
     if "regions" not in cache:
@@ -118,27 +121,43 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
                              f"{'truth' if c not in truth else 'image under test'}")
         if c not in cache:
             t_lin, _ = finite(truth[c])
-            cache[c] = (t_lin, display(t_lin, c))
-        t_lin, t_d = cache[c]
-        x_lin, _ = finite(test[c])
-        if t_lin.shape != x_lin.shape:
-            raise ValueError(f"component {c!r}: shape {x_lin.shape} does not match the "
+            t_d = display(t_lin, c)
+            cache[c] = (t_lin, t_d, TruthStats.of(t_d))
+        t_lin, t_d, t_stats = cache[c]
+        raw = np.asarray(test[c])
+        if raw.shape != t_lin.shape:
+            raise ValueError(f"component {c!r}: shape {raw.shape} does not match the "
                              f"truth's {t_lin.shape}")
-        x_d = display(x_lin, c)
-        smap = ssim_map(t_d, x_d)
-        err = np.abs(t_lin - x_lin)
-        if err.ndim == 3:
-            err = err.max(axis=-1)
-        bad_px = ~np.isfinite(np.asarray(test[c], dtype=np.float64))
-        if bad_px.ndim == 3:
-            bad_px = bad_px.any(axis=-1)
-        for r, m in regions.items():
-            if m.any():
-                out.append(Measurement(c, r, psnr(t_d, x_d, m), float(smap[m].mean()),
-                                       mse(t_d, x_d, m), float(err[m].max()),
-                                       int(bad_px[m].sum())))
-            else:
-                out.append(Measurement(c, r, math.nan, math.nan, math.nan, math.nan, 0))
+        seen = cache.setdefault("seen", {})
+        key = (c, raw.dtype.str, hashlib.sha1(np.ascontiguousarray(raw).view(np.uint8)
+                                              ).hexdigest())
+        if key not in seen:
+            seen[key] = _measure_one(c, t_lin, t_d, t_stats, raw, regions)
+        out += seen[key]
+    return out
+
+
+def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats,
+                 raw: np.ndarray, regions: dict[str, np.ndarray]) -> list[Measurement]:
+    x_lin, _ = finite(raw)
+    x_d = display(x_lin, c)
+    smap = fast_ssim_map(t_stats, x_d)
+    sq = (t_d - x_d) ** 2
+    err = np.abs(t_lin - x_lin)
+    if sq.ndim == 3:
+        sq = sq.mean(axis=-1)  # the mean over pixels and channels, as skimage's MSE
+        err = err.max(axis=-1)
+    bad_px = ~np.isfinite(np.asarray(raw, dtype=np.float64))
+    if bad_px.ndim == 3:
+        bad_px = bad_px.any(axis=-1)
+    out = []
+    for r, m in regions.items():
+        if m.any():
+            e = _region_mean(sq, m)
+            out.append(Measurement(c, r, _psnr(e), _region_mean(smap, m), e,
+                                   float(err[m].max()), int(bad_px[m].sum())))
+        else:
+            out.append(Measurement(c, r, math.nan, math.nan, math.nan, math.nan, 0))
     return out
 
 

@@ -1,41 +1,62 @@
-"""The whole run: training data and NeRF (cached), the matrix, Mitsuba's speed series, the
-sweeps, then ``metrics.csv``, ``metrics.json`` and ``report.html`` under the output folder.
+"""The whole run: training data and NeRFs (cached), the cases, the matrix, Mitsuba's speed
+series, the sweeps, then ``metrics.csv``, ``metrics.json`` and ``report.html``.
+
+    config -> cases (`validation.cases`, `validation.sweeps`) -> executors (serial or Dask)
+    -> evaluate (truth, relit, measurements) -> outputs
 
 Everything finished is persisted as it completes (cells, sweeps, the speed series, each
 view's geometry), stamped with a run key: a hash of the configuration, the scene, the NeRF
-checkpoint's digest and the code. A killed run started again with the same configuration
-skips what is done and ends with the same metrics.
+checkpoints' digests and the code. A killed run started again with the same configuration
+skips what is done and ends with the same metrics. Every stage is timed (``stages`` in
+metrics.json and the report).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from core.scene import load_scene
-from validation import warmup
-from validation.backend import Backend, RealBackend
+from validation.backend import Backend, RealBackend, start_warm_up, wait_warm_up
 from validation.cache import key_hash
-from validation.config import MatrixConfig
+from validation.cases import matrix_cameras, matrix_cells, view_angles
+from validation.config import NERF_SOURCES, MatrixConfig
+from validation.executors import Spec, dask_client, run_cells
 from validation.store import JsonStore
 
 
-def run_key(cfg: MatrixConfig, scene_dict: dict, nerf_digest: str | None, backend: Backend
-            ) -> str:
-    return key_hash({"config": cfg.to_dict(), "scene": scene_dict, "nerf": nerf_digest,
+def run_key(cfg: MatrixConfig, scene_dict: dict, nerf_digests: dict[str, str],
+            backend: Backend) -> str:
+    return key_hash({"config": cfg.to_dict(), "scene": scene_dict, "nerf": nerf_digests,
                      "code": backend.source_digest(("core", "reference", "relight",
                                                     "validation"))})
 
 
+def preflight(cfg: MatrixConfig, backend: Backend | None = None) -> None:
+    """Refuse, before anything is written, what the run would fail on later: too few
+    views far enough from the training views, a prior this relight does not have."""
+    backend = backend or RealBackend(progress=False)
+    matrix_cameras(cfg, backend.training_views(cfg.training.views, cfg.training.seed))
+    if any(p != "shapes" for p in cfg.priors) and isinstance(backend, RealBackend):
+        import inspect
+
+        import relight
+
+        if "prior" not in inspect.signature(relight.relight).parameters:
+            raise ValueError("matrix.priors: this relight snaps depth onto the shapes only; "
+                             "use priors = [\"shapes\"]")
+
+
 def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
-        progress: bool = True, log=print) -> dict[str, Any]:
-    """Run everything ``cfg`` asks for into ``out``; returns the results document."""
-    from validation.images import save_cell_images
-    from validation.matrix import run_matrix_cells
+        progress: bool = True, log=print, workers: int = 0,
+        scheduler: str | None = None) -> dict[str, Any]:
+    """Run everything ``cfg`` asks for into ``out``; returns the results document.
+    ``workers``/``scheduler``: run the cells on Dask (see `validation.executors`)."""
     from validation.outputs import write_outputs
     from validation.speed import mitsuba_series
-    from validation.sweeps import run_sweeps
+    from validation.sweeps import sweep_cells
     from validation.training import get_nerf, is_cached
 
     backend = backend or RealBackend(progress=progress)
@@ -49,50 +70,95 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     ref = backend.reference(base)
     stages["reference_setup_s"] = time.perf_counter() - t0
 
-    trained = model = None
-    if "nerf" in cfg.geometries:
+    sources = [g for g in cfg.geometries if g in NERF_SOURCES]
+    trained: dict[str, Any] = {}
+    if sources:
         t0 = time.perf_counter()
-        child = (warmup.start(cfg.methods) if isinstance(backend, RealBackend)
-                 and not is_cached(cfg, base, backend) else None)
-        trained = get_nerf(cfg, base, backend, log=log)
-        if child is not None and (why := warmup.wait(child)):
+        child = (start_warm_up(cfg.methods) if isinstance(backend, RealBackend) and not all(
+            is_cached(cfg, base, backend, s) for s in sources) else None)
+        for s in sources:
+            trained[s] = get_nerf(cfg, base, backend, log=log, source=s)
+            stages[f"train_{s}_s"] = trained[s].train_s
+        if child is not None and (why := wait_warm_up(child)):
             log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")
-        model = backend.load_nerf(trained.checkpoint)
+        stages["dataset_build_s"] = next(iter(trained.values())).dataset_s
         stages["nerf_cache_s"] = time.perf_counter() - t0
-        stages["dataset_build_s"] = trained.dataset_s
-        stages["nerf_train_s"] = trained.train_s
-    key = run_key(cfg, base.to_dict(), trained.digest if trained else None, backend)
-
-    def images(cell, truth, relit, maps):
-        save_cell_images(out / "images" / "cells" / cell.name, truth, relit,
-                         maps.get("nerf_rgb"))
 
     t0 = time.perf_counter()
-    docs = run_matrix_cells(cfg, base, backend, ref, model, out, key, images, progress)
-    stages["matrix_s"] = time.perf_counter() - t0
+    train_views = backend.training_views(cfg.training.views, cfg.training.seed)
+    cameras = matrix_cameras(cfg, train_views)
+    views = [{"name": c.name, "angle_deg": a}
+             for c, a in zip(cameras, view_angles(cameras, train_views), strict=True)]
+    cells = matrix_cells(cfg, base, cameras)
+    stages["cases_s"] = time.perf_counter() - t0
 
-    misc = JsonStore(out / "work", key)
-    t0 = time.perf_counter()
-    speed = mitsuba_series(cfg, base, backend, ref, misc) if cfg.speed.spp else []
-    stages["speed_s"] = time.perf_counter() - t0
+    budgets = {}
+    if cfg.sweeps.enabled and cfg.sweeps.nerf_budgets_s and "nerf" in sources:
+        t0 = time.perf_counter()
+        for b in cfg.sweeps.nerf_budgets_s:
+            budgets[f"budget={b:g}"] = get_nerf(cfg, base, backend, budget_s=b, log=log)
+        stages["nerf_budgets_s"] = time.perf_counter() - t0
+    key = run_key(cfg, base.to_dict(), {s: t.digest for s, t in
+                                        {**trained, **budgets}.items()}, backend)
+    checkpoints = {s: str(t.checkpoint) for s, t in {**trained, **budgets}.items()}
+    train_light = cfg.training.light or base.light.position
+    spec = Spec(backend, base, checkpoints, str(out / "work" / "geometry"),
+                str(out / "images" / "cells"), key, tuple(train_light),
+                tuple(base.sphere.albedo), threads=0)
 
-    sweeps = None
-    if cfg.sweeps.enabled:
-        def nerf_for_budget(b: float):
-            return backend.load_nerf(get_nerf(cfg, base, backend, budget_s=b,
-                                              log=log).checkpoint)
+    with dask_client(workers, scheduler) as client:
+        if client is None:  # this process evaluates: reuse what it has loaded
+            spec = replace(spec, models={s: backend.load_nerf(Path(p))
+                                         for s, p in checkpoints.items()})
+        else:
+            n = len(client.scheduler_info(n_workers=-1)["workers"])
+            log(f"running the cells on {n} Dask workers")
+        t0 = time.perf_counter()
+        docs = run_cells(cells, spec, out / "cells", client, progress, "matrix")
+        stages["matrix_s"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        sweeps = run_sweeps(cfg, base, backend, ref, JsonStore(out / "sweeps", key),
-                            nerf_for_budget if "nerf" in cfg.geometries else None, progress)
-        stages["sweeps_s"] = time.perf_counter() - t0
+        speed_view = [c for c in cells if c.camera.name == cameras[cfg.speed.view].name][0]
+        speed = (mitsuba_series(cfg, speed_view, backend, ref, JsonStore(out / "work", key))
+                 if cfg.speed.spp else None)
+        stages["speed_s"] = time.perf_counter() - t0
+
+        sweeps = None
+        if cfg.sweeps.enabled:
+            t0 = time.perf_counter()
+            scells, invalid = sweep_cells(cfg, base, bool(budgets))
+            sdocs = run_cells(scells, spec, out / "sweeps", client, progress, "sweeps")
+            sweeps = {"rows": [r for d in sdocs for r in d["rows"]], "invalid": invalid,
+                      "seconds": time.perf_counter() - t0}
+            stages["sweeps_s"] = sweeps["seconds"]
 
     stages["total_s"] = time.perf_counter() - t_run
+    stages.update(_cell_stages(docs))
     results = {"config": cfg.to_dict(), "config_source": cfg.source, "run_key": key,
-               "scene": base.to_dict(), "cells": docs, "speed": speed, "sweeps": sweeps,
-               "training": None if trained is None else {
-                   "stats": trained.stats, "checkpoint_digest": trained.digest,
-                   "dataset_s": trained.dataset_s, "train_s": trained.train_s},
-               "stages": stages}
-    write_outputs(results, cfg, out, progress=progress)
+               "scene": base.to_dict(), "cells": docs, "views": views, "speed": speed,
+               "sweeps": sweeps, "training": [t.summary() for t in trained.values()],
+               "stages": stages,
+               "executor": {"workers": workers, "scheduler": scheduler}}
+    t0 = time.perf_counter()
+    write_outputs(results, cfg, out)
+    stages["outputs_s"] = time.perf_counter() - t0
     return results
+
+
+def _cell_stages(docs: list[dict[str, Any]]) -> dict[str, float]:
+    """Sums over the matrix cells of each stage (seconds of work, whichever process)."""
+    out = {"cells_reference_s": 0.0, "cells_relight_s": 0.0, "cells_metrics_s": 0.0,
+           "cells_visibility_s": 0.0, "cells_geometry_s": 0.0}
+    seen = set()
+    for d in docs:
+        st = d.get("stages", {})
+        out["cells_reference_s"] += st.get("reference_s", 0.0)
+        out["cells_relight_s"] += sum(st.get("relight_s", {}).values())
+        out["cells_metrics_s"] += st.get("metrics_s", 0.0)
+        out["cells_visibility_s"] += st.get("visibility_s", 0.0)
+        for r in d["rows"]:
+            k = (r["view"], r["geometry"])
+            if k not in seen and r["geometry"] != "analytic":
+                seen.add(k)
+                out["cells_geometry_s"] += r["geometry_seconds"]
+    return out

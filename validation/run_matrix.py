@@ -3,28 +3,30 @@
 ``DIR/report.html``.
 
     python validation/run_matrix.py [--preset quick|full] [--config M.toml] [--out DIR]
+                                    [--workers N | --scheduler ADDRESS]
 
 ``--preset`` picks a shipped configuration (``validation/presets/``; default ``quick``),
-``--config`` reads your own (the two are exclusive). A killed run started again with the same
+``--config`` reads your own (the two are exclusive). ``--workers N`` runs the cells on a
+local Dask cluster of N processes, ``--scheduler ADDRESS`` on an existing one; the default
+is serial, and every way gives the same metrics. A killed run started again with the same
 configuration and ``--out`` resumes where it stopped. Bad input exits 2 with one line, and
-nothing is written to ``--out``.
+nothing is written to ``--out``. Run as a file from the repository root it runs itself as
+the module ``validation.run_matrix`` (the same as ``python -m validation``).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
-
-if __package__ in (None, ""):  # run as a script: make the repository importable
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from core.cli import ArgumentParser, UserError, run  # noqa: E402
-from validation.config import load_config, load_preset, preset_names  # noqa: E402
 
 PROG = "run_matrix.py"
 
 
-def parser() -> ArgumentParser:
+def parser():
+    from core.cli import ArgumentParser
+    from validation.config import preset_names
+
     p = ArgumentParser(prog=PROG, description="Run the relighting validation matrix against "
                        "Mitsuba and write metrics.csv, metrics.json and report.html.")
     g = p.add_mutually_exclusive_group()
@@ -33,32 +35,49 @@ def parser() -> ArgumentParser:
     g.add_argument("--config", metavar="M.toml", help="a matrix configuration file")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: out/<preset or config name>)")
+    d = p.add_mutually_exclusive_group()
+    d.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="run the cells on a local Dask cluster of N processes")
+    d.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the cells on the Dask cluster at ADDRESS (tcp://host:port)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     return p
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(argv)
-    cfg = load_config(args.config) if args.config else load_preset(args.preset or "quick")
-    from core.scene import load_scene
+    import time
 
+    from core.cli import UserError
+    from core.scene import load_scene
+    from validation.config import load_config, load_preset
+
+    args = parser().parse_args(argv)
+    if args.workers < 0:
+        raise UserError(f"--workers: expected an integer >= 0, got {args.workers}")
+    cfg = load_config(args.config) if args.config else load_preset(args.preset or "quick")
     load_scene(cfg.scene_path())  # a bad scene is refused before anything is written
     name = Path(args.config).stem if args.config else (args.preset or "quick")
     out = Path(args.out) if args.out else Path("out") / name
     if out.exists() and not out.is_dir():
         raise UserError(f"--out: {out} exists and is not a folder")
 
-    import time
-
+    from validation.pipeline import preflight
     from validation.pipeline import run as run_pipeline
 
+    preflight(cfg)
     t0 = time.perf_counter()
     run_pipeline(cfg, out, progress=not args.no_progress,
-                 log=lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True))
+                 log=lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True),
+                 workers=args.workers, scheduler=args.scheduler)
     print(f"{PROG}: wrote {out / 'metrics.csv'}, {out / 'metrics.json'}, "
           f"{out / 'report.html'} in {time.perf_counter() - t0:.0f} s")
     return 0
 
 
 if __name__ == "__main__":
+    if not __package__:  # run as a file: become the module (same process id, same argv)
+        os.execv(sys.executable, [sys.executable, "-m", "validation.run_matrix",
+                                  *sys.argv[1:]])
+    from core.cli import run
+
     sys.exit(run(main, prog=PROG))

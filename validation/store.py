@@ -3,14 +3,20 @@
 `JsonStore` keeps one JSON document per name (a matrix cell, a sweep, the speed series); every
 document carries the run's key and is ignored when the key differs (another configuration,
 other code, another NeRF). `save_npz` / `load_npz` do the same for arrays. All writes are
-atomic (`core.atomic`): a file is either complete or absent.
+atomic (`core.atomic`): a file is either complete or absent. `locked(path)` is an exclusive
+per-key lock between processes (``fcntl.flock``; the kernel drops it when its holder dies, so
+a killed worker never leaves a key locked): the first to take it builds, the others wait and
+then find the result.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +78,19 @@ class JsonStore:
 
     def save(self, name: str, data: dict[str, Any]) -> None:
         atomic_write_text(self.path(name), dumps({"run_key": self.run_key, "data": data}))
+
+
+@contextlib.contextmanager
+def locked(path: str | Path):
+    """Hold an exclusive lock on the file ``path`` (created if absent) for the block."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing drops the lock
 
 
 def save_npz(path: str | Path, run_key: str, **arrays: np.ndarray) -> None:

@@ -1,8 +1,13 @@
-"""The NeRF the matrix relights: its training dataset and checkpoint, built once and cached.
+"""The NeRFs the matrix relights: their training dataset and checkpoints, built once, cached.
 
-Both are keyed by everything that produced them (scene under the training light, view count,
-resolution, seeds, budget, NeRF options, and a digest of the code of ``core``, ``reference``
-and ``nerf``), verified on load (`validation.cache.verify`) and rebuilt if they do not verify.
+Two sources share one dataset: ``nerf`` (photometric RGBA only, depth weight 0) and
+``nerf+depth`` (the dataset's depth maps as supervision too, ``training.depth_weight``).
+Both train to ``training.steps`` (a fixed step count, so a run gives the same NeRF every
+time); ``training.budget_s`` is a cap, and `TrainedNerf.cap_hit` says when it cut training
+short. Entries are keyed by everything that produced them (scene under the training light,
+view count, resolution, seeds, steps, budget, NeRF options, and a digest of the code of
+``core``, ``reference`` and ``nerf``), verified on load (`validation.cache.verify`), rebuilt
+if they do not verify, and built once when several processes ask at the same time.
 """
 
 from __future__ import annotations
@@ -31,6 +36,20 @@ class TrainedNerf:
     stats: dict[str, Any]  # what nerf.train returned (training curve, steps, seconds)
     dataset_s: float  # seconds spent building the dataset in this run (0 if cached)
     train_s: float  # seconds spent training in this run (0 if cached)
+    source: str = "nerf"  # nerf | nerf+depth
+    steps_asked: int | None = None  # the fixed step count asked for (None: nerf's default)
+
+    @property
+    def cap_hit(self) -> bool:
+        """True if the time budget stopped training before the asked step count."""
+        steps = self.stats.get("steps")
+        return self.steps_asked is not None and isinstance(steps, int) and \
+            steps < self.steps_asked
+
+    def summary(self) -> dict[str, Any]:
+        return {"source": self.source, "stats": self.stats, "checkpoint_digest": self.digest,
+                "dataset_s": self.dataset_s, "train_s": self.train_s,
+                "steps_asked": self.steps_asked, "cap_hit": self.cap_hit}
 
 
 def training_scene(cfg: MatrixConfig, scene: Scene) -> Scene:
@@ -45,22 +64,24 @@ def dataset_key(cfg: MatrixConfig, scene: Scene, backend: Backend) -> dict[str, 
             "code": backend.source_digest(("core", "reference"))}
 
 
-def nerf_key(cfg: MatrixConfig, scene: Scene, backend: Backend, budget_s: float | None = None
-             ) -> dict[str, Any]:
+def nerf_key(cfg: MatrixConfig, scene: Scene, backend: Backend, budget_s: float | None = None,
+             source: str = "nerf") -> dict[str, Any]:
     t = cfg.training
     return {"dataset": dataset_key(cfg, scene, backend),
             "budget_s": t.budget_s if budget_s is None else budget_s, "seed": t.seed,
-            "nerf": t.nerf, "code": backend.source_digest(("core", "nerf"))}
+            "nerf": t.nerf_options(source), "code": backend.source_digest(("core", "nerf"))}
 
 
-def is_cached(cfg: MatrixConfig, scene: Scene, backend: Backend) -> bool:
-    """True if the NeRF for ``cfg`` is in the cache and verifies (nothing to train)."""
-    return Cache(cfg.cache_path()).lookup("nerf", nerf_key(cfg, scene, backend)) is not None
+def is_cached(cfg: MatrixConfig, scene: Scene, backend: Backend, source: str = "nerf"
+              ) -> bool:
+    """True if the NeRF ``source`` for ``cfg`` is in the cache and verifies."""
+    return Cache(cfg.cache_path()).lookup(
+        "nerf", nerf_key(cfg, scene, backend, source=source)) is not None
 
 
 def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
-             budget_s: float | None = None, log=print) -> TrainedNerf:
-    """The cached (or freshly built) dataset and NeRF for ``cfg``."""
+             budget_s: float | None = None, log=print, source: str = "nerf") -> TrainedNerf:
+    """The cached (or freshly built) dataset and NeRF ``source`` for ``cfg``."""
     cache = Cache(cfg.cache_path())
     t = cfg.training
     spent = {"dataset": 0.0, "train": 0.0}
@@ -74,15 +95,19 @@ def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
 
     data = cache.get_or_build("datasets", dataset_key(cfg, scene, backend), build_dataset)
     budget = t.budget_s if budget_s is None else budget_s
+    opts = t.nerf_options(source)
 
     def build_nerf(folder: Path) -> None:
-        log(f"training the NeRF: budget {budget:g} s")
+        steps = opts.get("steps")
+        log(f"training the NeRF ({source}): {steps or 'default'} steps, a cap of "
+            f"{budget:g} s" if budget else f"training the NeRF ({source}): {steps} steps")
         t0 = time.perf_counter()
-        stats = backend.train_nerf(data / "data", folder / CKPT, budget, t.seed, dict(t.nerf))
+        stats = backend.train_nerf(data / "data", folder / CKPT, budget, t.seed, opts)
         spent["train"] = time.perf_counter() - t0
         atomic_write_text(folder / STATS, json.dumps(stats, indent=1))
 
-    entry = cache.get_or_build("nerf", nerf_key(cfg, scene, backend, budget), build_nerf)
+    entry = cache.get_or_build("nerf", nerf_key(cfg, scene, backend, budget, source),
+                               build_nerf)
     stats = json.loads((entry / STATS).read_text())
     return TrainedNerf(data / "data", entry / CKPT, entry_digest(entry), stats,
-                       spent["dataset"], spent["train"])
+                       spent["dataset"], spent["train"], source, opts.get("steps"))

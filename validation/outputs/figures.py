@@ -1,7 +1,9 @@
 """The report's charts (matplotlib, Agg, PNG, written atomically).
 
 - `speed_chart`: ms per image (log axis) against composite PSNR, one point per method x
-  geometry, with Mitsuba at 1, 4, 16, 64 spp as a reference series;
+  geometry x prior (two for depth-based geometry: the first light of a view, paying for its
+  geometry, and each further light with it cached), with Mitsuba's spp series scored
+  against its own >= 256-spp truth;
 - `failure_maps`: PSNR over light elevation x distance per method, and where a method falls
   more than 3 dB below ``exact``;
 - `training_curve`: the NeRF's held-out PSNR against training time;
@@ -43,20 +45,28 @@ def _finite_db(x: float, cap: float = 100.0) -> float:
 
 
 def speed_chart(path: Path, points: dict[tuple[str, str], tuple[float, float]],
-                mitsuba: list[dict[str, Any]], truth_spp: int) -> None:
-    """``points``: {(method, geometry): (ms per image, PSNR)}; ``mitsuba``: [{spp, ms, psnr}].
+                mitsuba: list[dict[str, Any]], truth_spp: int,
+                mitsuba_res: int | None = None) -> None:
+    """``points``: {(label, geometry): (ms per image, PSNR)}, the label naming method,
+    geometry, prior and (depth-based) whether the geometry was computed for this light or
+    cached; ``mitsuba``: [{spp, ms, psnr}] against its own ``truth_spp`` truth.
     Infinite PSNR is drawn at 100 dB."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    markers = {"analytic": "o", "oracle": "s", "nerf": "^"}
+    fig, ax = plt.subplots(figsize=(8, 5))
+    markers = {"analytic": "o", "oracle": "s", "nerf": "^", "nerf+depth": "v"}
     colours = {"exact": "tab:blue", "approx": "tab:orange", "stylized": "tab:green"}
-    for (m, g), (ms, p) in sorted(points.items()):
-        ax.scatter([ms], [_finite_db(p)], marker=markers.get(g, "x"),
-                   color=colours.get(m, "k"), s=50, label=f"{m} / {g}", zorder=3)
+    for (label, g), (ms, p) in sorted(points.items()):
+        m = label.split(" / ")[0]
+        cached = label.endswith("(further light)")
+        ax.scatter([ms], [_finite_db(p)], marker=markers.get(g, "x"), s=50, zorder=3,
+                   facecolors="none" if cached else colours.get(m, "k"),
+                   edgecolors=colours.get(m, "k"), label=label)
     if mitsuba:
         xs = [s["ms"] for s in mitsuba]
         ys = [_finite_db(s["psnr"]) for s in mitsuba]
-        ax.plot(xs, ys, "k--", marker="D", label="Mitsuba (spp)", zorder=2)
+        where = f" at {mitsuba_res}x{mitsuba_res}" if mitsuba_res else ""
+        ax.plot(xs, ys, "k--", marker="D", zorder=2,
+                label=f"Mitsuba{where} vs its {truth_spp}-spp truth")
         for s, x, y in zip(mitsuba, xs, ys, strict=True):
             ax.annotate(f"{s['spp']} spp", (x, y), textcoords="offset points", xytext=(5, -12),
                         fontsize=8)
@@ -68,9 +78,9 @@ def speed_chart(path: Path, points: dict[tuple[str, str], tuple[float, float]],
                     textcoords="offset points", fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_xlabel("ms per image (log)")
-    ax.set_ylabel(f"composite PSNR vs the {truth_spp}-spp truth (dB)")
+    ax.set_ylabel("composite PSNR (dB)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.legend(fontsize=6, ncol=2, loc="center left", bbox_to_anchor=(1.01, 0.5))
     _save(fig, path)
 
 

@@ -43,12 +43,12 @@ def aggregate(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> dict[tuple, 
     return agg
 
 
-def per_image_seconds(rows: list[dict[str, Any]]) -> dict[tuple[str, str], float]:
-    """Median relight seconds per image for each (method, geometry)."""
+def per_image_seconds(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], float]:
+    """Median relight seconds per image for each (method, geometry, prior)."""
     out = {}
-    for (m, g), rs in group(rows, ("method", "geometry")).items():
+    for key, rs in group(rows, ("method", "geometry", "prior")).items():
         per_image = {(r["light"], r["colour"], r["view"]): r["seconds"] for r in rs}
-        out[(m, g)] = statistics.median(per_image.values())
+        out[key] = statistics.median(per_image.values())
     return out
 
 

@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from core.atomic import atomic_write_text
-from validation import figures
 from validation.config import MatrixConfig
-from validation.images import ERR_SCALE
 from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
-from validation.outputs import all_rows, machine, versions
-from validation.summary import aggregate, fmt, fmt_db, per_image_seconds
+from validation.outputs import figures
+from validation.outputs.images import ERR_SCALE
+from validation.outputs.provenance import machine, versions
+from validation.outputs.summary import aggregate, fmt, fmt_db, per_image_seconds
+from validation.outputs.tables import all_rows
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 # exact is at float precision (> 100 dB), so "more than 3 dB below exact" is measured against
@@ -128,51 +129,129 @@ def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, ceilin
             "charts": charts, "degenerate": degenerate, "methods": methods}
 
 
+def _delta(a: float, b: float) -> str:
+    """``b - a`` in dB as text (what going from a to b costs, negative = worse)."""
+    if math.isnan(a) or math.isnan(b) or (math.isinf(a) and math.isinf(b)):
+        return "-"
+    return f"{b - a:+.1f} dB" if not (math.isinf(a) or math.isinf(b)) else \
+        ("-inf" if math.isinf(a) else "+inf")
+
+
+def error_split(agg: dict, cfg: MatrixConfig) -> list[dict[str, str]]:
+    """The composite PSNR's steps: training inputs (nerf+depth -> nerf), geometry
+    (analytic -> oracle -> nerf), prior (shapes -> centre -> none, on each depth source) and
+    shading model (exact -> method, analytic geometry)."""
+    def p(m, g, pr):
+        return agg.get((m, g, pr, "composite", "all"), {}).get("psnr", math.nan)
+
+    out = []
+
+    def add(kind, m, a, b, pa, pb):
+        if not (math.isnan(pa) or math.isnan(pb)):
+            out.append({"kind": kind, "method": m, "step": f"{a} -> {b}",
+                        "from": fmt_db(pa), "to": fmt_db(pb), "delta": _delta(pa, pb)})
+
+    for m in cfg.methods:
+        for pr in cfg.priors:
+            add("training inputs", m, f"nerf+depth / {pr}", f"nerf / {pr}",
+                p(m, "nerf+depth", pr), p(m, "nerf", pr))
+        chain = [g for g in ("analytic", "oracle", "nerf") if g in cfg.geometries]
+        for a, b in zip(chain, chain[1:], strict=False):
+            add("geometry", m, f"{a} / shapes", f"{b} / shapes", p(m, a, "shapes"),
+                p(m, b, "shapes"))
+        for g in ("oracle", "nerf", "nerf+depth"):
+            prs = [x for x in ("shapes", "centre", "none") if x in cfg.priors]
+            for a, b in zip(prs, prs[1:], strict=False):
+                add("prior", m, f"{g} / {a}", f"{g} / {b}", p(m, g, a), p(m, g, b))
+        if m != "exact":
+            add("shading model", m, "exact / analytic", f"{m} / analytic",
+                p("exact", "analytic", "shapes"), p(m, "analytic", "shapes"))
+    return out
+
+
+def geometry_table(results: dict[str, Any]) -> list[dict[str, str]]:
+    """Per NeRF source: mean over views of the foreground normal angle and depth errors."""
+    per: dict[str, dict[str, dict[str, float]]] = {}
+    for doc in results["cells"]:
+        view = doc["rows"][0]["view"] if doc["rows"] else doc["cell"]
+        for src, e in (doc.get("geometry_errors") or {}).items():
+            per.setdefault(src, {})[view] = e
+    out = []
+    for src, views in per.items():
+        def mean(k, views=views):
+            v = [e[k] for e in views.values() if not math.isnan(e[k])]
+            return sum(v) / len(v) if v else math.nan
+        out.append({"source": src, "views": len(views), "normal_deg": fmt(mean("normal_deg"), 2),
+                    "depth_abs": fmt(mean("depth_abs"), 4),
+                    "depth_rel": f"{100 * mean('depth_rel'):.2f} %",
+                    "foreground": f"{100 * mean('foreground'):.1f} %"})
+    return out
+
+
+def speed_points(rows: list[dict[str, Any]], agg: dict, variants) -> dict:
+    """{(label, geometry): (ms, PSNR)}: the first light of a view costs its geometry (NeRF
+    render or oracle depth) + shadow rays + relight; each further light, geometry cached,
+    shadow rays + relight."""
+    med: dict[tuple, dict[str, list[float]]] = {}
+    for r in rows:
+        if r["component"] != "composite" or r["region"] != "all":
+            continue
+        d = med.setdefault((r["method"], r["geometry"], r["prior"]), {"g": [], "v": [],
+                                                                       "s": []})
+        d["g"].append(r["geometry_seconds"])
+        d["v"].append(r.get("visibility_seconds", 0.0))
+        d["s"].append(r["seconds"])
+    pts = {}
+    for m, g, pr in variants:
+        d = med.get((m, g, pr))
+        if not d:
+            continue
+        psnr = agg[(m, g, pr, "composite", "all")]["psnr"]
+        gs, vs, ss = (statistics.median(d[k]) for k in ("g", "v", "s"))
+        label = f"{m} / {g}" + ("" if pr == "shapes" else f" / {pr}")
+        if g == "analytic":
+            pts[(label, g)] = (1e3 * ss, psnr)
+        else:
+            pts[(label + " (first light)", g)] = (1e3 * (gs + vs + ss), psnr)
+            pts[(label + " (further light)", g)] = (1e3 * (vs + ss), psnr)
+    return pts
+
+
 def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
     rows = all_rows(results)
-    agg = aggregate(rows, ("method", "geometry", "component", "region"))
+    agg = aggregate(rows, ("method", "geometry", "prior", "component", "region"))
     secs = per_image_seconds(rows)
-    mg = [(m, g) for m in cfg.methods for g in cfg.geometries]
+    vs = list(dict.fromkeys((r["method"], r["geometry"], r["prior"]) for r in rows))
     summary, by_region = [], []
-    for m, g in mg:
-        cells = [f"{fmt_db(agg[(m, g, c, 'all')]['psnr'])} / "
-                 f"{fmt(agg[(m, g, c, 'all')]['ssim'])}" for c in COMPONENTS]
-        nonfinite = sum(agg[(m, g, c, "all")]["nonfinite"] for c in COMPONENTS)
-        ood = agg[(m, g, "composite", "all")]["out_of_domain"]
-        summary.append({"method": m, "geometry": g, "cells": cells,
-                        "ms": f"{1e3 * secs[(m, g)]:.1f}", "nonfinite": nonfinite,
-                        "ood": f"{ood} of {agg[(m, g, 'composite', 'all')]['n']}"})
-        err = agg[(m, g, "composite", "all")]["max_abs_err"]
-        by_region.append({"method": m, "geometry": g, "err": f"{err:.2e}",
-                          "cells": [f"{fmt_db(agg[(m, g, 'composite', r)]['psnr_min'])} / "
-                                    f"{fmt(agg[(m, g, 'composite', r)]['ssim'])}"
+    for m, g, pr in vs:
+        a = agg[(m, g, pr, "composite", "all")]
+        cells = [f"{fmt_db(agg[(m, g, pr, c, 'all')]['psnr'])} / "
+                 f"{fmt(agg[(m, g, pr, c, 'all')]['ssim'])}" for c in COMPONENTS]
+        nonfinite = sum(agg[(m, g, pr, c, "all")]["nonfinite"] for c in COMPONENTS)
+        summary.append({"method": m, "geometry": g, "prior": pr, "cells": cells,
+                        "ms": f"{1e3 * secs[(m, g, pr)]:.1f}", "nonfinite": nonfinite,
+                        "ood": f"{a['out_of_domain']} of {a['n']}"})
+        by_region.append({"method": m, "geometry": g, "prior": pr,
+                          "err": f"{a['max_abs_err']:.2e}",
+                          "cells": [f"{fmt_db(agg[(m, g, pr, 'composite', r)]['psnr_min'])} / "
+                                    f"{fmt(agg[(m, g, pr, 'composite', r)]['ssim'])}"
                                     for r in REGIONS]})
-    split = []
-    for m in cfg.methods:
-        p = {g: agg[(m, g, "composite", "all")]["psnr"] for g in cfg.geometries}
-        ex = agg.get(("exact", "analytic", "composite", "all"), {}).get("psnr", math.nan)
 
-        def d(a: float, b: float) -> str:
-            if math.isnan(a) or math.isnan(b) or (math.isinf(a) and math.isinf(b)):
-                return "-"
-            return f"{a - b:+.1f} dB" if not (math.isinf(a) or math.isinf(b)) else "inf"
-        split.append({"method": m, "cells": [fmt_db(p[g]) for g in cfg.geometries],
-                      "d_oracle": d(p.get("analytic", math.nan), p.get("oracle", math.nan)),
-                      "d_nerf": d(p.get("oracle", math.nan), p.get("nerf", math.nan)),
-                      "d_model": d(ex, p.get("analytic", math.nan)) if m != "exact" else "-"})
-
-    ceiling = CEILING_DB
     (out / "images").mkdir(parents=True, exist_ok=True)
-    speed = results.get("speed") or []
-    points = {(m, g): (1e3 * secs[(m, g)], agg[(m, g, "composite", "all")]["psnr"])
-              for m, g in mg}
+    speed = results.get("speed") or {}
+    series = speed.get("series", []) if isinstance(speed, dict) else speed
     speed_png = "images/speed_accuracy.png"
-    figures.speed_chart(out / speed_png, points, speed, cfg.supersample ** 2)
+    figures.speed_chart(out / speed_png, speed_points(rows, agg, vs), series,
+                        speed.get("truth_spp", cfg.supersample ** 2)
+                        if isinstance(speed, dict) else cfg.supersample ** 2,
+                        speed.get("resolution") if isinstance(speed, dict) else None)
 
     geo_ms = {}
-    for g in ("nerf", "oracle"):
+    for g in ("nerf", "nerf+depth", "oracle"):
         vals = [r["geometry_seconds"] for r in rows if r["geometry"] == g]
         geo_ms[g] = f"{1e3 * statistics.median(vals):.0f}" if vals else "-"
+    vis = [r["visibility_seconds"] for r in rows if r.get("visibility_seconds")]
+    vis_ms = f"{1e3 * statistics.median(vis):.0f}" if vis else "-"
 
     grids = []
     for doc in results["cells"]:
@@ -180,41 +259,54 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
             d = f"images/cells/{doc['cell']}"
             grids.append({"name": doc["cell"].replace("__", " / "), "dir": d,
                           "components": GRID_COMPONENTS,
-                          "rows": [f"{m} / {g}" for m, g in mg],
-                          "nerf_rgb": (out / d / "nerf_rgb.png").is_file()})
+                          "rows": [(f"{m} / {g} / {pr}", f"{m}_{g}_{pr}".replace("+", "_"))
+                                   for m, g, pr in vs],
+                          "nerf_rgb": [s for s in ("nerf", "nerf+depth") if
+                                       (out / d / f"{s.replace('+', '_')}_rgb.png").is_file()]})
 
-    curve_png, note = None, ""
-    tr = results.get("training")
-    if tr and tr.get("stats"):
-        curve = _curve(tr["stats"])
+    trainings = []
+    for tr in results.get("training") or []:
+        st = tr.get("stats") or {}
+        curve = _curve(st)
+        png = None
         if curve:
-            curve_png = "images/nerf_training.png"
-            figures.training_curve(out / curve_png, curve)
-        st = tr["stats"]
+            png = f"images/training_{tr['source'].replace('+', '_')}.png"
+            figures.training_curve(out / png, curve)
         note = ", ".join(f"{k} {v}" for k, v in st.items()
                          if isinstance(v, (int, float, str)) and k != "curve")
+        asked = tr.get("steps_asked")
+        cap = ("the time cap stopped training before the asked "
+               f"{asked} steps: this NeRF depends on the machine's speed" if tr.get("cap_hit")
+               else f"trained to the asked {asked} steps (reproducible)" if asked else
+               "no fixed step count asked: the time budget decided the step count")
+        trainings.append({"source": tr["source"], "png": png, "note": note, "cap": cap})
 
-    nv = [d["nerf_view"] for d in results["cells"] if d.get("nerf_view")]
-    nerf_view = None
-    if nv:
-        nerf_view = {r: f"{fmt_db(pooled_psnr([v[r]['mse'] for v in nv]))} dB / "
-                        f"{fmt(sum(v[r]['ssim'] for v in nv) / len(nv))}"
-                     for r in REGIONS}
-        nerf_view["n"] = len(nv)
+    nerf_view = []
+    for src in ("nerf", "nerf+depth"):
+        nv = [d["nerf_view"][src] for d in results["cells"]
+              if (d.get("nerf_view") or {}).get(src)]
+        if nv:
+            nerf_view.append({"source": src, "n": len(nv), **{
+                r: f"{fmt_db(pooled_psnr([v[r]['mse'] for v in nv]))} dB / "
+                   f"{fmt(sum(v[r]['ssim'] for v in nv) / len(nv))}" for r in REGIONS}})
 
     ctx = {
         "source": results["config_source"], "cfg": cfg, "run_key": results["run_key"],
         "n_lights": len(cfg.lights), "n_colours": len(cfg.colours),
         "n_cells": len(results["cells"]), "machine": machine(), "versions": versions(),
         "components": COMPONENTS, "regions": REGIONS, "geometries": cfg.geometries,
-        "summary": summary, "by_region": by_region, "split": split,
-        "speed_png": speed_png, "spp_list": ", ".join(str(s["spp"]) for s in speed),
+        "summary": summary, "by_region": by_region, "split": error_split(agg, cfg),
+        "geometry_errors": geometry_table(results), "views": results.get("views") or [],
+        "speed_png": speed_png, "speed_res": speed.get("resolution") if isinstance(
+            speed, dict) else None,
+        "truth_spp": speed.get("truth_spp") if isinstance(speed, dict) else None,
         "speed": [{"spp": s["spp"], "ms": f"{s['ms']:.1f}", "psnr": fmt_db(s["psnr"]),
-                   "ssim": fmt(s["ssim"])} for s in speed],
-        "nerf_render_ms": geo_ms["nerf"], "oracle_ms": geo_ms["oracle"],
-        "grids": grids, "err_scale": ERR_SCALE, "curve_png": curve_png,
-        "training_note": note, "nerf_view": nerf_view,
-        "sweeps": _sweep_context(results, cfg, out, ceiling),
+                   "ssim": fmt(s["ssim"])} for s in series],
+        "nerf_render_ms": geo_ms["nerf"], "nerf_depth_render_ms": geo_ms["nerf+depth"],
+        "oracle_ms": geo_ms["oracle"], "visibility_ms": vis_ms,
+        "grids": grids, "err_scale": ERR_SCALE, "trainings": trainings,
+        "nerf_view": nerf_view,
+        "sweeps": _sweep_context(results, cfg, out, CEILING_DB),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
     }
     html = _env().get_template("report.html.j2").render(**ctx)

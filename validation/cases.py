@@ -1,0 +1,143 @@
+"""Every case of the run, built once: scene, camera, supersample k, geometry, prior, method.
+
+A `Case` is one relit image to measure. A `Cell` is the cases that share one truth (the same
+scene, camera and k): the truth is rendered once per cell for all of them. The light and the
+sphere colour are applied to the base scene here and nowhere else (`Cell.scene`).
+
+Matrix cells are (light, colour, view), view-major (a view's geometry is loaded once); each
+holds every method x geometry x prior the configuration asks for (`variants`). Sweep cells
+are one swept scene or camera each (`sweep_cells`, see `validation.sweeps` for the grids).
+
+The matrix's views are drawn on the upper hemisphere (seeded) and kept only if they are at
+least ``min_view_angle_deg`` from every view of the NeRF's dataset (`matrix_cameras`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from core.cameras import Camera, hemisphere_views
+from core.scene import Scene
+from validation.config import NERF_SOURCES, MatrixConfig
+
+VIEW_SEED_OFFSET = 10_000  # matrix views are drawn from their own seeded stream
+CANDIDATES_PER_VIEW = 64
+
+
+@dataclass(frozen=True)
+class Case:
+    """One relit image: ``method`` from ``geometry`` under ``prior`` (sub-samples k x k)."""
+
+    scene: Scene
+    camera: Camera
+    k: int
+    geometry: str  # analytic | oracle | nerf | nerf+depth
+    prior: str  # shapes | centre | none (analytic geometry: shapes)
+    method: str  # exact | approx | stylized
+    depth_noise: float = 0.0  # oracle depth plus N(0, sigma^2) (the depth-noise sweep)
+    nerf_budget_s: float | None = None  # geometry from a NeRF of this budget (budget sweep)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """The cases that share one truth. ``labels``: what the rows carry (light, colour, view
+    names for the matrix; sweep, label and the swept parameters for a sweep)."""
+
+    name: str
+    kind: str  # "matrix" or the sweep's name
+    scene: Scene
+    camera: Camera
+    k: int
+    cases: tuple[Case, ...]
+    labels: dict[str, Any] = field(default_factory=dict)
+    grid: bool = False  # its images go into the report
+
+
+def variants(cfg: MatrixConfig) -> list[tuple[str, str, str]]:
+    """(method, geometry, prior) triples of one matrix cell, in report order. A prior other
+    than ``shapes`` applies to depth-based geometry and the exact method; ``none`` needs a
+    field to march (a NeRF)."""
+    out = []
+    for m in cfg.methods:
+        for g in cfg.geometries:
+            for p in cfg.priors:
+                if p != "shapes" and (g == "analytic" or m != "exact"):
+                    continue
+                if p == "none" and g not in NERF_SOURCES:
+                    continue
+                out.append((m, g, p))
+    if not out:
+        raise ValueError("matrix.priors: no method x geometry takes these priors")
+    return out
+
+
+def _direction(c2w: np.ndarray, target=(0.0, 0.0, 0.0)) -> np.ndarray:
+    d = np.asarray(c2w)[:3, 3] - np.asarray(target)
+    return d / np.linalg.norm(d)
+
+
+def view_angles(cameras: list[Camera], training: list[np.ndarray]) -> list[float]:
+    """Degrees from each camera to its nearest training view (directions from the target)."""
+    if not training:
+        return [math.inf] * len(cameras)
+    t = np.stack([_direction(m) for m in training])
+    out = []
+    for c in cameras:
+        cos = np.clip(t @ _direction(c.c2w), -1.0, 1.0)
+        out.append(float(np.degrees(np.arccos(cos.max()))))
+    return out
+
+
+def matrix_cameras(cfg: MatrixConfig, training: list[np.ndarray] | None = None
+                   ) -> list[Camera]:
+    """The matrix's held-out views (resolution x resolution): the first ``views`` of a
+    seeded stream that are at least ``min_view_angle_deg`` from every ``training`` c2w."""
+    n = cfg.views * CANDIDATES_PER_VIEW
+    mats = hemisphere_views(n, seed=VIEW_SEED_OFFSET + cfg.view_seed)
+    cands = [Camera(m, cfg.resolution, cfg.resolution) for m in mats]
+    angles = view_angles(cands, training or [])
+    kept = [c for c, a in zip(cands, angles, strict=True) if a >= cfg.min_view_angle_deg]
+    if len(kept) < cfg.views:
+        raise ValueError(f"matrix.views: only {len(kept)} of {n} candidate views are "
+                         f"{cfg.min_view_angle_deg:g} deg from every training view")
+    return [Camera(c.c2w, c.w, c.h, name=f"v{i:03d}") for i, c in enumerate(kept[:cfg.views])]
+
+
+def grid_names(cfg: MatrixConfig) -> set[str]:
+    """Names of the cells whose images go into the report: spread over lights, colours,
+    views."""
+    L, C, V = len(cfg.lights), len(cfg.colours), cfg.views
+    return {f"{cfg.lights[i % L].name}__{cfg.colours[(i // L) % C].name}__v{i % V:03d}"
+            for i in range(min(cfg.grid_cells, L * C * V))}
+
+
+def matrix_cells(cfg: MatrixConfig, base: Scene, cameras: list[Camera]) -> list[Cell]:
+    """Every (light, colour, view), view-major, each with every variant."""
+    chosen = grid_names(cfg)
+    cells = []
+    k = cfg.supersample
+    for v in cameras:
+        for light in cfg.lights:
+            for colour in cfg.colours:
+                scene = base.replace(light_position=light.position,
+                                     sphere_albedo=colour.albedo)
+                name = f"{light.name}__{colour.name}__{v.name}"
+                cases = tuple(Case(scene, v, k, g, p, m) for m, g, p in variants(cfg))
+                cells.append(Cell(name, "matrix", scene, v, k, cases,
+                                  {"light": light.name, "colour": colour.name,
+                                   "view": v.name}, grid=name in chosen))
+    return cells
+
+
+def sweep_cell(index: int, sweep: str, label: str, params: dict[str, float], scene: Scene,
+               camera: Camera, k: int, methods: tuple[str, ...], *, geometry: str = "analytic",
+               depth_noise: float = 0.0, nerf_budget_s: float | None = None) -> Cell:
+    """One sweep case as a cell: every method from one geometry, prior ``shapes``."""
+    cases = tuple(Case(scene, camera, k, geometry, "shapes", m, depth_noise, nerf_budget_s)
+                  for m in methods)
+    return Cell(f"sweep_{index:04d}", sweep, scene, camera, k, cases,
+                {"sweep": sweep, "label": label, **params})

@@ -1,0 +1,18 @@
+"""What a run writes: tables (``metrics.csv``, ``sweeps.csv``, ``metrics.json``), figures,
+report images and ``report.html``. Imports run one way: ``report`` -> ``figures``,
+``images``, ``summary``, ``tables`` -> ``provenance``; nothing here imports the pipeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from validation.config import MatrixConfig
+
+
+def write_outputs(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
+    from validation.outputs.report import write_report
+    from validation.outputs.tables import write_tables
+
+    write_tables(results, out)
+    write_report(results, cfg, out)
