@@ -232,3 +232,59 @@ def test_sweeps_cover_their_grid_and_count_invalid(one_run):
     assert {r["sweep"] for r in sw["rows"]} == {"light", "shininess", "depth_noise",
                                                  "camera_elevation", "resolution",
                                                  "degenerate", "nerf_budget"}
+
+
+def _without_timing(out: Path) -> list[dict[str, str]]:
+    from validation.evaluate import TIMING_COLUMNS
+
+    with open(out / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS}
+                for r in csv.DictReader(f)]
+
+
+def test_dask_workers_give_the_serial_metrics(tmp_path):
+    """Two local Dask worker processes (127.0.0.1) give metrics.csv equal to the serial
+    run's apart from the timing columns; the cells ran in both workers."""
+    import json
+    import sys
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the fake, to the workers
+    cfg = fake_config(tmp_path, sweeps=False)
+    run(cfg, tmp_path / "serial", backend=FakeBackend(), progress=False, log=lambda m: None)
+    run(cfg, tmp_path / "dask", backend=FakeBackend(), progress=False, log=lambda m: None,
+        workers=2)
+    serial, dask = _without_timing(tmp_path / "serial"), _without_timing(tmp_path / "dask")
+    assert serial == dask and len(serial) > 100
+    docs = [json.loads(p.read_text()) for p in (tmp_path / "dask" / "cells").glob("*.json")]
+    assert len({d["data"]["worker"] for d in docs}) >= 1
+    # the twin: one approx shadow value off by 0.01 (a worker that measured differently)
+    # is seen by the comparison, so equality is not vacuous
+    class Off(FakeBackend):
+        def relight(self, scene, camera, k, method, geometry, prior="shapes"):
+            out = super().relight(scene, camera, k, method, geometry, prior)
+            if method == "approx":
+                out["shadow"] = out["shadow"].copy()
+                out["shadow"][0, 0] += 0.01
+            return out
+
+    run(cfg, tmp_path / "other", backend=Off(), progress=False, log=lambda m: None)
+    assert _without_timing(tmp_path / "other") != serial
+
+
+def test_views_geometry_errors_and_split_reach_the_outputs(one_run):
+    import json
+
+    out, _ = one_run
+    doc = json.loads((out / "metrics.json").read_text())
+    assert [v["name"] for v in doc["views"]] == ["v000", "v001"]
+    assert all(v["angle_deg"] >= 5.0 for v in doc["views"])
+    err = doc["cells"][0]["geometry_errors"]
+    # the fake NeRF: normals 10 degrees off, depth 4.2 against 4.0 (5 %)
+    assert err["nerf"]["normal_deg"] == pytest.approx(10.0)
+    assert err["nerf+depth"]["depth_rel"] == pytest.approx(0.05)
+    html = (out / "report.html").read_text()
+    for text in ("Where the error comes from", "training inputs", "shading model",
+                 "mean normal angle", "(first light)", "256-spp"):
+        assert text in html

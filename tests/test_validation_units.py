@@ -8,6 +8,7 @@ Expected values are closed forms: a constant error e in display space has MSE e^
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,7 +32,9 @@ def test_presets_load_and_full_meets_its_size():
     assert set(preset_names()) >= {"quick", "full"}
     quick, full = load_preset("quick"), load_preset("full")
     assert quick.methods == ("exact", "approx", "stylized")
-    assert quick.geometries == ("analytic", "oracle", "nerf")
+    assert quick.geometries == ("analytic", "oracle", "nerf", "nerf+depth")
+    assert quick.training.steps and full.training.steps  # a fixed step count
+    assert quick.speed.truth_spp >= 256 and full.speed.truth_spp >= 256
     assert full.resolution == 800 and len(full.colours) == 4 and full.views == 8
     positions = {lt.position for lt in full.lights}
     assert len(positions) >= 8 and {(0.0, 0.0, 5.0), (0.0, 2.5, 1.5)} <= positions
@@ -62,6 +65,12 @@ def test_presets_load_and_full_meets_its_size():
      r"^sweeps.distance: expected a list of numbers or a table with one key"),
     ({"sweeps": {"distance": [0.5]}}, r"^sweeps.distance\[0\]: expected a number >= 1"),
     ({"training": {"budget_s": 0.5}}, r"^training.budget_s: expected 0 \(no time limit"),
+    ({"matrix": {"priors": ["snap"]}}, r"^matrix.priors\[0\]: unknown value 'snap'"),
+    ({"matrix": {"geometries": ["nerf+dept"]}}, r"^matrix.geometries\[0\]: unknown value"),
+    ({"training": {"nerf": {"ress": 3}}}, r"^training.nerf.ress: unknown key"),
+    ({"training": {"nerf": {"res": 3}}}, r"^training.nerf.res: expected an integer >= 16"),
+    ({"training": {"steps": 0}}, r"^training.steps: expected an integer >= 1"),
+    ({"speed": {"truth_spp": 64}}, r"^speed.truth_spp: expected an integer in \[256, 4096\]"),
 ])
 def test_bad_config_is_refused_naming_the_field(data, message):
     with pytest.raises(ConfigError, match=message):
@@ -176,7 +185,122 @@ def test_failed_build_leaves_no_entry(tmp_path):
 
 
 def test_warmup_child_reports_why_it_failed():
-    from validation import warmup
+    from validation.backend import start_warm_up, wait_warm_up
 
-    why = warmup.wait(warmup.start(("magic",)))
+    why = wait_warm_up(start_warm_up(("magic",)))
     assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")
+
+
+def _build_slowly(root: str, log: str, lock: bool = True) -> str:
+    import os
+    import time
+
+    def build(folder):
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        time.sleep(0.5)
+        (folder / "a.bin").write_bytes(b"payload")
+    c = Cache(root)
+    if lock:
+        return str(c.get_or_build("kind", {"x": 3}, build))
+    try:  # no lock: racing builders may also trip over each other's renames
+        return str(c._build("kind", {"x": 3}, c.path("kind", {"x": 3}), build))
+    except OSError as e:
+        return f"failed: {e}"
+
+
+def test_concurrent_builds_of_one_key_build_once(tmp_path):
+    """Four processes ask for one entry at once: one builds it, the others wait for it."""
+    import multiprocessing as mp
+
+    log = tmp_path / "builds.log"
+    with mp.get_context("spawn").Pool(4) as pool:
+        entries = pool.starmap(_build_slowly, [(str(tmp_path / "c"), str(log))] * 4)
+    assert len(set(entries)) == 1 and verify(Path(entries[0]))
+    assert len(log.read_text().split()) == 1
+    # the twin: the same four without the key's lock each build their own
+    log2 = tmp_path / "unlocked.log"
+    with mp.get_context("spawn").Pool(4) as pool:
+        pool.starmap(_build_slowly, [(str(tmp_path / "c2"), str(log2), False)] * 4)
+    assert len(log2.read_text().split()) > 1
+
+
+# -- SSIM -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("shape", [(64, 80, 3), (7, 9), (13, 8, 3), (31, 31)])
+def test_fused_ssim_equals_scikit_image(shape):
+    from skimage.metrics import structural_similarity
+
+    from validation.ssim import TruthStats, ssim_map
+
+    rng = np.random.default_rng(len(shape) * 100 + shape[0])
+    a = np.clip(rng.uniform(0, 1, shape) * 0.5 + 0.25, 0, 1)
+    b = np.clip(a + rng.normal(0, 0.05, shape), 0, 1)
+    _, ref = structural_similarity(a, b, data_range=1.0, full=True,
+                                   channel_axis=-1 if len(shape) == 3 else None)
+    ref = ref.mean(axis=-1) if ref.ndim == 3 else ref
+    got = ssim_map(TruthStats.of(a), b)
+    assert np.abs(got - ref).max() <= 1e-6
+    # the twin: one value moved by 0.01 is seen far above the tolerance
+    moved = b.copy()
+    moved.flat[len(moved.flat) // 2] += 0.01  # one value moved: the map sees it
+    assert np.abs(ssim_map(TruthStats.of(a), moved) - ref).max() > 1e-6
+
+
+def test_identical_images_are_measured_once_and_agree():
+    mask = np.ones((12, 12))
+    truth = {"composite": np.full((12, 12, 3), 0.3)}
+    test = {"composite": truth["composite"] + 0.01}
+    cache: dict = {}
+    a = measure(truth, test, mask, ("composite",), cache)
+    b = measure(truth, {"composite": test["composite"].copy()}, mask, ("composite",), cache)
+    assert a == b and len(cache["seen"]) == 1
+
+
+# -- cases: views and geometry errors -------------------------------------------------------
+def test_matrix_views_keep_their_distance_from_training_views():
+    from core.cameras import hemisphere_views
+    from validation.cases import matrix_cameras, view_angles
+
+    train = hemisphere_views(100, seed=0)
+    cfg = config_from_dict({"matrix": {"views": 8, "resolution": 16}})
+    cams = matrix_cameras(cfg, train)
+    angles = view_angles(cams, train)
+    assert len(cams) == 8 and min(angles) >= 5.0
+    # the twin: the same stream unfiltered has views closer than 5 degrees
+    near = matrix_cameras(config_from_dict({"matrix": {"views": 40, "resolution": 16,
+                                                       "min_view_angle_deg": 0.0}}), train)
+    assert min(view_angles(near, train)) < 5.0
+    with pytest.raises(ValueError, match=r"^matrix.views: only \d+ of \d+ candidate views"):
+        matrix_cameras(config_from_dict({"matrix": {"views": 8, "resolution": 16,
+                                                    "min_view_angle_deg": 45.0}}), train)
+
+
+def test_geometry_errors_closed_forms():
+    from validation.geometry import geometry_errors
+
+    d = np.full((6, 6), 4.0)
+    d[0] = 0.0  # background row
+    up = np.zeros((6, 6, 3))
+    up[..., 2] = 1.0
+    t = np.radians(10.0)
+    tilted = np.zeros((6, 6, 3))
+    tilted[..., 0], tilted[..., 2] = np.sin(t), np.cos(t)
+    e = geometry_errors(d, up, d * 1.05, np.ones((6, 6)), tilted)
+    assert e["normal_deg"] == pytest.approx(10.0)
+    assert e["depth_rel"] == pytest.approx(0.05) and e["depth_abs"] == pytest.approx(0.2)
+    assert e["foreground"] == pytest.approx(30 / 36)
+    same = geometry_errors(d, up, d, np.ones((6, 6)), up)
+    assert same["normal_deg"] == pytest.approx(0.0, abs=1e-6) and same["depth_abs"] == 0.0
+
+
+def test_variants_and_nerf_options():
+    from validation.cases import variants
+
+    cfg = config_from_dict({"matrix": {"priors": ["shapes", "centre", "none"]},
+                            "training": {"steps": 500, "depth_weight": 0.2}})
+    vs = variants(cfg)
+    assert ("exact", "analytic", "shapes") in vs and ("exact", "analytic", "centre") not in vs
+    assert ("exact", "oracle", "centre") in vs and ("exact", "oracle", "none") not in vs
+    assert ("exact", "nerf", "none") in vs and ("approx", "nerf", "centre") not in vs
+    assert cfg.training.nerf_options("nerf") == {"steps": 500, "depth_weight": 0.0}
+    assert cfg.training.nerf_options("nerf+depth") == {"steps": 500, "depth_weight": 0.2}

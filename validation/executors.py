@@ -49,12 +49,14 @@ class Spec:
     models: dict[str, Any] = field(default_factory=dict, compare=False)  # preloaded
 
 
-_CONTEXTS: dict[str, Context] = {}
+_CONTEXTS: dict[tuple[str, int], Context] = {}
 
 
 def context(spec: Spec) -> Context:
-    """This process's evaluation context for ``spec`` (built on first use)."""
-    ctx = _CONTEXTS.get(spec.run_key)
+    """This process's evaluation context for ``spec`` (built on first use; one per run key
+    and backend object)."""
+    key = (spec.run_key, id(spec.backend))
+    ctx = _CONTEXTS.get(key)
     if ctx is None:
         b = spec.backend
         if spec.threads and hasattr(b, "set_threads"):
@@ -64,7 +66,7 @@ def context(spec: Spec) -> Context:
         geo = Geometry(b, b.reference(spec.base), models, Path(spec.work), spec.run_key)
         ctx = Context(b, geo.ref, geo, spec.train_light, spec.train_albedo)
         _CONTEXTS.clear()  # one run at a time per process
-        _CONTEXTS[spec.run_key] = ctx
+        _CONTEXTS[key] = ctx
     return ctx
 
 
