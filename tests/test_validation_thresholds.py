@@ -45,6 +45,7 @@ resolution = 32
 supersample = 2
 views = 1
 grid_cells = 6
+geometries = ["analytic", "oracle", "nerf"]
 cache_dir = "{cache}"
 [[lights]]
 name = "report"
@@ -81,16 +82,12 @@ COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 _EXACT = (162.13, 150.92, 144.06, 146.1, math.inf)
 _APPROX = (162.13, 27.04, 70.54, 33.46, 15.25)
 _STYLIZED = (24.42, 7.19, 24.83, 8.42, 14.5)
-# NeRF geometry, all three methods alike: on 2026-12-13 the NeRF made 49 steps in its 10 s
-# (held-out PSNR 9.2 dB) and its opacity stayed below 0.5 everywhere, so every relit image is
-# the black background. These floors only catch a broken path; raise them when it trains.
-_NERF = (13.34, 9.25, 27.51, 7.82, 0.85)
+# NeRF geometry has no floor here: this NeRF trains for 10 s and relights a black image (a
+# floor from that run could not fail); the NeRF path's floors need a NeRF that trains.
 MEASURED: dict[tuple[str, str, str], float] = {
     (m, g, c): v
     for m, vals in (("exact", _EXACT), ("approx", _APPROX), ("stylized", _STYLIZED))
     for g in ("analytic", "oracle") for c, v in zip(COMPONENTS, vals, strict=True)}
-MEASURED.update({(m, "nerf", c): v for m in ("exact", "approx", "stylized")
-                 for c, v in zip(COMPONENTS, _NERF, strict=True)})
 MARGIN = {"exact/analytic": 3.0, "exact/oracle": 3.0}
 DEFAULT_MARGIN = 5.0
 CAP = 100.0  # floors above float precision's ~100 dB would pin rounding, not accuracy
@@ -107,10 +104,10 @@ def floor(method: str, geometry: str, component: str) -> float:
 
 
 # -- running the command ----------------------------------------------------------------------
-def _start(cfg: Path, out: Path) -> subprocess.Popen:
+def _start(cfg: Path, out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, str(SCRIPT), "--config", str(cfg), "--out",
-                             str(out), "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             str(out), "--no-progress", *extra], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def _finish(cfg: Path, out: Path) -> None:
@@ -160,7 +157,7 @@ def runs(tmp_path_factory):
     cfg = tmp / "m.toml"
     cfg.write_text(CONFIG.format(cache=cache))
     out_k, out_u = tmp / "killed", tmp / "uninterrupted"
-    seen: dict[str, object] = {}
+    seen: dict[str, object] = {"cfg": cfg}
 
     p = _start(cfg, out_k)  # 1. killed while the NeRF trains
     seen["killed_in_training"] = _kill_when(p, lambda: any((cache / "nerf").glob(".*.partial")))
@@ -224,6 +221,60 @@ def test_psnr_floors(runs):
 
 
 @pytest.mark.slow
+def test_psnr_floors_bite(runs):
+    """The twin: stylized's images held to exact's floors fail them."""
+    _, out, _ = runs
+    rows = _rows(out)
+    for g in ("analytic", "oracle"):
+        assert pooled(rows, "stylized", g, "composite") < floor("exact", g, "composite")
+
+
+def _dask_workers(pid: int) -> list[int]:
+    """The Dask worker processes under ``pid`` (multiprocessing spawns)."""
+    import psutil
+
+    out = []
+    for p in psutil.Process(pid).children(recursive=True):
+        try:
+            cmd = " ".join(p.cmdline())
+        except psutil.Error:
+            continue
+        if "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(p.pid)
+    return out
+
+
+@pytest.mark.slow
+def test_killed_dask_worker_loses_nothing(runs, tmp_path):
+    """``--workers 2``: one worker is SIGKILLed once the first cell is saved; Dask runs its
+    cell again elsewhere and the run ends with the serial run's metrics."""
+    _, out_u, seen = runs
+    out = tmp_path / "dask"
+    p = _start(seen["cfg"], out, "--workers", "2")
+    killed: list[int] = []
+
+    def first_cell_then_kill() -> bool:
+        if len(list((out / "cells").glob("*.json"))) < 1:
+            return False
+        pids = _dask_workers(p.pid)
+        if pids:
+            os.kill(pids[0], signal.SIGKILL)
+            killed.append(pids[0])
+            return True
+        return False
+
+    t0 = time.monotonic()
+    while not first_cell_then_kill():
+        assert p.poll() is None, f"the run ended before a worker was killed: {p.stderr.read()}"
+        assert time.monotonic() - t0 < 300, "no cell was saved"
+        time.sleep(0.02)
+    _, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err[-2000:]
+    assert killed
+    assert _metrics(out) == _metrics(out_u)
+
+
+@pytest.mark.slow
 def test_exact_analytic_target(runs):
     """The closed form's target: exact/analytic composite >= 60 dB."""
     _, out, _ = runs
@@ -237,8 +288,9 @@ def test_exact_analytic_target(runs):
 def test_every_combination_is_present_and_finite(runs):
     _, out, _ = runs
     rows = _rows(out)
-    assert {(r["method"], r["geometry"], r["component"], r["region"]) for r in rows} == {
-        (m, g, c, reg) for m in ("exact", "approx", "stylized")
+    assert {(r["method"], r["geometry"], r["prior"], r["component"], r["region"])
+            for r in rows} == {
+        (m, g, "shapes", c, reg) for m in ("exact", "approx", "stylized")
         for g in ("analytic", "oracle", "nerf") for c in COMPONENTS
         for reg in ("all", "sphere", "plane")}
     assert all(int(r["nonfinite"]) == 0 for r in rows)

@@ -69,12 +69,16 @@ def evaluate(cell: Cell, ctx: Context,
     """{"rows": [...], "stages": {...}, "geometry_errors": {source: {...}}, "nerf_view":
     {source: {region: {...}}}} for one cell."""
     b = ctx.backend
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     truth = {n: np.asarray(v) for n, v in
              b.reference_render(ctx.ref, cell.scene, cell.camera, cell.k).items()}
     ref_s = time.perf_counter() - t0
+    # CPU seconds of this process (all its threads) per stage: what a loaded machine
+    # changes least, for the cost model
+    cpu = {"reference": time.process_time() - c0, "relight": 0.0, "metrics": 0.0,
+           "visibility": 0.0}
     stages: dict[str, Any] = {"reference_s": ref_s, "relight_s": {}, "metrics_s": 0.0,
-                              "visibility_s": 0.0}
+                              "visibility_s": 0.0, "cpu_s": cpu}
     cache: dict = {}
     ood = {m: bool(b.domain_warnings(cell.scene, m)) for m in {c.method for c in cell.cases}}
     warns = {m: "; ".join(b.domain_warnings(cell.scene, m)) for m in ood}
@@ -86,22 +90,25 @@ def evaluate(cell: Cell, ctx: Context,
         if case.prior == "none" and geo is not None:
             src = _source(case)
             if src not in vis_cache:  # this light's shadow rays, once per source
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 vis = b.visibility(ctx.geometry.models[src], cell.scene, geo, cell.camera,
                                    cell.k)
                 vis_cache[src] = (vis, time.perf_counter() - t0)
+                cpu["visibility"] += time.process_time() - c0
             vis, vis_s = vis_cache[src]
             if vis is not None:
                 geo = {**geo, "visibility": vis}
             stages["visibility_s"] += vis_s
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         relit = b.relight(cell.scene, cell.camera, cell.k, case.method, geo, case.prior)
         sec = time.perf_counter() - t0
+        cpu["relight"] += time.process_time() - c0
         tag = f"{case.method}/{case.geometry}/{case.prior}"
         stages["relight_s"][tag] = sec
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         meas = measure(truth, relit, truth["mask"], COMPONENTS, cache)
         m_s = time.perf_counter() - t0
+        cpu["metrics"] += time.process_time() - c0
         stages["metrics_s"] += m_s
         timing = {"seconds": sec, "reference_seconds": ref_s, "geometry_seconds": geo_s,
                   "visibility_seconds": vis_s, "metrics_seconds": m_s}

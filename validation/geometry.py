@@ -89,7 +89,7 @@ class Geometry:
         return maps
 
     def _compute(self, camera: Camera, k: int, source: str) -> dict[str, np.ndarray]:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if source == "truth":
             return {"depth": np.asarray(self.backend.oracle_depth(self.ref, camera, k),
                                         np.float32),
@@ -97,9 +97,10 @@ class Geometry:
                                          np.float32)}
         if source == "oracle":
             d = np.asarray(self.backend.oracle_depth(self.ref, camera, k), np.float32)
-            return {"depth": d, "seconds": np.array(time.perf_counter() - t0)}
+            return {"depth": d, "seconds": np.array(time.perf_counter() - t0),
+                    "cpu_seconds": np.array(time.process_time() - c0)}
         out = self.backend.render_nerf(self.models[source], camera, k)
-        sec = time.perf_counter() - t0
+        sec, cpu = time.perf_counter() - t0, time.process_time() - c0
         maps = {n: np.asarray(out[n], np.float32) for n in ("depth", "opacity")}
         if "normal" in out:
             maps["normal"] = np.asarray(out["normal"], np.float32)
@@ -108,6 +109,7 @@ class Geometry:
         # the NeRF's own colour at pixel resolution (images, novel-view PSNR)
         maps["rgb"] = box_downsample(np.asarray(out["rgb"], np.float64), k).astype(np.float32)
         maps["seconds"] = np.array(sec)
+        maps["cpu_seconds"] = np.array(cpu)
         truth = self.maps(camera, k, "truth")
         errs = geometry_errors(truth["depth"], truth["normal"], maps["depth"],
                                maps["opacity"], maps.get("normal"))

@@ -152,6 +152,8 @@ def _cell_stages(docs: list[dict[str, Any]]) -> dict[str, float]:
     seen = set()
     for d in docs:
         st = d.get("stages", {})
+        for k, v in st.get("cpu_s", {}).items():
+            out[f"cells_{k}_cpu_s"] = out.get(f"cells_{k}_cpu_s", 0.0) + v
         out["cells_reference_s"] += st.get("reference_s", 0.0)
         out["cells_relight_s"] += sum(st.get("relight_s", {}).values())
         out["cells_metrics_s"] += st.get("metrics_s", 0.0)

@@ -31,8 +31,7 @@ def _reflect(j: int, n: int) -> int:
     return j
 
 
-@numba.njit(cache=True, parallel=True)
-def _box_mean(x):
+def _box_body(x):
     """(h, w, c) -> window means of x and x^2, (h, w, c) each."""
     h, w, c = x.shape
     hs = np.empty((2, h, w, c))
@@ -62,43 +61,54 @@ def _box_mean(x):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
-def _ssim(x, ux, uxx, y):
-    """SSIM map (h, w), mean over channels, of truth x (with its window means) and y."""
+def _ssim_body(x, ux, uxx, y):
+    """SSIM map (h, w), mean over channels, of truth x (with its window means) and y.
+
+    Rows in parallel: first the horizontal window sums of y, y^2 and x*y per row (a running
+    sum), then per output row the sum of its 7 rows of those, and the formula."""
     h, w, c = x.shape
     hs = np.empty((3, h, w, c))
     for i in numba.prange(h):
-        for j in range(w):
-            for ch in range(c):
-                s = 0.0
-                q = 0.0
-                p = 0.0
-                for d in range(-R, R + 1):
-                    jj = _reflect(j + d, w)
-                    v = y[i, jj, ch]
-                    s += v
-                    q += v * v
-                    p += v * x[i, jj, ch]
+        for ch in range(c):
+            s = 0.0
+            q = 0.0
+            p = 0.0
+            for d in range(-R, R + 1):
+                jj = _reflect(d, w)
+                v = y[i, jj, ch]
+                s += v
+                q += v * v
+                p += v * x[i, jj, ch]
+            hs[0, i, 0, ch] = s
+            hs[1, i, 0, ch] = q
+            hs[2, i, 0, ch] = p
+            for j in range(1, w):
+                a = _reflect(j + R, w)
+                b = _reflect(j - R - 1, w)
+                va = y[i, a, ch]
+                vb = y[i, b, ch]
+                s += va - vb
+                q += va * va - vb * vb
+                p += va * x[i, a, ch] - vb * x[i, b, ch]
                 hs[0, i, j, ch] = s
                 hs[1, i, j, ch] = q
                 hs[2, i, j, ch] = p
     out = np.empty((h, w))
     n = WIN * WIN
     for i in numba.prange(h):
+        acc = np.zeros((3, w, c))
+        for d in range(-R, R + 1):
+            ii = _reflect(i + d, h)
+            for k in range(3):
+                for j in range(w):
+                    for ch in range(c):
+                        acc[k, j, ch] += hs[k, ii, j, ch]
         for j in range(w):
-            acc = 0.0
+            tot = 0.0
             for ch in range(c):
-                s = 0.0
-                q = 0.0
-                p = 0.0
-                for d in range(-R, R + 1):
-                    ii = _reflect(i + d, h)
-                    s += hs[0, ii, j, ch]
-                    q += hs[1, ii, j, ch]
-                    p += hs[2, ii, j, ch]
-                uy = s / n
-                uyy = q / n
-                uxy = p / n
+                uy = acc[0, j, ch] / n
+                uyy = acc[1, j, ch] / n
+                uxy = acc[2, j, ch] / n
                 mx = ux[i, j, ch]
                 vx = COV_NORM * (uxx[i, j, ch] - mx * mx)
                 vy = COV_NORM * (uyy - uy * uy)
@@ -107,9 +117,25 @@ def _ssim(x, ux, uxx, y):
                 a2 = 2.0 * vxy + C2
                 b1 = mx * mx + uy * uy + C1
                 b2 = vx + vy + C2
-                acc += (a1 * a2) / (b1 * b2)
-            out[i, j] = acc / c
+                tot += (a1 * a2) / (b1 * b2)
+            out[i, j] = tot / c
     return out
+
+
+# threads only pay off on big images (a loaded machine makes small parallel calls wait)
+PARALLEL_MIN = 256 * 256
+_ssim_par = numba.njit(cache=True, parallel=True)(_ssim_body)
+_ssim_ser = numba.njit(cache=True)(_ssim_body)
+_box_par = numba.njit(cache=True, parallel=True)(_box_body)
+_box_ser = numba.njit(cache=True)(_box_body)
+
+
+def _ssim(x, ux, uxx, y):
+    return (_ssim_par if x.shape[0] * x.shape[1] >= PARALLEL_MIN else _ssim_ser)(x, ux, uxx, y)
+
+
+def _box_mean(x):
+    return (_box_par if x.shape[0] * x.shape[1] >= PARALLEL_MIN else _box_ser)(x)
 
 
 def _hwc(img: np.ndarray) -> np.ndarray:
