@@ -286,5 +286,23 @@ def test_views_geometry_errors_and_split_reach_the_outputs(one_run):
     assert err["nerf+depth"]["depth_rel"] == pytest.approx(0.05)
     html = (out / "report.html").read_text()
     for text in ("Where the error comes from", "training inputs", "shading model",
-                 "mean normal angle", "(first light)", "256-spp"):
+                 "mean normal angle", "first light", "256-spp"):
         assert text in html
+
+
+def test_existing_scheduler_gives_the_serial_metrics(tmp_path):
+    """``scheduler=ADDRESS``: an existing cluster (here one on 127.0.0.1, stopped at the
+    end) runs the cells; the metrics are the serial run's."""
+    import sys
+
+    import cloudpickle
+    from distributed import LocalCluster
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    cfg = fake_config(tmp_path, sweeps=False)
+    run(cfg, tmp_path / "serial", backend=FakeBackend(), progress=False, log=lambda m: None)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        run(cfg, tmp_path / "sched", backend=FakeBackend(), progress=False,
+            log=lambda m: None, scheduler=cluster.scheduler_address)
+    assert _without_timing(tmp_path / "sched") == _without_timing(tmp_path / "serial")

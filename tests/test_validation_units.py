@@ -304,3 +304,21 @@ def test_variants_and_nerf_options():
     assert ("exact", "nerf", "none") in vs and ("approx", "nerf", "centre") not in vs
     assert cfg.training.nerf_options("nerf") == {"steps": 500, "depth_weight": 0.0}
     assert cfg.training.nerf_options("nerf+depth") == {"steps": 500, "depth_weight": 0.2}
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--workers", "-1"], "--workers: expected an integer >= 0"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler: cannot reach a Dask scheduler"),
+])
+def test_bad_executor_arguments_exit_2_and_write_nothing(tmp_path, capsys, argv, message):
+    from core.cli import run
+    from validation.run_matrix import PROG, main
+
+    out = tmp_path / "out"
+    cfg = tmp_path / "m.toml"
+    cfg.write_text('[matrix]\nresolution = 16\ngeometries = ["analytic"]\n'
+                   '[sweeps]\nenabled = false\n')
+    assert run(main, ["--config", str(cfg), "--out", str(out), *argv], prog=PROG) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not out.exists()

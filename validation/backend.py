@@ -179,8 +179,14 @@ class RealBackend:
         for name in ("steps", "depth_weight"):
             if name in params and name in config:
                 kw[name] = config.pop(name)
-        return _jsonable(nerf.train(data_dir, out_path, budget_s=budget_s or None, seed=seed,
-                                    config=config, progress=self.progress, **kw))
+        budget = budget_s or None
+        if "steps" in config and "steps" not in params:
+            # this nerf.train lets the clock drive the schedule whenever a budget is given:
+            # the fixed step count alone keeps training reproducible (no cap)
+            budget = None
+        stats = nerf.train(data_dir, out_path, budget_s=budget, seed=seed, config=config,
+                           progress=self.progress, **kw)
+        return _jsonable(stats)
 
     def load_nerf(self, path: Path):
         import nerf

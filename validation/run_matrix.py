@@ -65,6 +65,8 @@ def main(argv=None) -> int:
     from validation.pipeline import run as run_pipeline
 
     preflight(cfg)
+    if args.scheduler:
+        _reach(args.scheduler)
     t0 = time.perf_counter()
     run_pipeline(cfg, out, progress=not args.no_progress,
                  log=lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True),
@@ -72,6 +74,20 @@ def main(argv=None) -> int:
     print(f"{PROG}: wrote {out / 'metrics.csv'}, {out / 'metrics.json'}, "
           f"{out / 'report.html'} in {time.perf_counter() - t0:.0f} s")
     return 0
+
+
+def _reach(address: str) -> None:
+    """Refuse an unreachable ``--scheduler`` before anything is written."""
+    from core.cli import UserError
+
+    try:
+        from distributed import Client
+
+        with Client(address, timeout="10s"):
+            pass
+    except (OSError, ValueError, TypeError) as e:
+        raise UserError(f"--scheduler: cannot reach a Dask scheduler at {address!r} "
+                        f"({type(e).__name__})") from None
 
 
 if __name__ == "__main__":

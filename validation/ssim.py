@@ -48,48 +48,40 @@ def _box_body(x):
                 hs[1, i, j, ch] = q
     out = np.empty((2, h, w, c))
     for i in numba.prange(h):
-        for j in range(w):
-            for ch in range(c):
-                s = 0.0
-                q = 0.0
-                for d in range(-R, R + 1):
-                    ii = _reflect(i + d, h)
-                    s += hs[0, ii, j, ch]
-                    q += hs[1, ii, j, ch]
-                out[0, i, j, ch] = s / (WIN * WIN)
-                out[1, i, j, ch] = q / (WIN * WIN)
+        acc = np.zeros((2, w, c))
+        for d in range(-R, R + 1):
+            ii = _reflect(i + d, h)
+            for k in range(2):
+                for j in range(w):
+                    for ch in range(c):
+                        acc[k, j, ch] += hs[k, ii, j, ch]
+        for k in range(2):
+            for j in range(w):
+                for ch in range(c):
+                    out[k, i, j, ch] = acc[k, j, ch] / (WIN * WIN)
     return out
 
 
 def _ssim_body(x, ux, uxx, y):
     """SSIM map (h, w), mean over channels, of truth x (with its window means) and y.
 
-    Rows in parallel: first the horizontal window sums of y, y^2 and x*y per row (a running
-    sum), then per output row the sum of its 7 rows of those, and the formula."""
+    Rows in parallel: first the horizontal window sums of y, y^2 and x*y per row, then per
+    output row the sum of its 7 rows of those, and the formula. The sums are taken in the
+    order `_box_body` takes the truth's, so an image equal to the truth scores exactly 1."""
     h, w, c = x.shape
     hs = np.empty((3, h, w, c))
     for i in numba.prange(h):
-        for ch in range(c):
-            s = 0.0
-            q = 0.0
-            p = 0.0
-            for d in range(-R, R + 1):
-                jj = _reflect(d, w)
-                v = y[i, jj, ch]
-                s += v
-                q += v * v
-                p += v * x[i, jj, ch]
-            hs[0, i, 0, ch] = s
-            hs[1, i, 0, ch] = q
-            hs[2, i, 0, ch] = p
-            for j in range(1, w):
-                a = _reflect(j + R, w)
-                b = _reflect(j - R - 1, w)
-                va = y[i, a, ch]
-                vb = y[i, b, ch]
-                s += va - vb
-                q += va * va - vb * vb
-                p += va * x[i, a, ch] - vb * x[i, b, ch]
+        for j in range(w):
+            for ch in range(c):
+                s = 0.0
+                q = 0.0
+                p = 0.0
+                for d in range(-R, R + 1):  # the same sums, in the same order, as _box_body
+                    jj = _reflect(j + d, w)
+                    v = y[i, jj, ch]
+                    s += v
+                    q += v * v
+                    p += v * x[i, jj, ch]
                 hs[0, i, j, ch] = s
                 hs[1, i, j, ch] = q
                 hs[2, i, j, ch] = p

@@ -42,6 +42,8 @@ class TrainedNerf:
     @property
     def cap_hit(self) -> bool:
         """True if the time budget stopped training before the asked step count."""
+        if "budget_hit" in self.stats:
+            return bool(self.stats["budget_hit"])
         steps = self.stats.get("steps")
         return self.steps_asked is not None and isinstance(steps, int) and \
             steps < self.steps_asked
