@@ -67,6 +67,7 @@ class RealBackend:
         self._ref = None
         self.progress = progress  # the NeRF trainer's progress bar
         self._ray_key: tuple | None = None
+        self._grids: dict[int, Any] = {}
         self._ray_val: tuple[np.ndarray, np.ndarray] | None = None
 
     def __getstate__(self) -> dict[str, Any]:  # sent to Dask workers: settings only
@@ -206,15 +207,12 @@ class RealBackend:
         """(h*k, w*k) transmittance from each surface point to the light through the
         field's density grid, or None where nerf has no shadow rays."""
         try:
-            from nerf.visibility import transmittance
-
-            import nerf
+            from nerf.visibility import density_grid, transmittance
         except ImportError:
             return None
-        grid = getattr(model, "_density_grid", None)
-        if grid is None:
-            grid = nerf.density_grid(model)
-            model._density_grid = grid
+        grid = self._grids.get(id(model))
+        if grid is None:  # once per field
+            grid = self._grids[id(model)] = density_grid(model)
         o, d = self._rays(camera, k)
         pts = o + d * geometry["depth"][..., None]
         vis = transmittance(grid, pts, np.asarray(scene.light.position),
