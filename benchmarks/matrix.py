@@ -62,6 +62,11 @@ def cost_model(doc: dict) -> dict[str, dict[str, float]]:
     return out
 
 
+def cpu_per_cell(model: dict) -> float:
+    """CPU seconds of one cell's work (truth, relight, metrics, shadow rays)."""
+    return sum(v["cpu"] for v in model.values() if v["per"] == "cell")
+
+
 def estimate(model: dict, cells: int, views: int, workers: int, fixed: bool = True) -> float:
     per_cell = sum(v["wall"] for k, v in model.items() if v["per"] == "cell")
     per_view = sum(v["wall"] for k, v in model.items() if v["per"] == "view")
@@ -94,7 +99,10 @@ def main(argv=None) -> int:
     for n in a.workers:
         t = estimate(model, a.cells, a.views, n)
         print(f"  {n:4d} workers: {t / 60:8.1f} min")
-    print("10,000 cells (100 views), the per-cell and per-view work only:")
+    c = cpu_per_cell(model)
+    print(f"per-cell work in CPU seconds: {c:.2f} (wall on an idle machine lies between this "
+          f"over the cores and this)")
+    print("10,000 cells (100 views), the per-cell and per-view work only, wall as measured:")
     for n in a.workers:
         print(f"  {n:4d} workers: {estimate(model, 10_000, 100, n, False) / 3600:8.2f} h")
     return 0
