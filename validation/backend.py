@@ -141,9 +141,10 @@ class RealBackend:
                 raise ValueError(f"matrix.priors: this relight has no prior {prior!r} "
                                  f"(only the shapes snap)")
             kw["prior"] = prior
-            for name in ("normal", "labels", "visibility"):
-                if geometry is not None and name in geometry and name in params:
-                    kw[name] = geometry[name]
+            if prior == "none":  # the source's own normal, labels and transmittance
+                for name in ("normal", "labels", "visibility"):
+                    if geometry is not None and name in geometry:
+                        kw[name] = geometry[name]
         if geometry is not None:
             # float64 and C-contiguous like the rays, opacity always given (ones for oracle
             # depth): every depth-based call then has one signature, so relight's compiled

@@ -93,6 +93,20 @@ def run_cell(spec: Spec, cell: Cell, folder: str) -> dict[str, Any]:
     return doc
 
 
+def interleave_views(cells: list[Cell]) -> list[Cell]:
+    """The cells in the order workers should start them: the first cell of every view, then
+    the second of every view, ... so that concurrent workers build different views'
+    geometry instead of waiting on one view's lock."""
+    by_view: dict[tuple, list[Cell]] = {}
+    for c in cells:
+        by_view.setdefault((c.camera.name, c.camera.w, c.k), []).append(c)
+    queues = list(by_view.values())
+    out = []
+    for i in range(max((len(q) for q in queues), default=0)):
+        out += [q[i] for q in queues if i < len(q)]
+    return out
+
+
 @contextlib.contextmanager
 def dask_client(workers: int = 0, scheduler: str | None = None) -> Iterator[Any]:
     """None (serial), a client of a local cluster of ``workers`` processes, or of the
@@ -132,7 +146,8 @@ def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
 
         spec_f = client.scatter(spec, broadcast=True)
         futures = {client.submit(run_cell, spec_f, c, str(folder), pure=False,
-                                 key=f"{desc}-{spec.run_key}-{c.name}"): c for c in todo}
+                                 priority=-rank, key=f"{desc}-{spec.run_key}-{c.name}"): c
+                   for rank, c in enumerate(interleave_views(todo))}
         for fut in as_completed(futures):
             c = futures[fut]
             docs[c.name] = fut.result()
