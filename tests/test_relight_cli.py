@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import closed_form as cf
 import numpy as np
 import pytest
 
@@ -19,6 +18,7 @@ import relight
 from core.cameras import Camera, look_at, write_cameras
 from core.imageio import read_exr, write_exr
 from core.scene import Scene
+from reference import closed_form as cf
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "default.toml"
@@ -97,6 +97,50 @@ def test_cli_bad_geometry(cams, geometry, message):
     assert not (tmp / "bad").exists()
 
 
+@pytest.mark.parametrize(("args", "message"), [
+    (["--geometry", "analytic", "--prior", "centre"],
+     "prior: --prior centre applies to geometry from depth"),
+    (["--geometry", "analytic", "--prior", "none"],
+     "prior: --prior none needs a field to march for the shadow rays (--geometry nerf:CKPT)"),
+    (["--geometry", "oracle:{oracle}", "--prior", "none"],
+     "prior: 'none' needs a field to march for the visibility (nerf:CKPT)"),
+    (["--geometry", "oracle:{oracle}", "--prior", "centre", "--method", "approx"],
+     "prior: method approx implements --prior shapes only"),
+    (["--geometry", "oracle:{oracle}", "--prior", "sphere"], "argument --prior: invalid choice"),
+])
+def test_cli_bad_prior(cams, args, message):
+    """Each exits 2 with one line naming the field, and writes nothing."""
+    tmp, _ = cams
+    (tmp / "oracle_any").mkdir(exist_ok=True)
+    args = [a.format(oracle=tmp / "oracle_any") for a in args]
+    if "--method" not in args:
+        args += ["--method", "exact"]
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--out",
+            str(tmp / "bad_prior"), *args)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1
+    assert r.stderr.startswith(f"python -m relight: error: {message}"), r.stderr
+    assert not (tmp / "bad_prior").exists() and not list(tmp.glob(".bad_prior*"))
+
+
+def test_cli_prior_centre_from_oracle_depth(cams):
+    tmp, cameras = cams
+    oracle = tmp / "oracle_centre"
+    for cam in cameras:
+        o, d = cam.rays(1)
+        write_exr(oracle / cam.name / "depth.exr", cf.shade_rays(Scene(), o, d)["depth"])
+    out = tmp / "out_centre"
+    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
+            "--geometry", f"oracle:{oracle}", "--prior", "centre", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    for cam in cameras:
+        o, d = cam.rays(1, dtype=np.float32)
+        depth = read_exr(oracle / cam.name / "depth.exr")
+        want = relight.relight(Scene(), o, d, depth=depth, prior="centre")
+        np.testing.assert_array_equal(read_exr(out / cam.name / "composite.exr"),
+                                      want["composite"])
+
+
 def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     """``nerf:CKPT`` loads the checkpoint once (lazily) and asks `nerf.render_camera` for
     depth and opacity at sub-sample resolution; a stand-in module records the calls."""
@@ -131,3 +175,16 @@ def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     got = relight.relight(scene, o, d, supersample=2, **maps)
     want = relight.relight(scene, o, d, supersample=2)
     np.testing.assert_allclose(got["composite"], want["composite"], atol=1e-5)
+
+
+def test_cli_fit_subcommand_dispatches(tmp_path):
+    """``python -m relight fit`` reaches relight.fit's CLI: its own usage and its own errors."""
+    r = subprocess.run([sys.executable, "-m", "relight", "fit", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "python -m relight fit" in r.stdout and "--intensity" in r.stdout
+    out = tmp_path / "fit.toml"
+    r = subprocess.run([sys.executable, "-m", "relight", "fit", "--ckpt", str(tmp_path / "no.pt"),
+                        "--data", str(tmp_path), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "ckpt" in r.stderr and not out.exists()
