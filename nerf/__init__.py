@@ -2,7 +2,8 @@
 
     >>> stats = nerf.train("data/", "nerf.pt", budget_s=180.0, seed=0)
     >>> field = nerf.load_checkpoint("nerf.pt")
-    >>> maps = nerf.render_camera(field, camera, k=1)   # rgb, depth, opacity, normal
+    >>> maps = nerf.render_camera(field, camera, k=1)   # rgb, depth, opacity, normal, labels
+    >>> grid = nerf.density_grid(field)   # nerf.visibility.DensityGrid: sigma, lo, voxel
 
 Dense density + feature grids (coarse to fine), a tiny view-dependent colour head and
 occupancy-based empty-space skipping, pure torch. ``render_camera(field, camera, k)`` returns
@@ -15,5 +16,13 @@ from nerf.data import DatasetError, load_dataset
 from nerf.render import render_camera
 from nerf.train import train
 
-__all__ = ["CheckpointError", "ConfigError", "DatasetError", "NerfConfig", "load_checkpoint",
-           "load_dataset", "render_camera", "train"]
+
+def density_grid(field, **kwargs):
+    """`nerf.visibility.density_grid`: the field's density on its grid points as a
+    `nerf.visibility.DensityGrid` (imported on first use: it brings numba)."""
+    from nerf.visibility import density_grid as grid
+
+    return grid(field, **kwargs)
+
+__all__ = ["CheckpointError", "ConfigError", "DatasetError", "NerfConfig", "density_grid",
+           "load_checkpoint", "load_dataset", "render_camera", "train"]
