@@ -25,7 +25,8 @@ the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test aga
 sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given);
 ``--improve`` the variants measured to improve it from the NeRF's own data: normals (and
 points) from a robust local plane or sphere fit of the depth points (`nerf.fit_normals`),
-shadow-ray start offsets. The fit's seconds are not in the timing columns.
+shadow-ray start offsets. A fit's seconds are in t1 of the first row that computes it; rows
+that reuse it (the same window and model) have it cached.
 """
 
 from __future__ import annotations
