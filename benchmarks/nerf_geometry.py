@@ -1,0 +1,118 @@
+"""Fast geometry march (`nerf.geometry_march`) against the torch renderer (`render_flat`).
+
+    PYTHONPATH=$PWD python benchmarks/nerf_geometry.py [--ckpt PT] [--cameras JSON]
+        [--view I] [--case W:K[:CROP]] ...
+
+For each case (camera scaled to W pixels wide, k x k sub-samples; CROP = 3 keeps the centre
+1/3 x 1/3 of the sub-sample rays) both paths get the same rays; the table gives the seconds
+of each (the numba one after a warm-up call, so no compile time), the largest and median
+|d depth| over rays that both call foreground, the largest |d opacity|, the normal angle
+(median, 99th percentile, max, degrees) and the label agreement over rays both label, and
+the load average. Both paths were given only the checkpoint (no ground truth).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import nerf  # noqa: E402
+from core.cameras import Camera, load_cameras  # noqa: E402
+from nerf.geometry_march import march_geometry  # noqa: E402
+from nerf.render import DEPTH_MIN_OPACITY, LABEL_MIN_OPACITY, RENDER_THREADS, render_flat  # noqa: E402
+
+
+def _torch_path(field, o, d):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(RENDER_THREADS)
+    try:
+        out = render_flat(field, o.reshape(-1, 3), d.reshape(-1, 3))
+    finally:
+        torch.set_num_threads(threads)
+    res = {k: out[k].cpu().numpy() for k in ("depth", "opacity", "normal")}
+    if "label_probs" in out:
+        ids = out["label_probs"][:, 1:].argmax(-1) + 1
+        ids = torch.where(out["opacity"] >= LABEL_MIN_OPACITY, ids, torch.zeros_like(ids))
+        res["labels"] = ids.cpu().numpy().astype(np.uint8)
+    return res
+
+
+def compare(field, cam: Camera, width: int, k: int, crop: int) -> dict:
+    c = Camera(cam.c2w, width, round(cam.h * width / cam.w), cam.camera_angle_x, cam.name)
+    o, d = c.rays(k)
+    if crop > 1:
+        h, w = o.shape[:2]
+        sl = (slice(h // 2 - h // (2 * crop), h // 2 + h // (2 * crop)),
+              slice(w // 2 - w // (2 * crop), w // 2 + w // (2 * crop)))
+        o, d = o[sl], d[sl]
+    o = np.ascontiguousarray(o.reshape(-1, 3))
+    d = np.ascontiguousarray(d.reshape(-1, 3))
+    march_geometry(field, o[:64], d[:64])  # compile / load the kernel
+    t = time.perf_counter()
+    fast = march_geometry(field, o, d)
+    t_fast = time.perf_counter() - t
+    t = time.perf_counter()
+    ref = _torch_path(field, o, d)
+    t_torch = time.perf_counter() - t
+    fg = (ref["opacity"] > DEPTH_MIN_OPACITY) & (fast["opacity"] > DEPTH_MIN_OPACITY)
+    dd = np.abs(fast["depth"] - ref["depth"])[fg]
+    cos = np.clip((fast["normal"] * ref["normal"]).sum(-1)[fg], -1.0, 1.0)
+    ang = np.degrees(np.arccos(cos))
+    row = {"rays": o.shape[0], "t_torch": t_torch, "t_fast": t_fast,
+           "fg": int(fg.sum()),
+           "fg_flip": int(((ref["opacity"] > DEPTH_MIN_OPACITY)
+                           != (fast["opacity"] > DEPTH_MIN_OPACITY)).sum()),
+           "depth_max": float(dd.max()) if dd.size else 0.0,
+           "depth_med": float(np.median(dd)) if dd.size else 0.0,
+           "opac_max": float(np.abs(fast["opacity"] - ref["opacity"]).max()),
+           "opac_med": float(np.median(np.abs(fast["opacity"] - ref["opacity"]))),
+           "ang_med": float(np.median(ang)) if ang.size else 0.0,
+           "ang_p99": float(np.percentile(ang, 99)) if ang.size else 0.0,
+           "ang_max": float(ang.max()) if ang.size else 0.0}
+    if "labels" in ref:
+        both = (ref["labels"] > 0) | (fast["labels"] > 0)
+        row["label_agree"] = float((ref["labels"] == fast["labels"]).mean())
+        row["label_agree_fg"] = float((ref["labels"] == fast["labels"])[both].mean())
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ckpt", default="/work/models/hidden_rgba.pt")
+    ap.add_argument("--cameras", default="/work/models/hidden_data/transforms_test.json")
+    ap.add_argument("--view", type=int, default=0)
+    ap.add_argument("--case", action="append", default=None,
+                    help="W:K[:CROP], e.g. 100:2, 800:3:3 (default 100:2, 800:1:3)")
+    a = ap.parse_args(argv)
+    field = nerf.load_checkpoint(a.ckpt)
+    cam = load_cameras(a.cameras)[a.view]
+    print(f"ckpt {a.ckpt}, camera {a.cameras}[{a.view}] ({cam.w}x{cam.h}); grid "
+          f"{tuple(field.shape)}, labels {field.has_labels}; both paths get the checkpoint "
+          f"only")
+    for spec in a.case or ["100:2", "800:1:3"]:
+        parts = [int(x) for x in spec.split(":")]
+        width, k, crop = parts[0], parts[1], parts[2] if len(parts) > 2 else 1
+        r = compare(field, cam, width, k, crop)
+        la = os.getloadavg()
+        lab = (f" labels agree {r['label_agree']:.5f} (labelled rays {r['label_agree_fg']:.5f})"
+               if "label_agree" in r else "")
+        print(f"{width}px k={k} crop 1/{crop * crop}: {r['rays']} rays, torch "
+              f"{r['t_torch']:.2f} s, fast {r['t_fast']:.3f} s (x{r['t_torch'] / r['t_fast']:.0f}); "
+              f"fg {r['fg']} (flips {r['fg_flip']}); |d depth| max {r['depth_max']:.2e} med "
+              f"{r['depth_med']:.2e}; |d opacity| max {r['opac_max']:.2e} med "
+              f"{r['opac_med']:.2e}; normal angle med {r['ang_med']:.2e} p99 "
+              f"{r['ang_p99']:.2e} max {r['ang_max']:.2e} deg;{lab}; load {la[0]:.2f} "
+              f"{la[1]:.2f} {la[2]:.2f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

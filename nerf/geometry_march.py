@@ -1,0 +1,278 @@
+"""Geometry of a `RadianceField` without its colour: depth, opacity, normal, labels per ray.
+
+    >>> out = march_geometry(field, rays_o, rays_d)   # (..., 3) world rays, unit directions
+    >>> out["depth"], out["opacity"], out["normal"], out["point"], out.get("labels")
+
+One fused numba kernel marches every ray the way `nerf.render.render_flat` does at inference
+(the same box and ``near``, midpoint samples ``field.step`` apart, segments of
+``RENDER_OCC_BLOCK / step_ratio`` steps skipped on the dilated coarse occupancy and samples on
+the fine occupancy at the render threshold, raw density interpolated then activated,
+windows of ``WINDOW_SEGMENTS`` segments with early termination below ``TERMINATE_T``), and
+composites the same quantities:
+
+- ``opacity`` (...): sum_i w_i; ``depth`` (...): sum_i w_i t_i / opacity, 0 where the opacity
+  is at most ``DEPTH_MIN_OPACITY``;
+- ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
+- ``normal`` (..., 3): `nerf.normals`' ``smoothed`` normal (-grad of the blurred one-step
+  opacity grid, trilinear) at ``point``, unit, 0 where the opacity is at most
+  ``DEPTH_MIN_OPACITY``;
+- ``labels`` (...) uint8 (a field with a label head): argmax over ids 1.. of the label
+  head's softmax composited over the samples heavier than the render weight threshold,
+  0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel.
+
+The only differences to the torch path are floating point: the kernel marches in float64
+from the float32 rays torch sees, torch in float32 (a sample on an occupancy cell boundary
+can fall on the other side).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from numba import njit, prange
+
+from nerf.field import MAX_LOG, RadianceField
+from nerf.normals import DEFAULT_BLUR, smoothed_gradient_grid
+from nerf.render import (
+    DEPTH_MIN_OPACITY,
+    LABEL_MIN_OPACITY,
+    RENDER_OCC_BLOCK,
+    RENDER_OCC_THRESHOLD,
+    RENDER_WEIGHT_THRESHOLD,
+    TERMINATE_T,
+    WINDOW_SEGMENTS,
+)
+
+_BLOCK = 256  # rays per work item of the kernel
+
+
+@njit(inline="always", cache=True)
+def _corner(u, n):  # pragma: no cover - compiled
+    """Lower corner index and fraction of voxel coordinate ``u`` on an axis of ``n`` points
+    (clamped to the boundary cells, as `nerf.grid.corners`)."""
+    u = min(max(u, 0.0), n - 1.0)
+    i = min(int(math.floor(u)), n - 2)
+    return i, u - i
+
+
+@njit(inline="always", cache=True)
+def _cell(u, n):  # pragma: no cover - compiled
+    """floor(u) clamped to [0, n - 1] (`nerf.sampler._cells`)."""
+    return min(max(int(math.floor(u)), 0), n - 1)
+
+
+@njit(parallel=True, cache=True)
+def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
+           feats, w1, b1, w2, b2, has_labels, heavy, ggrid, has_normals, label_min,
+           depth_min, rays_o, rays_d, depth, opacity, point, normal,
+           labels):  # pragma: no cover - compiled
+    """Fill depth, opacity (N,), point, normal (N, 3), labels (N,) uint8 for rays (N, 3)."""
+    nx, ny, nz = raw.shape
+    ox_n, oy_n, oz_n = occ.shape
+    cx_n, cy_n, cz_n = occ_c.shape
+    ex, ey, ez = nx - 1.0, ny - 1.0, nz - 1.0
+    inv_v = 1.0 / voxel
+    seg = m * step
+    n = rays_o.shape[0]
+    nl = b2.shape[0]
+    nh = b1.shape[0]
+    nc = feats.shape[3]
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
+    for blk in prange(n_blocks):
+        lsum = np.zeros(max(nl, 1))
+        f = np.zeros(max(nc, 1))
+        hid = np.zeros(max(nh, 1))
+        logit = np.zeros(max(nl, 1))
+        o = np.empty(3)
+        d = np.empty(3)
+        ext = np.empty(3)
+        ext[0], ext[1], ext[2] = ex, ey, ez
+        for r in range(blk * _BLOCK, min((blk + 1) * _BLOCK, n)):
+            for a in range(3):
+                o[a] = (rays_o[r, a] - lo[a]) * inv_v
+                d[a] = rays_d[r, a] * inv_v
+            # box [0, n - 1] in voxel units, t in world units (d carries 1 / voxel)
+            t0, t1 = -1e30, 1e30
+            for a in range(3):
+                da = d[a] if abs(d[a]) >= 1e-12 else 1e-12
+                ta = -o[a] / da
+                tb = (ext[a] - o[a]) / da
+                t0 = max(t0, min(ta, tb))
+                t1 = min(t1, max(ta, tb))
+            t0 = max(max(t0, 0.0), near)
+            n_seg = max(int(math.ceil((t1 - t0) / seg)), 0)
+            tau = 0.0
+            op = 0.0
+            dsum = 0.0
+            for q in range(nl):
+                lsum[q] = 0.0
+            for j in range(n_seg):
+                tm = t0 + (j + 0.5) * seg
+                ci = min(_cell(o[0] + tm * d[0], ox_n) // block, cx_n - 1)
+                cj = min(_cell(o[1] + tm * d[1], oy_n) // block, cy_n - 1)
+                ck = min(_cell(o[2] + tm * d[2], oz_n) // block, cz_n - 1)
+                if occ_c[ci, cj, ck]:
+                    for kk in range(m):
+                        t = t0 + (j * m + kk + 0.5) * step
+                        if not t < t1:
+                            break
+                        ux, uy, uz = o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]
+                        if not occ[_cell(ux, ox_n), _cell(uy, oy_n), _cell(uz, oz_n)]:
+                            continue
+                        i0, fx = _corner(ux, nx)
+                        j0, fy = _corner(uy, ny)
+                        k0, fz = _corner(uz, nz)
+                        gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+                        v = (gx * (gy * (gz * raw[i0, j0, k0] + fz * raw[i0, j0, k0 + 1])
+                                   + fy * (gz * raw[i0, j0 + 1, k0]
+                                           + fz * raw[i0, j0 + 1, k0 + 1]))
+                             + fx * (gy * (gz * raw[i0 + 1, j0, k0]
+                                           + fz * raw[i0 + 1, j0, k0 + 1])
+                                     + fy * (gz * raw[i0 + 1, j0 + 1, k0]
+                                             + fz * raw[i0 + 1, j0 + 1, k0 + 1])))
+                        ti = math.exp(min(v + shift, MAX_LOG)) * inv_v * step
+                        w = math.exp(-tau) * -math.expm1(-ti)
+                        op += w
+                        dsum += w * t
+                        tau += ti
+                        if has_labels and w > heavy:
+                            for c in range(nc):
+                                f[c] = (gx * (gy * (gz * feats[i0, j0, k0, c]
+                                                    + fz * feats[i0, j0, k0 + 1, c])
+                                              + fy * (gz * feats[i0, j0 + 1, k0, c]
+                                                      + fz * feats[i0, j0 + 1, k0 + 1, c]))
+                                        + fx * (gy * (gz * feats[i0 + 1, j0, k0, c]
+                                                      + fz * feats[i0 + 1, j0, k0 + 1, c])
+                                                + fy * (gz * feats[i0 + 1, j0 + 1, k0, c]
+                                                        + fz * feats[i0 + 1, j0 + 1, k0 + 1,
+                                                                     c])))
+                            for hh in range(nh):
+                                acc = b1[hh]
+                                for c in range(nc):
+                                    acc += w1[hh, c] * f[c]
+                                hid[hh] = acc if acc > 0.0 else 0.0
+                            top = -1e300
+                            for q in range(nl):
+                                acc = b2[q]
+                                for hh in range(nh):
+                                    acc += w2[q, hh] * hid[hh]
+                                logit[q] = acc
+                                top = max(top, acc)
+                            norm = 0.0
+                            for q in range(nl):
+                                logit[q] = math.exp(logit[q] - top)
+                                norm += logit[q]
+                            for q in range(nl):
+                                lsum[q] += w * logit[q] / norm
+                if (j + 1) % window == 0 and math.exp(-tau) < t_stop:
+                    break
+            fg = op > depth_min
+            dep = dsum / max(op, depth_min) if fg else 0.0
+            opacity[r] = op
+            depth[r] = dep
+            for a in range(3):
+                point[r, a] = rays_o[r, a] + dep * rays_d[r, a]
+                normal[r, a] = 0.0
+            if fg and has_normals:
+                i0, fx = _corner((point[r, 0] - lo[0]) * inv_v, nx)
+                j0, fy = _corner((point[r, 1] - lo[1]) * inv_v, ny)
+                k0, fz = _corner((point[r, 2] - lo[2]) * inv_v, nz)
+                gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+                s = 0.0
+                for a in range(3):
+                    g = (gx * (gy * (gz * ggrid[i0, j0, k0, a] + fz * ggrid[i0, j0, k0 + 1, a])
+                               + fy * (gz * ggrid[i0, j0 + 1, k0, a]
+                                       + fz * ggrid[i0, j0 + 1, k0 + 1, a]))
+                         + fx * (gy * (gz * ggrid[i0 + 1, j0, k0, a]
+                                       + fz * ggrid[i0 + 1, j0, k0 + 1, a])
+                                 + fy * (gz * ggrid[i0 + 1, j0 + 1, k0, a]
+                                         + fz * ggrid[i0 + 1, j0 + 1, k0 + 1, a])))
+                    normal[r, a] = -g
+                    s += g * g
+                s = max(math.sqrt(s), 1e-12)
+                for a in range(3):
+                    normal[r, a] /= s
+            lab = 0
+            if has_labels and op >= label_min:
+                best = -1.0
+                for q in range(nl):
+                    if lsum[q] > best:
+                        best, lab = lsum[q], q + 1
+            labels[r] = lab
+
+
+def _f32(x) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float32))
+
+
+@torch.no_grad()
+def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True,
+                   labels: bool = True, normal_blur: float = DEFAULT_BLUR) -> dict:
+    """Depth, opacity, point, normal and labels of rays ``rays_o``, ``rays_d`` (..., 3)
+    (world, unit directions; numpy or torch) through ``field``, as `nerf.render.render_flat`
+    composites them (see the module docstring).
+
+    Returns numpy arrays: ``depth``, ``opacity`` (...) float32; ``point`` (..., 3) float32;
+    ``normal`` (..., 3) float32 when ``normals``; ``labels`` (...) uint8 when ``labels`` and
+    the field has a label head.
+    """
+    if not isinstance(field, RadianceField):
+        raise ValueError(f"field: expected a RadianceField, got {type(field).__name__}")
+    o = np.asarray(rays_o.detach().cpu() if isinstance(rays_o, torch.Tensor) else rays_o)
+    d = np.asarray(rays_d.detach().cpu() if isinstance(rays_d, torch.Tensor) else rays_d)
+    for name, a in (("rays_o", o), ("rays_d", d)):
+        if a.ndim < 1 or a.shape[-1] != 3 or not np.issubdtype(a.dtype, np.number):
+            raise ValueError(f"{name}: expected a (..., 3) numeric array, got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}: expected finite values")
+    if o.shape != d.shape:
+        raise ValueError(f"rays_d: expected the shape of rays_o {o.shape}, got {d.shape}")
+    if isinstance(normal_blur, bool) or not (isinstance(normal_blur, (int, float))
+                                             and math.isfinite(normal_blur)
+                                             and normal_blur >= 0):
+        raise ValueError(f"normal_blur: expected a finite number >= 0, got {normal_blur!r}")
+    lead = o.shape[:-1]
+    o, d = _f32(o.reshape(-1, 3)), _f32(d.reshape(-1, 3))
+    shape = tuple(int(s) for s in field.shape)
+    raw = _f32(field.density.detach().cpu().reshape(shape))
+    occ, occ_c = field.occupancy(max(RENDER_OCC_THRESHOLD, field.config.occ_threshold),
+                                 RENDER_OCC_BLOCK)
+    occ = np.ascontiguousarray(occ.cpu().numpy().astype(np.uint8))
+    occ_c = np.ascontiguousarray(occ_c.cpu().numpy().astype(np.uint8))
+    step_ratio = field.config.step_ratio
+    m = max(1, round(RENDER_OCC_BLOCK / step_ratio))
+    has_labels = bool(labels and field.has_labels)
+    if has_labels:
+        lin1, lin2 = field.label_head[0], field.label_head[2]
+        feats = _f32(field.features.detach().cpu().reshape(*shape, -1))
+        w1, b1 = _f32(lin1.weight.detach().cpu()), _f32(lin1.bias.detach().cpu())
+        w2, b2 = _f32(lin2.weight.detach().cpu()), _f32(lin2.bias.detach().cpu())
+    else:
+        feats = np.zeros((1, 1, 1, 1), np.float32)
+        w1, b1, w2, b2 = (np.zeros((1, 1), np.float32), np.zeros(0, np.float32),
+                          np.zeros((1, 1), np.float32), np.zeros(0, np.float32))
+    ggrid = (_f32(smoothed_gradient_grid(field, normal_blur).cpu().reshape(*shape, 3))
+             if normals else np.zeros((1, 1, 1, 3), np.float32))
+    heavy = max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
+    n = o.shape[0]
+    depth = np.empty(n, np.float32)
+    opacity = np.empty(n, np.float32)
+    point = np.empty((n, 3), np.float32)
+    normal = np.empty((n, 3), np.float32)
+    lab = np.empty(n, np.uint8)
+    if n:
+        _march(raw, float(field.shift), float(field.voxel),
+               np.asarray(field.lo.detach().cpu(), np.float64), float(field.near),
+               float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
+               float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
+               float(heavy), ggrid, bool(normals), float(LABEL_MIN_OPACITY),
+               float(DEPTH_MIN_OPACITY), o, d, depth, opacity, point, normal, lab)
+    out = {"depth": depth.reshape(lead), "opacity": opacity.reshape(lead),
+           "point": point.reshape(lead + (3,))}
+    if normals:
+        out["normal"] = normal.reshape(lead + (3,))
+    if has_labels:
+        out["labels"] = lab.reshape(lead)
+    return out
