@@ -104,8 +104,9 @@ def main(argv=None) -> int:
         la = os.getloadavg()
         lab = (f" labels agree {r['label_agree']:.5f} (labelled rays {r['label_agree_fg']:.5f})"
                if "label_agree" in r else "")
+        speed = r["t_torch"] / r["t_fast"]
         print(f"{width}px k={k} crop 1/{crop * crop}: {r['rays']} rays, torch "
-              f"{r['t_torch']:.2f} s, fast {r['t_fast']:.3f} s (x{r['t_torch'] / r['t_fast']:.0f}); "
+              f"{r['t_torch']:.2f} s, fast {r['t_fast']:.3f} s (x{speed:.0f}); "
               f"fg {r['fg']} (flips {r['fg_flip']}); |d depth| max {r['depth_max']:.2e} med "
               f"{r['depth_med']:.2e}; |d opacity| max {r['opac_max']:.2e} med "
               f"{r['opac_med']:.2e}; normal angle med {r['ang_med']:.2e} p99 "

@@ -200,10 +200,18 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     return {k: torch.cat(v, 0) for k, v in parts.items()}
 
 
+OUTPUTS = ("rgb", "depth", "opacity", "normal", "labels")
+
+
 def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
                   normal_method: str = DEFAULT_METHOD,
-                  normal_blur: float = DEFAULT_BLUR) -> dict[str, np.ndarray]:
+                  normal_blur: float = DEFAULT_BLUR,
+                  outputs=None) -> dict[str, np.ndarray]:
     """Render a camera at k x k sub-samples per pixel.
+
+    ``outputs``: None (every map) or some of `OUTPUTS`; without ``rgb`` (and with the
+    default ``smoothed`` normals) the maps come from `nerf.geometry_march` (one numba kernel,
+    no colour evaluation; the same maps to float rounding), otherwise from the torch path.
 
     Returns float32 numpy maps at sub-sample resolution, i.e. what
     ``render_camera(field, camera.scaled(k))`` gives: ``rgb`` (h*k, w*k, 3), ``depth``
@@ -213,6 +221,22 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
     ``LABEL_MIN_OPACITY``).
     Box-average with `core.cameras.box_downsample` for pixel values.
     """
+    if outputs is not None:
+        wanted = (outputs,) if isinstance(outputs, str) else tuple(outputs)
+        bad = [x for x in wanted if x not in OUTPUTS]
+        if bad or not wanted:
+            raise ValueError(f"outputs: expected some of {', '.join(OUTPUTS)}, got "
+                             f"{outputs!r}")
+        if "rgb" not in wanted and normal_method == "smoothed":
+            from nerf.geometry_march import march_geometry
+
+            rays_o, rays_d = camera.rays(k)
+            g = march_geometry(field, rays_o, rays_d, normals="normal" in wanted,
+                               labels="labels" in wanted, normal_blur=normal_blur)
+            return {key: g[key] for key in wanted if key in g}
+        maps = render_camera(field, camera, k, normal_method=normal_method,
+                             normal_blur=normal_blur)
+        return {key: maps[key] for key in wanted if key in maps}
     rays_o, rays_d = camera.rays(k)
     hk, wk = rays_o.shape[:2]
     threads = torch.get_num_threads()

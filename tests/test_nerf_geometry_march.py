@@ -1,0 +1,200 @@
+"""The fused geometry march (nerf/geometry_march.py) against hand-worked fields and the
+torch renderer. Each floor has a twin that shows it bites."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from core.cameras import Camera, look_at
+from nerf.bounds import Box
+from nerf.config import NerfConfig
+from nerf.geometry_march import march_geometry
+from nerf.render import LABEL_MIN_OPACITY, render_camera, render_flat
+
+
+def _field(res: int = 33, n_labels: int = 0):
+    box = Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    from nerf.field import RadianceField
+
+    return RadianceField(box, NerfConfig(res=res, coarse_levels=0, upsample_at=()),
+                         n_labels=n_labels)
+
+
+def _slab(alpha: float, ka: int, kb: int):
+    """Raw density giving one-step opacity ``alpha`` on the points ka..kb along z, and
+    nothing (raw -1e4: the ramp cells next to it contribute exp(-2500)) elsewhere."""
+    field = _field()
+    r = math.log(-math.log1p(-alpha) / field.config.step_ratio) - field.shift
+    with torch.no_grad():
+        raw = field.density.view(*field.shape)
+        raw.fill_(-1e4)
+        raw[:, :, ka:kb + 1] = r
+    field.update_occupancy()
+    return field
+
+
+def _down_rays(n: int = 50, seed: int = 0):
+    """Rays straight down (-z) from z = 3 over the middle of the box."""
+    g = np.random.default_rng(seed)
+    o = np.zeros((n, 3))
+    o[:, :2] = g.uniform(-0.5, 0.5, (n, 2))
+    o[:, 2] = 3.0
+    d = np.tile([0.0, 0.0, -1.0], (n, 1))
+    return o, d
+
+
+def _slab_answer(field, alpha: float, ka: int, kb: int, oz: float = 3.0):
+    """Depth and opacity worked out by hand: the ray enters the box at z = 1 (t0 = oz - 1,
+    near is 0), its samples sit at t0 + (i + 0.5) step; those in cells ka..kb-1 (2 per cell)
+    have opacity alpha each, every other sample 0."""
+    v, step = field.voxel, field.step
+    t0 = oz - 1.0
+    ts = [t0 + (i + 0.5) * step for i in range(int(round(2.0 / step)))]
+    ts = [t for t in ts if ka * v < (oz - t) + 1.0 < kb * v]  # z + 1 = voxel units * v
+    w = [alpha * (1 - alpha) ** i for i in range(len(ts))]
+    op = sum(w)
+    return sum(wi * t for wi, t in zip(w, ts, strict=True)) / op, op, len(ts)
+
+
+def test_slab_depth_and_opacity_are_the_hand_worked_series():
+    alpha, ka, kb = 0.3, 12, 16
+    field = _slab(alpha, ka, kb)
+    o, d = _down_rays()
+    out = march_geometry(field, o, d)
+    depth, op, n = _slab_answer(field, alpha, ka, kb)
+    assert n == 8  # 4 cells, 2 samples each
+    assert np.max(np.abs(out["opacity"] - op)) < 1e-5
+    assert np.max(np.abs(out["depth"] - depth)) < 1e-5
+    # the normal of the slab's top face, and the point where it was taken
+    assert np.max(np.abs(out["normal"] - [0.0, 0.0, 1.0])) < 1e-5
+    assert np.max(np.abs(out["point"] - (o + depth * d))) < 1e-5
+    # twin: the slab one voxel lower gives a depth one voxel further, far outside 1e-5
+    low = march_geometry(_slab(alpha, ka - 1, kb - 1), o, d)
+    assert np.min(np.abs(low["depth"] - depth)) > 0.5 * field.voxel
+    assert abs(_slab_answer(field, alpha, ka - 1, kb - 1)[0] - low["depth"][0]) < 1e-5
+
+
+def test_opaque_slab_terminates_after_its_window_like_the_renderer():
+    # the slab's 36 samples start at sample 24 of the ray; windows are 16 samples, so the
+    # ray stops after sample 47 (T = 0.65^24 < 1e-3 there), having composited 24 samples
+    alpha, ka, kb = 0.35, 2, 20
+    field = _slab(alpha, ka, kb)
+    o, d = _down_rays(8)
+    out = march_geometry(field, o, d)
+    assert _slab_answer(field, alpha, ka, kb)[2] == 36
+    want = 1.0 - (1.0 - alpha) ** 24
+    assert np.max(np.abs(out["opacity"] - want)) < 1e-6
+    ref = render_flat(field, o, d, labels=False)
+    assert np.max(np.abs(out["opacity"] - ref["opacity"].numpy())) < 1e-6
+    assert np.max(np.abs(out["depth"] - ref["depth"].numpy())) < 1e-5
+    # twin: without the stop all 36 samples would count, 3e-5 more opacity
+    assert np.min(np.abs(out["opacity"] - (1.0 - (1.0 - alpha) ** 36))) > 1e-5
+
+
+def _ball(centre=(0.0, 0.0, 0.0), radius=0.5, res=41, n_labels=0, seed=0):
+    field = _field(res, n_labels)
+    ax = [torch.arange(n, dtype=torch.float32) * field.voxel - 1.0 for n in field.shape]
+    pts = torch.stack(torch.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    sdf = (pts - torch.tensor(centre)).norm(dim=-1) - radius
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        field.density.copy_((-sdf / field.voxel * 4.0).clamp(-20, 20)[:, None] + 10.0)
+        field.features.copy_(torch.randn(field.features.shape, generator=g))
+        if field.label_head is not None:
+            for p in field.label_head.parameters():
+                p.copy_(torch.randn(p.shape, generator=g))
+    field.update_occupancy()
+    return field
+
+
+def _camera(w: int = 24) -> Camera:
+    return Camera(look_at([0.4, -2.6, 1.3], [0.0, 0.0, 0.0]), w, w, 0.6, "t")
+
+
+def test_ball_normals_are_radial():
+    field = _ball()
+    o, d = _camera(32).rays(1)
+    out = march_geometry(field, o, d)
+    hit = out["opacity"] > 0.5
+    assert hit.sum() > 200
+    radial = out["point"][hit] / np.linalg.norm(out["point"][hit], axis=-1, keepdims=True)
+    err = np.degrees(np.arccos(np.clip((out["normal"][hit] * radial).sum(-1), -1, 1)))
+    assert err.mean() < 2.0 and err.max() < 6.0, (err.mean(), err.max())
+    assert np.all(np.abs(np.linalg.norm(out["point"][hit], axis=-1) - 0.5) < 2 * field.voxel)
+    # twin: directions from a centre 0.15 away are not the normals
+    off = out["point"][hit] - [0.15, 0.0, 0.0]
+    off /= np.linalg.norm(off, axis=-1, keepdims=True)
+    bad = np.degrees(np.arccos(np.clip((out["normal"][hit] * off).sum(-1), -1, 1)))
+    assert bad.mean() > 5.0
+    assert np.all(out["normal"][~(out["opacity"] > 0.01)] == 0.0)
+    assert np.all(out["depth"][~(out["opacity"] > 0.01)] == 0.0)
+
+
+def test_agrees_with_the_torch_renderer_on_a_labelled_field():
+    field = _ball(centre=(0.1, -0.05, 0.0), radius=0.55, n_labels=4, seed=3)
+    cam = _camera(40)
+    ref = render_camera(field, cam, 1)
+    fast = render_camera(field, cam, 1, outputs=("depth", "opacity", "normal", "labels"))
+    assert set(fast) == {"depth", "opacity", "normal", "labels"}
+    fg = ref["opacity"] > 0.01
+    assert fg.sum() > 300 and (ref["labels"] > 1).any() and (ref["labels"] == 1).any()
+    assert np.max(np.abs(fast["opacity"] - ref["opacity"])) < 1e-4
+    assert np.max(np.abs(fast["depth"] - ref["depth"])) < 1e-4
+    cos = (fast["normal"][fg] * ref["normal"][fg]).sum(-1)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.1
+    assert np.mean(fast["labels"] == ref["labels"]) > 0.999
+    assert np.all(fast["labels"][ref["opacity"] < LABEL_MIN_OPACITY - 1e-3] == 0)
+    # twin: the same field shifted by one voxel (x) is measured as different
+    shifted = _ball(centre=(0.1 + field.voxel, -0.05, 0.0), radius=0.55, n_labels=4, seed=3)
+    moved = render_camera(shifted, cam, 1, outputs=("depth", "opacity", "normal", "labels"))
+    both = fg & (moved["opacity"] > 0.01)
+    assert np.max(np.abs(moved["depth"][both] - ref["depth"][both])) > 1e-2
+    assert np.max(np.abs(moved["opacity"] - ref["opacity"])) > 0.5
+
+
+def test_shapes_and_requested_outputs():
+    field = _ball()
+    cam = _camera(10)
+    o, d = cam.rays(2)
+    out = march_geometry(field, o, d)
+    assert out["depth"].shape == out["opacity"].shape == (20, 20)
+    assert out["normal"].shape == out["point"].shape == (20, 20, 3)
+    assert "labels" not in out and out["depth"].dtype == np.float32
+    maps = render_camera(field, cam, 2, outputs=["depth"])
+    assert list(maps) == ["depth"] and np.array_equal(maps["depth"], out["depth"])
+    assert set(render_camera(field, cam, 1, outputs=("rgb", "depth"))) == {"rgb", "depth"}
+    assert "normal" not in march_geometry(field, o, d, normals=False)
+    empty = march_geometry(field, np.zeros((0, 3)), np.zeros((0, 3)))
+    assert empty["depth"].shape == (0,)
+    lab = _ball(n_labels=3)
+    got = march_geometry(lab, o, d)
+    assert got["labels"].shape == (20, 20) and got["labels"].dtype == np.uint8
+    assert "labels" not in march_geometry(lab, o, d, labels=False)
+
+
+@pytest.mark.parametrize("kwargs, field_name", [
+    ({"rays_o": np.zeros((4, 2))}, "rays_o"),
+    ({"rays_d": np.zeros((5, 3))}, "rays_d"),
+    ({"rays_o": np.full((4, 3), np.nan)}, "rays_o"),
+    ({"rays_d": np.array([["a", "b", "c"]] * 4)}, "rays_d"),
+    ({"normal_blur": -1.0}, "normal_blur"),
+    ({"field": "nerf.pt"}, "field"),
+])
+def test_bad_input_names_the_field(kwargs, field_name):
+    args = {"field": _ball(res=17), "rays_o": np.zeros((4, 3)),
+            "rays_d": np.tile([0.0, 0.0, 1.0], (4, 1))}
+    blur = kwargs.pop("normal_blur", 1.5)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=f"^{field_name}:"):
+        march_geometry(args["field"], args["rays_o"], args["rays_d"], normal_blur=blur)
+
+
+def test_render_camera_rejects_unknown_outputs():
+    with pytest.raises(ValueError, match="^outputs:"):
+        render_camera(_ball(res=17), _camera(4), 1, outputs=("depth", "albedo"))
+    with pytest.raises(ValueError, match="^outputs:"):
+        render_camera(_ball(res=17), _camera(4), 1, outputs=())
