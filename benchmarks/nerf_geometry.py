@@ -8,7 +8,9 @@ For each case (camera scaled to W pixels wide, k x k sub-samples; CROP = 3 keeps
 of each (the numba one after a warm-up call, so no compile time), the largest and median
 |d depth| over rays that both call foreground, the largest |d opacity|, the normal angle
 (median, 99th percentile, max, degrees) and the label agreement over rays both label, and
-the load average. Both paths were given only the checkpoint (no ground truth).
+the load average. ``--full W:K`` also times the whole view through
+``render_camera(..., outputs=("depth", "opacity", "normal", "labels"))`` (fast path only: the
+torch one takes tens of minutes there). Both paths were given only the checkpoint (no ground truth).
 """
 
 from __future__ import annotations
@@ -27,7 +29,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import nerf  # noqa: E402
 from core.cameras import Camera, load_cameras  # noqa: E402
 from nerf.geometry_march import march_geometry  # noqa: E402
-from nerf.render import DEPTH_MIN_OPACITY, LABEL_MIN_OPACITY, RENDER_THREADS, render_flat  # noqa: E402
+from nerf.render import (  # noqa: E402
+    DEPTH_MIN_OPACITY,
+    LABEL_MIN_OPACITY,
+    RENDER_THREADS,
+    render_camera,
+    render_flat,
+)
 
 
 def _torch_path(field, o, d):
@@ -91,6 +99,8 @@ def main(argv=None) -> int:
     ap.add_argument("--view", type=int, default=0)
     ap.add_argument("--case", action="append", default=None,
                     help="W:K[:CROP], e.g. 100:2, 800:3:3 (default 100:2, 800:1:3)")
+    ap.add_argument("--full", action="append", default=[],
+                    help="W:K, time the fast path of render_camera on the whole view")
     a = ap.parse_args(argv)
     field = nerf.load_checkpoint(a.ckpt)
     cam = load_cameras(a.cameras)[a.view]
@@ -112,6 +122,15 @@ def main(argv=None) -> int:
               f"{r['opac_med']:.2e}; normal angle med {r['ang_med']:.2e} p99 "
               f"{r['ang_p99']:.2e} max {r['ang_max']:.2e} deg;{lab}; load {la[0]:.2f} "
               f"{la[1]:.2f} {la[2]:.2f}", flush=True)
+    for spec in a.full:
+        width, k = (int(x) for x in spec.split(":"))
+        c = Camera(cam.c2w, width, round(cam.h * width / cam.w), cam.camera_angle_x, cam.name)
+        t = time.perf_counter()
+        maps = render_camera(field, c, k, outputs=("depth", "opacity", "normal", "labels"))
+        dt = time.perf_counter() - t
+        la = os.getloadavg()
+        print(f"{width}px k={k} whole view, fast render_camera: {maps['depth'].size} rays in "
+              f"{dt:.2f} s; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}", flush=True)
     return 0
 
 
