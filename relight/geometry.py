@@ -130,10 +130,14 @@ class Nerf:
     def maps(self, camera: Camera, k: int, prior: str = "shapes") -> dict[str, np.ndarray]:
         import nerf
 
-        out = nerf.render_camera(self.model(), camera, k=k)
-        maps = {"depth": _numpy(out["depth"]), "opacity": _numpy(out["opacity"])}
+        # geometry only: the fused density march, no colour (nerf/geometry_march.py)
+        want = ("depth", "opacity", "normal", "labels") if prior == "none" else ("depth",
+                                                                                 "opacity")
         if prior == "none":
             self.check(prior)
+        out = nerf.render_camera(self.model(), camera, k=k, outputs=want)
+        maps = {"depth": _numpy(out["depth"]), "opacity": _numpy(out["opacity"])}
+        if prior == "none":
             maps["normal"] = _numpy(out["normal"])
             maps["labels"] = np.asarray(_numpy(out["labels"]), dtype=np.uint8)
         return maps

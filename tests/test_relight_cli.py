@@ -151,7 +151,7 @@ def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     calls = []
     scene = Scene()
 
-    def render_camera(model, camera, k=1):
+    def render_camera(model, camera, k=1, **kwargs):
         calls.append(("render", model, camera.name, k))
         o, d = camera.rays(k)
         depth = cf.shade_rays(scene, o, d)["depth"].astype(np.float32)

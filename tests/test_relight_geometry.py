@@ -52,7 +52,7 @@ def fake_nerf(monkeypatch, tmp_path):
         def has_labels(self):
             return state["labels"]
 
-    def render_camera(model, camera, k=1):
+    def render_camera(model, camera, k=1, **kwargs):
         calls.append(("render", camera.name, k))
         o, d = camera.rays(k)
         g = cf.shade_rays(SCENE, o, d)
@@ -203,7 +203,7 @@ def test_nerf_source_with_the_real_transmittance(monkeypatch, tmp_path, shift, o
     c = np.asarray(SCENE.sphere.center) + (shift, 0.0, 0.0)
     grid = sphere_grid(c, SCENE.sphere.radius)
 
-    def render_camera(model, camera, k=1):
+    def render_camera(model, camera, k=1, **kwargs):
         o, d = camera.rays(k)
         g = cf.shade_rays(SCENE, o, d)
         return {"depth": g["depth"].astype(np.float32),

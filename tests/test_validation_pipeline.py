@@ -92,7 +92,8 @@ class FakeBackend:
         hk, wk = camera.h * k, camera.w * k
         # the normal is 10 degrees off +z: the fake NeRF's normal error
         t = np.radians(10.0)
-        return {"rgb": np.full((hk, wk, 3), 0.25), "depth": np.full((hk, wk), 4.2),
+        # rgb at pixel centres (h, w, 3), geometry at the sub-samples, like Backend's
+        return {"rgb": np.full((camera.h, camera.w, 3), 0.25), "depth": np.full((hk, wk), 4.2),
                 "opacity": np.ones((hk, wk)),
                 "normal": np.broadcast_to(np.array([np.sin(t), 0.0, np.cos(t)]), (hk, wk, 3))}
 

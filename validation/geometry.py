@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from core.cameras import Camera, box_downsample
+from core.cameras import Camera
 from validation.backend import Backend
 from validation.store import load_npz, locked, save_npz
 
@@ -106,8 +106,8 @@ class Geometry:
             maps["normal"] = np.asarray(out["normal"], np.float32)
         if "labels" in out:
             maps["labels"] = np.asarray(out["labels"], np.uint8)
-        # the NeRF's own colour at pixel resolution (images, novel-view PSNR)
-        maps["rgb"] = box_downsample(np.asarray(out["rgb"], np.float64), k).astype(np.float32)
+        # the NeRF's own colour at pixel centres, one ray a pixel (images, novel-view PSNR)
+        maps["rgb"] = np.asarray(out["rgb"], np.float32)
         maps["seconds"] = np.array(sec)
         maps["cpu_seconds"] = np.array(cpu)
         truth = self.maps(camera, k, "truth")
