@@ -172,7 +172,7 @@ class Views:
 
         ren = ReferenceRenderer(scene)
         self.k, self.cams, self.conds, self.src = k, cams, conds, src
-        self.geo, self.truth, self.maps, self.render_s = [], [], [], []
+        self.geo, self.truth, self.maps, self.render_s = [], [], [], {"none": [], "depth": []}
         for cam in cams:
             self.geo.append(ren.render(cam.scaled(k), k=1, components=("depth", "normal", "mask")))
         for _, sc in conds:
@@ -182,10 +182,14 @@ class Views:
                                for cam in cams])
         src.model()
         src.maps(cams[0], k, "none")  # warm-up (kernels, normal grid), not timed
-        for cam in cams:
+        src.maps(cams[0], k, "shapes")
+        for cam in cams:  # the source's maps for prior none, and depth + opacity for the others
             t = time.perf_counter()
             self.maps.append(src.maps(cam, k, "none"))
-            self.render_s.append(time.perf_counter() - t)
+            self.render_s["none"].append(time.perf_counter() - t)
+            t = time.perf_counter()
+            src.maps(cam, k, "shapes")
+            self.render_s["depth"].append(time.perf_counter() - t)
 
 
 def relight_views(v: Views, prior: str, variant=None) -> dict:
@@ -216,7 +220,8 @@ def relight_views(v: Views, prior: str, variant=None) -> dict:
                                   **{n: kw[n] for n in ("depth", "opacity", "normal",
                                                         "labels", "visibility") if n in kw})
             dt = time.perf_counter() - t
-            (t_first if j == 0 else t_next).append(dt + (v.render_s[i] if j == 0 else 0.0))
+            render = v.render_s["none" if prior == "none" else "depth"][i]
+            (t_first if j == 0 else t_next).append(dt + (render if j == 0 else 0.0))
             truth = v.truth[j][i]
             for c in pairs:
                 pairs[c].append((truth[c], out[c]))
@@ -344,8 +349,9 @@ def main(argv: list[str] | None = None) -> int:
                                        for n, s in conds) + f"; L1+col sphere albedo "
           f"{NEW_SPHERE_ALBEDO}")
     v = Views(scene, conds, [c for c, _ in cams], args.k, src)
-    print(f"# load average {os.getloadavg()[0]:.2f}; NeRF render {np.mean(v.render_s):.2f} s"
-          f" a view (timings under that load)")
+    print(f"# load average {os.getloadavg()[0]:.2f}; NeRF maps {np.mean(v.render_s['none']):.2f}"
+          f" s a view for prior none (depth, opacity, normal, labels), "
+          f"{np.mean(v.render_s['depth']):.2f} s for depth + opacity (timings under that load)")
     print(HEAD)
     for prior in PRIORS:
         print(row(prior, relight_views(v, prior)), flush=True)
