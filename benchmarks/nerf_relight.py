@@ -183,6 +183,7 @@ class Views:
         src.model()
         src.maps(cams[0], k, "none")  # warm-up (kernels, normal grid), not timed
         src.maps(cams[0], k, "shapes")
+        self._warm(scene, cams[0], k)
         for cam in cams:  # the source's maps for prior none, and depth + opacity for the others
             t = time.perf_counter()
             self.maps.append(src.maps(cam, k, "none"))
@@ -190,6 +191,19 @@ class Views:
             t = time.perf_counter()
             src.maps(cam, k, "shapes")
             self.render_s["depth"].append(time.perf_counter() - t)
+
+
+    def _warm(self, scene: Scene, cam: Camera, k: int) -> None:
+        """One untimed relight per prior and a shadow march (numba kernels load or compile)."""
+        import relight
+
+        o, d = cam.rays(k, dtype=np.float32)
+        m = self.src.maps(cam, k, "none")
+        vis = self.src.visibility(cam, k, m, scene.light.position)
+        for prior in PRIORS:
+            kw = dict(m, visibility=vis) if prior == "none" else {
+                "depth": m["depth"], "opacity": m["opacity"]}
+            relight.relight(scene, o, d, method="exact", prior=prior, supersample=k, **kw)
 
 
 def relight_views(v: Views, prior: str, variant=None) -> dict:
