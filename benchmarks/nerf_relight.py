@@ -27,6 +27,16 @@ sphere; otherwise the NeRF's transmittance is recomputed from the points and nor
 points) from a robust local plane or sphere fit of the depth points (`nerf.fit_normals`),
 shadow-ray start offsets. A fit's seconds are in t1 of the first row that computes it; rows
 that reuse it (the same window and model) have it cached.
+
+Measured (06:33 UTC, load average 9-10, 2 cores): a scene no setting was
+tuned on (sphere (-0.5, 0.3, 0.55) r 0.55, light (1.5, -2, 2.2)), its 5000-step NeRF trained on
+RGBA + label PNGs only (no depth), 4 views 6.0-13.1 degrees from training, k = 2, 100 x 100:
+composite / worst view / diffuse / shadow dB, sphere / plane normal degrees, depth error:
+shapes 41.70 / 39.01 / 43.48 / 33.42, -, 0.144; centre 31.95 / 30.69 / 28.98 / 18.83,
+4.51 / 0.04; none 27.95 / 24.77 / 24.54 / 15.82, 7.86 / 8.65 (t1 0.54 s, t+ 0.14 s a view).
+Prior none with the truth's depth 27.08, normals 29.99, labels 28.16, visibility 28.87,
+depth + visibility 29.83, normals + visibility 33.82, all four 50.80 dB: no one input limits
+it; normals (with visibility) cost the most, then depth.
 """
 
 from __future__ import annotations
