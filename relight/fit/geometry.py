@@ -3,10 +3,12 @@
 A provider's ``maps(view)`` returns, for the view's pixel-centre rays (h, w):
 ``depth`` (h, w) float32 Euclidean distance along the unit ray (0 where nothing is hit),
 ``normal`` (h, w, 3) float32 unit world normals, ``labels`` (h, w) uint8 object ids
-(0 nothing, 1 sphere, 2 plane) or None when the source has none.
+(0 nothing, 1 sphere, 2 plane) or None when the source has none; optionally ``stride``
+(int): only every stride-th row and column was rendered (default 1).
 
-- `NerfMaps` (``nerf:CKPT``, the real path): ``nerf.render_camera(field, camera, 1)``; labels
-  when the checkpoint has a label head.
+- `NerfMaps` (``nerf:CKPT``, the real path): the NeRF's depth and its label head's ids at the
+  fully covered pixels (`nerf.render.render_flat`); a checkpoint without a label head gives
+  normals and no labels instead (the fit then labels points from geometry, and says so).
 - `DatasetExtras` (``extras``, a control): the dataset's own depth EXR, normal EXR and label
   map beside each PNG (``<stem>_depth.exr``, ``<stem>_normal.exr``, ``<stem>_label.png`` or
   ``<stem>_mask.exr``): ground-truth geometry, to tell the fit's own error from the NeRF's.
@@ -58,13 +60,19 @@ class DatasetExtras:
 
 @dataclass
 class NerfMaps:
-    """Depth, normals (and labels when learnt) rendered from a trained NeRF checkpoint."""
+    """Depth and labels (normals only without a label head) rendered from a trained NeRF
+    checkpoint, at the view's fully covered pixels of every ``stride``-th row and column
+    only (the fit uses no other pixel: depth is 0 elsewhere; the maps say ``stride``). With
+    a label head the NeRF's own ``labels`` name each point's object and no normal is
+    rendered (the fit shades the fitted shapes' normals); without one the labels are None
+    and the fit labels points from their height and normals (a fallback it notes)."""
 
     ckpt: Path
     name: str = "nerf"
+    stride: int = 2  # render every stride-th row and column (the fit needs few points)
     _field: Any = field(default=None, repr=False)
 
-    def maps(self, view: View) -> dict[str, Any]:
+    def load(self):
         import nerf
 
         if self._field is None:
@@ -72,10 +80,41 @@ class NerfMaps:
                 self._field = nerf.load_checkpoint(self.ckpt)
             except (ValueError, FileNotFoundError) as e:
                 raise FitError(f"ckpt: {e}") from None
-        m = nerf.render_camera(self._field, view.camera, 1)
-        labels = m.get("labels")
-        return {"depth": m["depth"], "normal": m["normal"],
-                "labels": None if labels is None else np.asarray(labels, np.uint8)}
+        return self._field
+
+    @property
+    def has_labels(self) -> bool:
+        return bool(getattr(self.load(), "has_labels", False))
+
+    def maps(self, view: View) -> dict[str, Any]:
+        import torch
+
+        from nerf.render import DEPTH_MIN_OPACITY, LABEL_MIN_OPACITY, RENDER_THREADS, render_flat
+
+        fld = self.load()
+        labelled = self.has_labels
+        h, w = view.full.shape
+        grid = np.zeros((h, w), bool)
+        grid[::self.stride, ::self.stride] = True
+        sel = view.full & grid
+        o, d = view.camera.rays(1)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(RENDER_THREADS)
+        try:
+            out = render_flat(fld, o[sel], d[sel], normals=not labelled, labels=labelled)
+        finally:
+            torch.set_num_threads(threads)
+        opacity = out["opacity"].cpu().numpy()
+        depth = np.zeros((h, w), np.float32)
+        depth[sel] = np.where(opacity >= DEPTH_MIN_OPACITY, out["depth"].cpu().numpy(), 0.0)
+        normal = np.zeros((h, w, 3), np.float32)
+        if not labelled:
+            normal[sel] = out["normal"].cpu().numpy()
+            return {"depth": depth, "normal": normal, "labels": None, "stride": self.stride}
+        ids = out["label_probs"][:, 1:].argmax(-1).cpu().numpy() + 1
+        labels = np.zeros((h, w), np.uint8)
+        labels[sel] = np.where(opacity >= LABEL_MIN_OPACITY, ids, 0)
+        return {"depth": depth, "normal": normal, "labels": labels, "stride": self.stride}
 
 
 def provider(spec: str) -> DatasetExtras | NerfMaps:

@@ -2,7 +2,8 @@
 
 `gather(views, provider)` keeps pixels that are fully covered (alpha 255), hit something
 according to the provider (depth > 0), and whose 3 x 3 neighbourhood is fully covered and
-carries one label (no silhouette or object-boundary pixel, whose colour mixes two surfaces).
+carries one label (no silhouette or object-boundary pixel, whose colour mixes two surfaces);
+for a provider that rendered every ``stride``-th pixel only, the neighbours ``stride`` away.
 Every array has one row per kept pixel: ``o``, ``d`` (P, 3) float64 ray origin and unit
 direction, ``radiance`` (P, 3), ``point`` = o + depth d (P, 3), ``normal`` (P, 3),
 ``label`` (P,) uint8 (0 where the provider gives no labels), ``view`` (P,) int32 index,
@@ -46,15 +47,17 @@ class Samples:
                        has_labels=self.has_labels)
 
 
-def _interior(ok: np.ndarray, labels: np.ndarray | None) -> np.ndarray:
-    """(h, w) bool: ``ok`` pixels whose 8 neighbours are ``ok`` with the same label."""
+def _interior(ok: np.ndarray, labels: np.ndarray | None, step: int = 1) -> np.ndarray:
+    """(h, w) bool: ``ok`` pixels whose 8 neighbours ``step`` pixels away are ``ok`` with
+    the same label."""
     h, w = ok.shape
-    pad_ok = np.pad(ok, 1, constant_values=False)
+    s = step
+    pad_ok = np.pad(ok, s, constant_values=False)
     lab = np.zeros((h, w), np.int16) if labels is None else labels.astype(np.int16)
-    pad_lab = np.pad(lab, 1, constant_values=-1)
+    pad_lab = np.pad(lab, s, constant_values=-1)
     keep = ok.copy()
-    for dy in (0, 1, 2):
-        for dx in (0, 1, 2):
+    for dy in (0, s, 2 * s):
+        for dx in (0, s, 2 * s):
             keep &= pad_ok[dy:dy + h, dx:dx + w] & (pad_lab[dy:dy + h, dx:dx + w] == lab)
     return keep
 
@@ -72,7 +75,10 @@ def gather(views: list[View], provider, *, max_empty: int = 200_000) -> Samples:
         ok = v.full & (depth > 0)
         if labels is not None:
             ok &= labels > 0
-        keep = _interior(ok, labels)
+        step = int(m.get("stride", 1))
+        keep = _interior(ok, labels, step)
+        if step > 1:  # and no partly covered pixel next to it
+            keep &= _interior(v.full, None)
         o, d = v.camera.rays(1)
         f = 1.0 / v.camera.focal
         sel = {"o": o[keep], "d": d[keep], "radiance": v.radiance[keep].astype(np.float64),

@@ -21,6 +21,7 @@ from relight.fit.samples import gather
 from relight.fit.shapes import (
     fit_extent,
     fit_height,
+    fit_plane_edge,
     fit_sphere,
     label_points,
     refine_extent,
@@ -84,19 +85,27 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
                      "upward-facing points, the sphere what lies above it")
     c, r, sph_rms = fit_sphere(smp.point[labels == 1])
     h, pl_rms = fit_height(smp.point[labels == 2, 2])
+    on_plane = (labels == 2) & (np.abs(smp.point[:, 2] - h) <= 3 * pl_rms + 0.005)
+    lo, hi = fit_extent(smp.point[on_plane], smp.empty_o, smp.empty_d, h)
+    h_depth = h
+    edge = fit_plane_edge(views, c, r, h, lo)
+    if edge is not None:
+        h, extent, n_edge = edge
+    else:
+        n_edge = 0
+        notes.append(f"plane.height: no image shows the plane's edge against the background; "
+                     f"from the {geometry.name} surface points (a NeRF's plane sits high)")
+        if np.isfinite(hi):
+            extent = refine_extent(views, h, c, r, lo, hi)
+        else:
+            extent = lo
+            notes.append(f"plane.extent: no image shows the plane's edge; wrote the furthest "
+                         f"plane point seen, {lo:.3f} (a lower bound)")
     if c[2] - r < h:  # resting on the plane: the fits meet to within their noise
-        if h - (c[2] - r) > 2 * SHAPE_TOL:
+        if h - (c[2] - r) > 2 * SHAPE_TOL + 2 * pl_rms:
             raise FitError(f"sphere.center: the fitted sphere sinks {h - c[2] + r:.3f} into "
                            "the fitted plane; the surface points are not a sphere on a plane")
         c = np.array([c[0], c[1], h + r])
-    on_plane = (labels == 2) & (np.abs(smp.point[:, 2] - h) <= 3 * pl_rms + 0.005)
-    lo, hi = fit_extent(smp.point[on_plane], smp.empty_o, smp.empty_d, h)
-    if np.isfinite(hi):
-        extent = refine_extent(views, h, c, r, lo, hi)
-    else:
-        extent = lo
-        notes.append(f"plane.extent: no image shows the plane's edge; wrote the furthest "
-                     f"plane point seen, {lo:.3f} (a lower bound)")
     r_depth = r
     r, n_sil = refine_radius(views, c, r, h, extent)
     if n_sil < 50:
@@ -137,6 +146,7 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
     except SceneError as e:
         raise FitError(f"the recovered scene is not valid: {e}") from None
     stats = {"pixels": float(len(smp)), "radius_depth": r_depth, "silhouette": float(n_sil),
+             "edge": float(n_edge), "height_depth": h_depth,
              "pixels_shading": float(len(idx)),
              "sphere_rms": sph_rms, "plane_rms": pl_rms, "extent_lo": lo, "extent_hi": hi,
              "shadowed": float(m.shadowed), "highlight": float(m.highlight),

@@ -205,3 +205,64 @@ def refine_radius(views, centre, radius: float, height: float, extent: float, k:
     cost = [float(np.sum((((q <= rr) | pl).mean(-1) - alpha) ** 2)) for rr in rs]
     best = np.flatnonzero(np.asarray(cost) <= min(cost) + 1e-12)
     return float(rs[best].mean()), int(len(q))
+
+
+def _blocks3(a: np.ndarray, k: int) -> np.ndarray:
+    hk, wk, c = a.shape
+    return a.reshape(hk // k, k, wk // k, k, c).transpose(0, 2, 1, 3, 4).reshape(
+        hk // k, wk // k, k * k, c)
+
+
+def fit_plane_edge(views, centre, radius: float, h0: float, e0: float, k: int = 4,
+                   span_h: float = 0.2, span_e: float = 0.6):
+    """(height, half side, edge pixels used) of the square plane that best explain the
+    coverage (alpha) of the pixels on its edge against the background, searched jointly
+    (coarse-to-fine grids around ``h0``, ``e0``). Views from different elevations see the
+    edge move differently with the height and the half side, so both are pinned by alpha
+    alone (a NeRF's depth of a plane is biased; its silhouette is not). None when fewer than
+    ``MIN_POINTS`` such pixels are seen."""
+    from relight.fit.rays import sphere_t
+
+    os_, ds, als = [], [], []
+    for v in views:
+        part = (v.alpha > 0.5 / 255.0) & (v.alpha < 254.5 / 255.0)
+        if not part.any():
+            continue
+        hh, ww = part.shape
+        pad = np.pad(part, 1)
+        band = np.zeros_like(part)
+        for dy in (0, 1, 2):
+            for dx in (0, 1, 2):
+                band |= pad[dy:dy + hh, dx:dx + ww]
+        o, d = v.camera.rays(k)
+        near_sph = _blocks(np.isfinite(sphere_t(o, d, centre, radius + 0.1)), k).any(-1)
+        use = band & ~near_sph
+        os_.append(_blocks3(o, k)[use])
+        ds.append(_blocks3(d, k)[use])
+        als.append(v.alpha[use])
+    if not os_ or sum(len(a) for a in als) < MIN_POINTS:
+        return None
+    o, d, alpha = np.concatenate(os_), np.concatenate(ds), np.concatenate(als)
+    down = d[..., 2] < -1e-9
+
+    def cheb_at(h: float) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(down, (h - o[..., 2]) / d[..., 2], np.inf)
+        p = o[..., :2] + np.where(np.isfinite(t) & (t > 0), t, 0.0)[..., None] * d[..., :2]
+        return np.where(np.isfinite(t) & (t > 0), np.max(np.abs(p), axis=-1), np.inf)
+
+    def best_e(h: float, es: np.ndarray) -> tuple[float, float]:
+        ch = np.sort(cheb_at(h), axis=-1)  # (N, K)
+        cover = np.stack([np.searchsorted(row, es, side="right") for row in ch])  # (N, E)
+        cost = (((cover / ch.shape[1]) - alpha[:, None]) ** 2).sum(0)
+        i = int(np.argmin(cost))
+        return float(cost[i]), float(es[i])
+
+    h_best, e_best = h0, e0
+    for step_h, step_e, n in ((span_h / 10, span_e / 30, 10), (span_h / 100, span_e / 300, 10)):
+        hs = h_best + step_h * np.arange(-n, n + 1)
+        es = e_best + step_e * np.arange(-30, 31)
+        res = [best_e(h, es) for h in hs]
+        i = int(np.argmin([c for c, _ in res]))
+        h_best, e_best = float(hs[i]), res[i][1]
+    return h_best, e_best, int(len(alpha))
