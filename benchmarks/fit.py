@@ -1,7 +1,7 @@
 """Recovery errors and time of ``relight fit`` on scenes it was not tuned on.
 
     python benchmarks/fit.py [--scenes S.toml ...] [--views 30] [--res 100]
-                             [--data DIR --ckpt CKPT]
+                             [--data DIR --ckpt CKPT [--truth SCENE.toml]]
 
 For each scene (default: benchmarks/nerf_scene.toml, scenes/test_moved_sphere.toml,
 scenes/test_raised_plane.toml, scenes/test_low_light.toml) renders an RGBA dataset with
@@ -9,8 +9,11 @@ scenes/test_raised_plane.toml, scenes/test_low_light.toml) renders an RGBA datas
 the geometry (the control: ground-truth depth, normals and labels) and prints the errors of
 every parameter, the composite PSNR of 3 unseen views relit with a new light and sphere
 colour (closed form on the fitted scene against Mitsuba on the true one), and the fit's time.
-With ``--data DIR --ckpt CKPT`` it also fits DIR (whose scene.toml is the truth) from the
-NeRF's maps. Timings are wall clock on this machine; the load average is printed with them.
+With ``--data DIR --ckpt CKPT`` it also fits DIR from the NeRF's maps (depth and its label
+head's ids; the fit never reads a scene file), scored against ``--truth`` (default
+DIR/scene.toml); the extras control runs too when DIR has them. ``--scenes`` with no file
+skips the rendered scenes. Timings are wall clock on this machine; the load average is
+printed with them.
 """
 
 from __future__ import annotations
@@ -81,6 +84,8 @@ def main() -> int:
     p.add_argument("--res", type=int, default=100)
     p.add_argument("--data", help="a dataset with scene.toml, fitted from --ckpt too")
     p.add_argument("--ckpt", help="NeRF checkpoint trained on --data")
+    p.add_argument("--truth", help="the true scene of --data, for scoring only "
+                   "(default DIR/scene.toml)")
     a = p.parse_args()
     from reference.dataset import dataset_cameras
     from reference.renderer import ReferenceRenderer
@@ -98,10 +103,11 @@ def main() -> int:
             rows.append(run_one(f"{Path(s).stem} (extras)", data, DatasetExtras(), truth,
                                 renderer))
     if a.data and a.ckpt:
-        truth = load_scene(Path(a.data) / "scene.toml")
+        truth = load_scene(Path(a.truth) if a.truth else Path(a.data) / "scene.toml")
         renderer = renderer or ReferenceRenderer(truth)
-        rows.append(run_one(f"{Path(a.data).name} (extras)", Path(a.data), DatasetExtras(),
-                            truth, renderer))
+        if next(Path(a.data).glob("train/*_depth.exr"), None) is not None:
+            rows.append(run_one(f"{Path(a.data).name} (extras)", Path(a.data),
+                                DatasetExtras(), truth, renderer))
         rows.append(run_one(f"{Path(a.data).name} (nerf)", Path(a.data), NerfMaps(Path(a.ckpt)),
                             truth, renderer))
     print(f"\n{a.views} views at {a.res} px (dataset), intensity given; relit: light "
