@@ -3,7 +3,8 @@
 A scene unlike ``scenes/default.toml`` (moved sphere, other albedos, light and ambient) is
 rendered with `reference` into a small RGBA dataset. Tests named ``control_extras`` take the
 surface points from the dataset's own depth, normal and label files (ground-truth geometry:
-they measure the fit, not a NeRF). Floors are the targets; each has a negative twin: depth
+they measure the fit, not a NeRF); tests named ``nerf_rgba`` fit a NeRF trained briefly on
+RGBA images alone (slow). Floors are the targets; each has a negative twin: depth
 5% long must miss the shape floor and the relighting floor.
 """
 
@@ -240,3 +241,66 @@ def test_plain_least_squares_is_pulled_by_floaters():
     sol, *_ = np.linalg.lstsq(a, np.einsum("ij,ij->i", pts, pts), rcond=None)
     fr = np.sqrt(sol[3] + sol[:3] @ sol[:3])
     assert np.linalg.norm(sol[:3] - c) > 0.01 or abs(fr - r) > 0.01
+
+
+# The NeRF path: a NeRF trained on RGBA images alone (plus its label head), a fixed number of
+# steps on a tiny dataset of TRUTH; the fit reads only its depth and label ids, never a
+# scene file. Floors are the targets; the twin stretches the NeRF's depth by 5%.
+NERF_STEPS = 400
+
+
+@pytest.fixture(scope="module")
+def nerf_rgba(tmp_path_factory) -> tuple[Path, Path]:
+    """(dataset, checkpoint): 24 views at 64 px of TRUTH, a 64^3 NeRF trained 400 steps."""
+    import nerf
+    from reference.dataset import write_dataset
+
+    root = tmp_path_factory.mktemp("nerf_rgba")
+    write_dataset(TRUTH, root / "data", views=24, res=64, extras=True)
+    for p in (root / "data").glob("*/*_depth.exr"):
+        p.unlink()  # not a training input (depth weight 0); gone, so nothing can read it
+    st = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=NERF_STEPS,
+                    progress=False, config={"res": 64})
+    assert st["inputs"] == {"rgba": True, "depth": False, "labels": True}, st["inputs"]
+    return root / "data", root / "m.pt"
+
+
+class LongNerfDepth:
+    """The NeRF's maps with every depth 5% long (its labels kept)."""
+
+    name = "nerf, depth x 1.05"
+
+    def __init__(self, ckpt: Path):
+        from relight.fit import NerfMaps
+
+        self.inner = NerfMaps(ckpt)
+
+    def maps(self, view):
+        m = self.inner.maps(view)
+        return {**m, "depth": m["depth"] * 1.05}
+
+
+@pytest.mark.slow
+def test_nerf_rgba_recovers_every_parameter(nerf_rgba):
+    from relight.fit import NerfMaps, fit_scene
+
+    data, ckpt = nerf_rgba
+    res = fit_scene(data, NerfMaps(ckpt), intensity=TRUTH.light.intensity)
+    assert not any(n.startswith("labels:") for n in res.notes), res.notes  # the label head
+    err = _errors(res.scene)
+    missed = {k: round(v, 4) for k, v in err.items() if v > FLOORS[k]}
+    assert not missed, f"errors above the floors {FLOORS}: {missed} (all: {err})"
+
+
+@pytest.mark.slow
+def test_nerf_rgba_long_depth_misses_the_shape_floor(nerf_rgba):
+    from relight.fit import FitError, fit_scene
+
+    data, ckpt = nerf_rgba
+    try:
+        s = fit_scene(data, LongNerfDepth(ckpt), intensity=TRUTH.light.intensity).scene
+    except FitError as e:  # refusing is also not passing the floor; say which field
+        assert str(e).split(":")[0] in ("sphere.center", "sphere", "plane"), e
+        return
+    err = _errors(s)
+    assert any(err[k] > FLOORS[k] for k in SHAPES), err
