@@ -294,13 +294,9 @@ def test_nerf_rgba_recovers_every_parameter(nerf_rgba):
 
 @pytest.mark.slow
 def test_nerf_rgba_long_depth_misses_the_shape_floor(nerf_rgba):
-    from relight.fit import FitError, fit_scene
+    from relight.fit import fit_scene
 
     data, ckpt = nerf_rgba
-    try:
-        s = fit_scene(data, LongNerfDepth(ckpt), intensity=TRUTH.light.intensity).scene
-    except FitError as e:  # refusing is also not passing the floor; say which field
-        assert str(e).split(":")[0] in ("sphere.center", "sphere", "plane"), e
-        return
+    s = fit_scene(data, LongNerfDepth(ckpt), intensity=TRUTH.light.intensity).scene
     err = _errors(s)
     assert any(err[k] > FLOORS[k] for k in SHAPES), err
