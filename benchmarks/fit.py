@@ -54,6 +54,7 @@ def run_one(label: str, data: Path, geometry, truth, renderer) -> dict:
             for i, m in enumerate(hemisphere_views(3, seed=11))]
     ps = relit_psnr(res.scene, truth, cams, EDIT, renderer=renderer)
     return {"label": label, "err": err, "psnr": ps, "seconds": secs, "notes": res.notes,
+            "cpu": res.stats["cpu_seconds"],
             "load": os.getloadavg()[0]}
 
 
@@ -73,8 +74,8 @@ def show(rows: list[dict]) -> None:
         print(f"| {k} | {tk if tk is not None else '-'} | " + " | ".join(cells) + " |")
     print("| relit composite, worst / mean dB | >= 35 | " + " | ".join(
         f"{min(r['psnr']):.1f} / {sum(r['psnr']) / len(r['psnr']):.1f}" for r in rows) + " |")
-    print("| fit seconds (load avg) | <= 60 | " + " | ".join(
-        f"{r['seconds']:.1f} ({r['load']:.1f})" for r in rows) + " |")
+    print("| fit wall s (CPU s, load avg) | <= 60 | " + " | ".join(
+        f"{r['seconds']:.1f} ({r['cpu']:.1f}, {r['load']:.1f})" for r in rows) + " |")
 
 
 def main() -> int:
@@ -110,7 +111,7 @@ def main() -> int:
                                 DatasetExtras(), truth, renderer))
         rows.append(run_one(f"{Path(a.data).name} (nerf)", Path(a.data), NerfMaps(Path(a.ckpt)),
                             truth, renderer))
-    print(f"\n{a.views} views at {a.res} px (dataset), intensity given; relit: light "
+    print(f"\nrendered scenes: {a.views} views at {a.res} px; intensity given; relit: light "
           f"{EDIT['light_position']}, sphere albedo {EDIT['sphere_albedo']}, 3 unseen views "
           "100 px k=3")
     show(rows)

@@ -40,7 +40,8 @@ SHAPE_TOL = 0.02  # a pixel is used for shading when its point is this close to 
 @dataclass(frozen=True)
 class FitResult:
     """The recovered ``scene``; ``notes``: one line each on assumptions; ``stats``: counts,
-    robust residuals and the time of each stage (seconds)."""
+    robust residuals, the wall time of each stage (seconds) and the process CPU time
+    (``cpu_seconds``, all threads: on a busy machine the wall time is mostly waiting)."""
 
     scene: Scene
     notes: list[str] = field(default_factory=list)
@@ -65,7 +66,7 @@ def fit_scene(data, geometry, *, intensity=None, supersample: int = 3, seed: int
 
 def _fit(data, geometry, intensity, supersample: int, seed: int,
          max_views: int) -> FitResult:
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     notes: list[str] = []
     if intensity is None:
         intensity = DEFAULT_INTENSITY
@@ -151,5 +152,6 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
              "sphere_rms": sph_rms, "plane_rms": pl_rms, "extent_lo": lo, "extent_hi": hi,
              "shadowed": float(m.shadowed), "highlight": float(m.highlight),
              "seconds_maps": t_maps - t0, "seconds_shapes": t_shapes - t_maps,
-             "seconds_materials": t_mat - t_shapes, "seconds": t_mat - t0}
+             "seconds_materials": t_mat - t_shapes, "seconds": t_mat - t0,
+             "cpu_seconds": time.process_time() - cpu0}
     return FitResult(scene, notes, stats)
