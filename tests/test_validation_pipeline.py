@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.cameras import Camera
+from core.cameras import Camera, hemisphere_views
 from core.scene import Scene
 from validation.cache import verify
 from validation.config import GEOMETRIES, METHODS, MatrixConfig, config_from_dict
@@ -51,7 +51,17 @@ class FakeBackend:
     def oracle_depth(self, ref, camera: Camera, k: int) -> np.ndarray:
         return np.full((camera.h * k, camera.w * k), 4.0)
 
-    def relight(self, scene: Scene, camera: Camera, k: int, method: str, geometry):
+    def oracle_normal(self, ref, camera: Camera, k: int) -> np.ndarray:
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (camera.h * k, camera.w * k, 3))
+
+    def training_views(self, views: int, seed: int):
+        return hemisphere_views(views, seed=seed)
+
+    def visibility(self, model, scene, geometry, camera, k):
+        return None
+
+    def relight(self, scene: Scene, camera: Camera, k: int, method: str, geometry,
+                prior: str = "shapes"):
         out = self._paint(scene, camera)
         if method == "approx":
             out["shadow"] = out["shadow"] + 0.1
@@ -80,8 +90,12 @@ class FakeBackend:
 
     def render_nerf(self, model, camera: Camera, k: int):
         hk, wk = camera.h * k, camera.w * k
-        return {"rgb": np.full((hk, wk, 3), 0.25), "depth": np.full((hk, wk), 4.0),
-                "opacity": np.ones((hk, wk))}
+        # the normal is 10 degrees off +z: the fake NeRF's normal error
+        t = np.radians(10.0)
+        # rgb at pixel centres (h, w, 3), geometry at the sub-samples, like Backend's
+        return {"rgb": np.full((camera.h, camera.w, 3), 0.25), "depth": np.full((hk, wk), 4.2),
+                "opacity": np.ones((hk, wk)),
+                "normal": np.broadcast_to(np.array([np.sin(t), 0.0, np.cos(t)]), (hk, wk, 3))}
 
     def source_digest(self, packages) -> str:
         return "fake-code"
@@ -125,14 +139,16 @@ def test_every_method_geometry_component_region_appears(one_run):
     out, _ = one_run
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
-    for col in ("light", "colour", "view", "method", "geometry", "component", "region",
-                "psnr", "ssim", "seconds", "max_abs_err", "nonfinite", "out_of_domain"):
+    for col in ("light", "colour", "view", "method", "geometry", "prior", "component",
+                "region", "psnr", "ssim", "seconds", "max_abs_err", "nonfinite",
+                "out_of_domain", "geometry_seconds", "visibility_seconds"):
         assert col in rows[0]
-    combos = {(r["method"], r["geometry"], r["component"], r["region"]) for r in rows}
-    assert combos == {(m, g, c, r) for m in METHODS for g in GEOMETRIES
+    combos = {(r["method"], r["geometry"], r["prior"], r["component"], r["region"])
+              for r in rows}
+    assert combos == {(m, g, "shapes", c, r) for m in METHODS for g in GEOMETRIES
                       for c in COMPONENTS for r in REGIONS}
-    # 2 lights x 1 colour x 2 views x 3 x 3 x 5 x 3
-    assert len(rows) == 2 * 2 * 3 * 3 * 5 * 3
+    # 2 lights x 1 colour x 2 views x 3 methods x 4 geometries x 5 x 3
+    assert len(rows) == 2 * 2 * 3 * 4 * 5 * 3
     assert (out / "metrics.json").is_file() and (out / "report.html").is_file()
 
 
@@ -184,7 +200,7 @@ def test_corrupt_cache_entry_is_rebuilt(tmp_path):
     cfg = fake_config(tmp_path, sweeps=False)
     fb = FakeBackend()
     run(cfg, tmp_path / "o1", backend=fb, progress=False, log=lambda m: None)
-    assert (fb.dataset_builds, fb.nerf_trainings) == (1, 1)
+    assert (fb.dataset_builds, fb.nerf_trainings) == (1, 2)  # nerf and nerf+depth
     ckpts = list((tmp_path / "cache" / "nerf").glob("*/model.ckpt"))
     ckpts[0].write_bytes(b"truncated")
     fb2 = FakeBackend()
@@ -200,7 +216,7 @@ def test_report_images_all_exist(one_run):
     assert len(srcs) > 20
     missing = [s for s in srcs if not (out / s).is_file()]
     assert not missing, f"report.html images missing: {missing[:5]}"
-    for needed in ("images/speed_accuracy.png", "images/nerf_training.png",
+    for needed in ("images/speed_accuracy.png", "images/training_nerf.png",
                    "images/failure_az90.png"):
         assert needed in srcs
 
@@ -213,7 +229,81 @@ def test_sweeps_cover_their_grid_and_count_invalid(one_run):
     assert light == {(90.0, 1.5), (90.0, 20.0), (0.0, 1.5), (0.0, 20.0)}
     assert sw["invalid"] == 0
     # the NeRF's own view is scored on the cells under its training light and colour
-    assert [d["cell"] for d in res["cells"] if "nerf_view" in d] == ["a__y__v000", "a__y__v001"]
+    assert [d["cell"] for d in res["cells"] if d["nerf_view"]] == ["a__y__v000", "a__y__v001"]
     assert {r["sweep"] for r in sw["rows"]} == {"light", "shininess", "depth_noise",
                                                  "camera_elevation", "resolution",
                                                  "degenerate", "nerf_budget"}
+
+
+def _without_timing(out: Path) -> list[dict[str, str]]:
+    from validation.evaluate import TIMING_COLUMNS
+
+    with open(out / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS}
+                for r in csv.DictReader(f)]
+
+
+def test_dask_workers_give_the_serial_metrics(tmp_path):
+    """Two local Dask worker processes (127.0.0.1) give metrics.csv equal to the serial
+    run's apart from the timing columns; the cells ran in both workers."""
+    import json
+    import sys
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the fake, to the workers
+    cfg = fake_config(tmp_path, sweeps=False)
+    run(cfg, tmp_path / "serial", backend=FakeBackend(), progress=False, log=lambda m: None)
+    run(cfg, tmp_path / "dask", backend=FakeBackend(), progress=False, log=lambda m: None,
+        workers=2)
+    serial, dask = _without_timing(tmp_path / "serial"), _without_timing(tmp_path / "dask")
+    assert serial == dask and len(serial) > 100
+    docs = [json.loads(p.read_text()) for p in (tmp_path / "dask" / "cells").glob("*.json")]
+    assert len({d["data"]["worker"] for d in docs}) >= 1
+    # the twin: one approx shadow value off by 0.01 (a worker that measured differently)
+    # is seen by the comparison, so equality is not vacuous
+    class Off(FakeBackend):
+        def relight(self, scene, camera, k, method, geometry, prior="shapes"):
+            out = super().relight(scene, camera, k, method, geometry, prior)
+            if method == "approx":
+                out["shadow"] = out["shadow"].copy()
+                out["shadow"][0, 0] += 0.01
+            return out
+
+    run(cfg, tmp_path / "other", backend=Off(), progress=False, log=lambda m: None)
+    assert _without_timing(tmp_path / "other") != serial
+
+
+def test_views_geometry_errors_and_split_reach_the_outputs(one_run):
+    import json
+
+    out, _ = one_run
+    doc = json.loads((out / "metrics.json").read_text())
+    assert [v["name"] for v in doc["views"]] == ["v000", "v001"]
+    assert all(v["angle_deg"] >= 5.0 for v in doc["views"])
+    err = doc["cells"][0]["geometry_errors"]
+    # the fake NeRF: normals 10 degrees off, depth 4.2 against 4.0 (5 %)
+    assert err["nerf"]["normal_deg"] == pytest.approx(10.0)
+    assert err["nerf+depth"]["depth_rel"] == pytest.approx(0.05)
+    html = (out / "report.html").read_text()
+    for text in ("Where the error comes from", "training inputs", "shading model",
+                 "mean normal angle", "first light", "256-spp"):
+        assert text in html
+
+
+def test_existing_scheduler_gives_the_serial_metrics(tmp_path):
+    """``scheduler=ADDRESS``: an existing cluster (here one on 127.0.0.1, stopped at the
+    end) runs the cells; the metrics are the serial run's."""
+    import sys
+
+    import cloudpickle
+    from distributed import LocalCluster
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    cfg = fake_config(tmp_path, sweeps=False)
+    run(cfg, tmp_path / "serial", backend=FakeBackend(), progress=False, log=lambda m: None)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        run(cfg, tmp_path / "sched", backend=FakeBackend(), progress=False,
+            log=lambda m: None, scheduler=cluster.scheduler_address)
+    assert _without_timing(tmp_path / "sched") == _without_timing(tmp_path / "serial")
