@@ -1,6 +1,6 @@
 """Recovery errors and time of ``relight fit`` on scenes it was not tuned on.
 
-    python benchmarks/fit.py [--scenes S.toml ...] [--views 30] [--res 100]
+    python -m benchmarks.fit [--scenes S.toml ...] [--views 30] [--res 100]
                              [--data DIR --ckpt CKPT [--truth SCENE.toml]]
 
 For each scene (default: benchmarks/nerf_scene.toml, scenes/test_moved_sphere.toml,
@@ -25,11 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from core.cameras import DEFAULT_ANGLE_X, Camera, hemisphere_views
+from core.scene import load_scene
 
-from core.cameras import DEFAULT_ANGLE_X, Camera, hemisphere_views  # noqa: E402
-from core.scene import load_scene  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 SCENES = ["benchmarks/nerf_scene.toml", "scenes/test_moved_sphere.toml",
           "scenes/test_raised_plane.toml", "scenes/test_low_light.toml"]
