@@ -30,7 +30,7 @@ import numpy as np
 from core.scene import Scene
 from relight import methods
 from relight.arrays import Kind, to_numpy
-from relight.params import ANALYTIC, N_LABELS, PRIORS
+from relight.params import ANALYTIC, PRIORS, n_labels
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 OUTPUTS = (*COMPONENTS, "mask")
@@ -75,9 +75,10 @@ def _labels(a, want: tuple, n_labels: int) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.uint8)
 
 
-def _prepare(rays_o, rays_d, maps: dict, k: int):
+def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
     """Validated numpy views: (o, d, maps, lead shape, kind); ``maps`` holds the given
-    per-ray inputs by name (depth, opacity, visibility (...), normal (..., 3), labels)."""
+    per-ray inputs by name (depth, opacity, visibility (...), normal (..., 3), labels, ids
+    below ``labels``)."""
     d, kind = to_numpy(rays_d, "rays_d")
     o, _ = to_numpy(rays_o, "rays_o")
     if d.ndim < 1 or d.shape[-1] != 3:
@@ -98,7 +99,7 @@ def _prepare(rays_o, rays_d, maps: dict, k: int):
         if a is None:
             continue
         if name == "labels":
-            out[name] = _labels(a, lead, N_LABELS)
+            out[name] = _labels(a, lead, labels)
         elif name == "normal":
             out[name] = _map(a, name, d.shape, dtype)
         else:
@@ -158,8 +159,9 @@ def relight(scene: Scene, rays_o, rays_d, *, depth=None, opacity=None, normal=No
     (snap onto them), ``centre`` (the depth point, the sphere's centre for its normal, the
     sphere for the shadow ray) or ``none``, which needs ``normal`` (..., 3), ``labels`` (...)
     object ids and ``visibility`` (...) in [0, 1] from the source. Raises ValueError, naming
-    the argument, for a wrong scene, method, prior, shape, supersample, a missing or
-    superfluous prior input, or non-finite/out-of-range values.
+    the argument, for a wrong scene (``approx`` and ``stylized`` take one sphere only; on
+    other scenes ``exact`` takes analytic geometry or prior ``none``), method, prior, shape,
+    supersample, a missing or superfluous prior input, or non-finite/out-of-range values.
     """
     if not isinstance(scene, Scene):
         raise ValueError(f"scene: expected a core.scene.Scene (see relight.load_scene), "
@@ -169,7 +171,8 @@ def relight(scene: Scene, rays_o, rays_d, *, depth=None, opacity=None, normal=No
     given = {"depth": depth, "opacity": opacity, "normal": normal, "labels": labels,
              "visibility": visibility}
     mode = _mode(m, prior, given)
-    o, d, maps, lead, kind = _prepare(rays_o, rays_d, given, k)
+    m.check_scene(scene, prior, depth is not None)
+    o, d, maps, lead, kind = _prepare(rays_o, rays_d, given, k, n_labels(scene))
     h, w = d.shape[0] // k, d.shape[1] // k
     out = allocate(h, w, d.dtype)
     m.run(scene, o, d, maps, mode, k, out)

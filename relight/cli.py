@@ -83,6 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise ValueError(f"prior: method {method.name} implements --prior "
                          f"{', '.join(method.priors)} only (it takes its geometry from its "
                          f"own tricks)")
+    method.check_scene(scene, prior, args.geometry != "analytic")
     source.check(prior)
     for w in method.domain_warnings(scene):
         print(f"{PROG}: warning: {w}", file=sys.stderr)

@@ -6,7 +6,10 @@ so changing the light or a colour never recompiles. Index names below are the la
 Materials are also a table indexed by object id (DESIGN.md: 0 nothing, 1 the first sphere,
 2 the plane, 3, 4, ... other objects): row ``i`` holds rho (3), the Phong factor
 k_s (N + 2)/(2 pi) (0: Lambertian) and N, at ``MAT + i * MAT_STRIDE``; ``material(i)`` gives
-the index of row i's first value. More objects add rows (``N_LABELS``), nothing else.
+the index of row i's first value. A scene of more objects (`n_labels`) adds rows 3, 4, ...
+(the other spheres, then the meshes, `core.scene.Scene.objects`) right after row 2, so the
+packed array grows by 5 values per object and a method's extra constants (``extra``, at
+``N_BASE``) exist only for one-sphere scenes, the only ones their methods accept.
 
 Geometry modes (how a sample's point, normal and visibility are found), passed to every
 kernel as one integer: ``ANALYTIC`` (no depth: intersect the known shapes), then the depth
@@ -38,8 +41,8 @@ UNIT_TOL = 31  # |d|^2 within this of 1 counts as unit length (skips a sqrt and 
 # material table by object id: rho r, g, b, Phong factor, exponent N
 MAT, MAT_STRIDE = 32, 5
 M_R, M_G, M_B, M_PHONG, M_N = 0, 1, 2, 3, 4  # offsets within a row
-N_LABELS = 3  # ids 0 (nothing: black), 1 (sphere), 2 (plane)
-N_BASE = MAT + N_LABELS * MAT_STRIDE
+N_LABELS = 3  # ids 0 (nothing: black), 1 (first sphere), 2 (plane): one sphere's table
+N_BASE = MAT + N_LABELS * MAT_STRIDE  # a method's extra constants start here (one sphere only)
 
 ANALYTIC, SHAPES, CENTRE, NONE = 0, 1, 2, 3
 PRIORS = {"shapes": SHAPES, "centre": CENTRE, "none": NONE}
@@ -50,17 +53,30 @@ def material(label: int) -> int:
     return MAT + label * MAT_STRIDE
 
 
+def n_labels(scene: Scene) -> int:
+    """Rows of ``scene``'s material table: ids 0 (nothing) .. the last object's."""
+    return len(scene.objects()) + 1
+
+
 def materials(scene: Scene) -> list[float]:
-    """The material table's values, (N_LABELS * MAT_STRIDE,), rows by object id."""
-    sp, pl = scene.sphere, scene.plane
-    phong = sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi)
-    return [0.0, 0.0, 0.0, 0.0, 1.0,  # 0: nothing
-            *sp.albedo, phong, sp.shininess,  # 1: the sphere
-            *pl.albedo, 0.0, 1.0]  # 2: the plane (Lambertian)
+    """The material table's values, (n_labels(scene) * MAT_STRIDE,), rows by object id: 0
+    nothing (black), then `Scene.objects` in id order; the plane is Lambertian."""
+    vals = [0.0, 0.0, 0.0, 0.0, 1.0]
+    for ob in scene.objects():
+        if ob.kind == "plane":
+            vals += [*ob.shape.albedo, 0.0, 1.0]
+        else:
+            s = ob.shape
+            vals += [*s.albedo, s.specular * (s.shininess + 2.0) / (2.0 * np.pi), s.shininess]
+    return vals
 
 
 def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.ndarray:
-    """(N_BASE + len(extra),) array of ``dtype`` holding the scene; ``extra`` is appended."""
+    """(N_BASE + 5 (n_labels - 3) + len(extra),) array of ``dtype`` holding the scene;
+    ``extra`` (one-sphere scenes only) is appended at ``N_BASE``."""
+    if extra is not None and not scene.is_single_sphere:
+        raise ValueError("scene: a method's extra constants are defined for one sphere on "
+                         "the plane only")
     sp, pl, li, am = scene.sphere, scene.plane, scene.light, scene.ambient
     base = [*sp.center, sp.radius, *sp.albedo, sp.specular, sp.shininess,
             pl.height, pl.extent, *pl.albedo,
@@ -68,7 +84,7 @@ def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.
             0.0, 1.0, 0.5, 2.0, 1.0 / np.pi, sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi),
             1e-6, 1.0, 1e-6 if np.dtype(dtype) == np.float32 else 1e-12,
             *materials(scene)]
-    assert len(base) == N_BASE
+    assert len(base) == N_BASE + (n_labels(scene) - N_LABELS) * MAT_STRIDE
     vals = np.asarray(base, dtype=np.float64)
     if extra is not None:
         vals = np.concatenate([vals, np.asarray(extra, dtype=np.float64)])

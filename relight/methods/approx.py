@@ -11,6 +11,10 @@ Per sub-sample ray (decisions from `relight.tricks`):
 ``shadow`` holds that visibility on the sphere (the trick's own soft estimate, also where
 n.l <= 0) and 0/1 on the plane. Its domain: a distant light above the sphere's top
 (`domain_warnings`); outside it the output stays finite, only less accurate.
+Defined for one sphere on the plane only: the view cone, the terminator plane and the shadow
+ellipse are those of the single known sphere, and no such trick exists for a second sphere
+or a mesh, so any other scene is refused (ValueError naming ``scene``; the CLI exits 2)
+rather than silently shaded as if it held one sphere (a warning would still be wrong output).
 """
 
 from __future__ import annotations

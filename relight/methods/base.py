@@ -58,7 +58,7 @@ from core.scene import Scene
 from relight.intersect import unit
 from relight.jit import KERNEL, SCALAR
 from relight.methods.store import add, store, store_sample
-from relight.params import ANALYTIC, INV_SAMPLES, NONE, ONE, ZERO
+from relight.params import ANALYTIC, INV_SAMPLES, NONE, ONE, PRIORS, ZERO
 
 
 @njit(**SCALAR)
@@ -146,6 +146,27 @@ class KernelMethod:
     domain_warnings: Callable[[Scene], list[str]]
     priors: tuple[str, ...] = ("shapes",)  # depth priors the method implements
     summary: str = ""
+    # scenes that are not one sphere on the plane: None refuses them (the method is defined
+    # for one sphere); else the renderer of analytic geometry for any scene,
+    # (scene, o, d, k, out) -> None filling `relight.api.allocate`'s arrays, with depth only
+    # ``any_priors`` accepted (the depth priors that take no shape from the scene file)
+    any_scene: Callable[..., None] | None = None
+    any_priors: tuple[str, ...] = ()
+
+    def check_scene(self, scene: Scene, prior: str, with_depth: bool) -> None:
+        """ValueError, one line naming ``scene`` or ``prior``, where this method is not
+        defined for ``scene`` (module docstring of `relight.methods.exact`)."""
+        if scene.is_single_sphere:
+            return
+        n = len(scene.objects())
+        if self.any_scene is None:
+            raise ValueError(f"scene: method {self.name!r} is defined for one sphere on the "
+                             f"plane only (its tricks are sphere-only); this scene has {n} "
+                             f"objects; use method 'exact'")
+        if with_depth and prior not in self.any_priors:
+            raise ValueError(f"prior: {prior!r} uses the scene file's single sphere; on a "
+                             f"scene of {n} objects method {self.name!r} takes prior "
+                             f"{', '.join(self.any_priors)} only")
 
     def run(self, scene: Scene, o: np.ndarray, d: np.ndarray, maps: dict, mode: int, k: int,
             out: dict[str, np.ndarray]) -> None:
@@ -156,6 +177,12 @@ class KernelMethod:
         (H*k, W*k, 3), each optional (no opacity: 1 wherever depth > 0); ``mode`` a
         `relight.params` geometry mode.
         """
+        if not scene.is_single_sphere and mode == ANALYTIC:
+            self.check_scene(scene, "shapes", False)
+            self.any_scene(scene, o, d, k, out)
+            return
+        if not scene.is_single_sphere:
+            self.check_scene(scene, next(p for p, v in PRIORS.items() if v == mode), True)
         prm = self.params(scene, d.dtype, d)
         prm[INV_SAMPLES] = 1.0 / (k * k)
         dummy = np.zeros((1, 1), d.dtype)

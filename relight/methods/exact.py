@@ -13,6 +13,11 @@ Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Met
   - ``NONE``: the depth point, the source's normal (normalised; a zero normal shades as
     ambient only), the material of the source's label (the packed table), and the source's
     visibility in [0, 1] multiplying E; nothing from the scene's shapes.
+Scenes other than one sphere on the plane (several spheres, meshes): analytic geometry is
+`relight.shapes.exact.render_exact` (closed-form spheres with mutual shadows, meshes by ray
+casting through a BVH), prior ``none`` works as above with one material row per object
+(labels 3, 4, ... the other spheres, then the meshes); priors ``shapes`` and ``centre`` are
+refused (they snap onto, or take the normal and shadow from, the single known sphere).
 Shading: `relight.shading.shade` (a sphere point of ``ANALYTIC``/``SHAPES`` is lit exactly
 where n.l > 0, its self-shadow; plane points test the shadow segment against the sphere).
 """
@@ -131,6 +136,13 @@ def sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, label, vis, prm):
     return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, lit
 
 
+def any_scene(scene: Scene, o, d, k: int, out: dict) -> None:
+    """Analytic geometry on any scene: `relight.shapes.exact.render_exact` into ``out``."""
+    from relight.shapes.exact import render_exact
+
+    render_exact(scene, o, d, k, out=out)
+
+
 def domain_warnings(scene: Scene) -> list[str]:
     """``exact`` is the model itself: valid for every scene the contract accepts."""
     return []
@@ -143,4 +155,6 @@ METHOD = KernelMethod(
     domain_warnings=domain_warnings,
     priors=("shapes", "centre", "none"),
     summary="the contract's shading model in closed form (ray-sphere, ray-plane, shadow ray)",
+    any_scene=any_scene,
+    any_priors=("none",),
 )

@@ -23,6 +23,9 @@ values): composite = decode(display); ambient = decode(0.2 x flat colour), the r
 shadow floor; diffuse = decode(display without highlight) - ambient; specular = composite -
 decode(display without highlight); so ambient + diffuse + specular = composite. ``shadow`` is
 sigmoid(20 dist) on the sphere and 0/1 (inside/outside the ellipse) on the plane.
+Defined for one sphere on the plane only: the view cone, the terminator plane and the shadow
+ellipse are the single known sphere's, so any other scene (more spheres, meshes) is refused
+(ValueError naming ``scene``; the CLI exits 2), not shaded as if it held one sphere.
 """
 
 from __future__ import annotations

@@ -139,8 +139,14 @@ def cast(scene: Scene, rays_o, rays_d) -> tuple[np.ndarray, np.ndarray]:
     return mask, depth
 
 
-def render_exact(scene: Scene, rays_o, rays_d, k: int = 1) -> dict[str, np.ndarray]:
-    """Shade (H*k, W*k, 3) rays of ``scene`` into (H, W) components (module docstring)."""
+def render_exact(scene: Scene, rays_o, rays_d, k: int = 1,
+                 out: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Shade (H*k, W*k, 3) rays of ``scene`` into (H, W) components (module docstring).
+
+    ``out``: optional C-contiguous arrays to write the shading into instead of new float32
+    ones (`relight.api.allocate`'s: ambient, diffuse, specular, composite (H, W, 3), shadow
+    (H, W), one float dtype, mask (H, W) uint8); depth and normal are then float32 scratch,
+    returned with them."""
     if not isinstance(scene, Scene):
         raise ValueError(f"scene: expected a core.scene.Scene, got {type(scene).__name__}")
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 64:
@@ -154,10 +160,13 @@ def render_exact(scene: Scene, rays_o, rays_d, k: int = 1) -> dict[str, np.ndarr
                          f"{d.shape} and {o.shape}")
     p = pack_scene(scene)
     hh, ww = d.shape[0] // k, d.shape[1] // k
-    out = {c: np.zeros((hh, ww, 3), np.float32)
-           for c in ("ambient", "diffuse", "specular", "composite")}
-    out["shadow"] = np.zeros((hh, ww), np.float32)
-    out["mask"] = np.zeros((hh, ww), np.uint8)
+    if out is None:
+        out = {c: np.zeros((hh, ww, 3), np.float32)
+               for c in ("ambient", "diffuse", "specular", "composite")}
+        out["shadow"] = np.zeros((hh, ww), np.float32)
+        out["mask"] = np.zeros((hh, ww), np.uint8)
+    else:
+        out = dict(out)
     out["depth"] = np.zeros((hh, ww), np.float32)
     out["normal"] = np.zeros((hh, ww, 3), np.float32)
     b = p.bvh
