@@ -10,7 +10,10 @@ against the closed form on two spheres.
 Speed at ``speed-res`` square, k = 1, float32 camera rays, analytic geometry: the full
 ``exact`` (every component, shadow rays included) and its ray casting alone (first hits,
 `relight.shapes.exact.cast`), median and best of ``repeats`` calls after a warm-up, with the
-load average and numba's thread count (timings on a shared machine are noisy).
+load average and numba's thread count (timings on a shared machine are noisy); and the
+library's entry point ``relight.relight(scene, o, d, method="exact")``, which runs the
+single-sphere kernel (`relight.methods.exact`) on ``default`` and ``render_exact`` into its
+own outputs on the others.
 """
 
 from __future__ import annotations
@@ -104,6 +107,7 @@ def main() -> int:
     a = p.parse_args()
     import numba
 
+    from relight import relight
     from relight.shapes.exact import cast, render_exact
     from relight.shapes.pack import _BVH_CACHE, pack_scene
 
@@ -118,18 +122,19 @@ def main() -> int:
                  a.speed_res, a.speed_res, name="speed")
     o, d = (x.astype(np.float32) for x in cam.rays(1))
     print(f"\nspeed, {a.speed_res}x{a.speed_res}, k = 1, ms (median / best of {a.repeats})")
-    print("| scene | exact, all components | ray casting only | BVH build |")
-    print("|---|---|---|---|")
+    print("| scene | exact, all components | ray casting only | BVH build | relight.relight |")
+    print("|---|---|---|---|---|")
     for name in ("default", "two_spheres", "torus"):
         scene = load_scene(ROOT / "scenes" / f"{name}.toml")
         full = timed(lambda s=scene: render_exact(s, o, d, 1), a.repeats)
         only = timed(lambda s=scene: cast(s, o, d), a.repeats)
+        api = timed(lambda s=scene: relight(s, o, d, method="exact"), a.repeats)
         _BVH_CACHE.clear()
         t = time.perf_counter()
         pack_scene(scene)
         build = 1e3 * (time.perf_counter() - t)
         print(f"| {name} | {full[0]:.1f} / {full[1]:.1f} | {only[0]:.1f} / {only[1]:.1f} | "
-              f"{build:.1f} |", flush=True)
+              f"{build:.1f} | {api[0]:.1f} / {api[1]:.1f} |", flush=True)
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
     return 0
 
