@@ -56,7 +56,7 @@ def test_exact_on_any_scene_matches_mitsuba(mitsuba):
         p = psnr(ref["composite"], ours["composite"], "composite")
         assert p >= FLOOR, f"{cam.name}: composite {p:.1f} dB < {FLOOR} dB"
         assert ours["composite"].dtype == np.float32 and ours["mask"].dtype == np.uint8
-        assert ours["composite"].shape == (cam.height, cam.width, 3)
+        assert ours["composite"].shape == ref["composite"].shape
         assert set(np.unique(ref["mask"])) <= set(np.unique(ours["mask"]))
         assert np.mean(ours["mask"] == ref["mask"]) >= 0.98, cam.name
 
