@@ -10,7 +10,9 @@ stream, kept when >= 5 deg from every training camera of ``DATA/transforms_train
 The scene is relit to ``--light`` with the mesh recoloured to ``--albedo`` and compared with
 Mitsuba (`reference.renderer`) at the same k. Prints the composite PSNR per view (display
 values), per object region of the reference's mask (pixel-centre ids; ``labels wrong`` = the
-pixels whose learned label differs), the plane in the reference's shadow (contact shadows)
+pixels whose learned label differs), the plane seen through the mesh's hole (plane points
+within the mesh's smallest vertex distance from its axis; for a torus, its hole), the plane in
+the reference's shadow (contact shadows)
 and analytic ``exact`` on the same views as a control, with the load average.
 """
 
@@ -35,6 +37,18 @@ def psnr_on(ref: np.ndarray, ours: np.ndarray, where: np.ndarray) -> float:
     a, b = srgb_encode(ref)[where], srgb_encode(ours)[where]
     mse = float(np.mean((a.astype(np.float64) - b) ** 2))
     return float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
+
+
+def hole(scene, cam: Camera, k: int, ref: dict) -> np.ndarray:
+    """(h, w) plane pixels of ``ref`` whose point lies inside the first mesh's hole: closer
+    to its vertical axis (through ``translate``) than any of its vertices."""
+    m = scene.meshes[0]
+    v = np.asarray(m.vertices, np.float64)
+    c = np.asarray(m.translate, np.float64)[:2]
+    inner = float(np.linalg.norm(v[:, :2] - c, axis=1).min())
+    o, d = cam.rays(1)
+    p = o + ref["depth"][..., None] * d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return (ref["mask"] == 2) & (np.linalg.norm(p[..., :2] - c, axis=-1) < inner)
 
 
 def held_out(data: str, n: int, res: int) -> list[Camera]:
@@ -77,7 +91,7 @@ def main() -> int:
     cams = held_out(a.data, a.views, a.res)
     print(f"load average {os.getloadavg()[0]:.2f}; {len(cams)} views {a.res}x{a.res}, "
           f"k = {a.k}, light {a.light}, mesh albedo {a.albedo}")
-    cols = ["composite", "analytic exact", *names.values(), "labels wrong", "plane shadow"]
+    cols = ["composite", "analytic exact", *names.values(), "labels wrong", "hole", "plane shadow"]
     print("| view | " + " | ".join(cols) + " | label agree |")
     print("|---|" + "---|" * (len(cols) + 1))
     for cam in cams:
@@ -94,6 +108,7 @@ def main() -> int:
                psnr_on(ref["composite"], exact["composite"], everything)]
         row += [psnr_on(ref["composite"], ours["composite"], m == i) for i in names]
         row.append(psnr_on(ref["composite"], ours["composite"], ours["mask"] != m))
+        row.append(psnr_on(ref["composite"], ours["composite"], hole(scene, cam, a.k, ref)))
         row.append(psnr_on(ref["composite"], ours["composite"], (m == 2) & (ref["shadow"] < 0.5)))
         agree = float(np.mean(ours["mask"] == m))
         print(f"| {cam.name} | " + " | ".join(f"{v:.1f}" for v in row) + f" | {agree:.3f} |",
