@@ -1,4 +1,4 @@
-"""Analytic relighting of the sphere-on-a-plane scene.
+"""Analytic relighting of the sphere-on-a-plane scene, and of any scene with ``exact``.
 
     >>> import relight
     >>> scene = relight.load_scene("scenes/default.toml")
@@ -9,6 +9,12 @@
     >>> relight.relight(scene, o, d, depth=depth, prior="centre")  # depth point, known centre
     >>> relight.relight(scene, o, d, depth=depth, prior="none", normal=n, labels=ids,
     ...                 visibility=transmittance)                # nothing from the shapes
+
+Scenes of several spheres or meshes: ``exact`` with analytic geometry runs
+`relight.shapes.exact.render_exact` (BVH ray casting; the single-sphere kernel stays for one
+sphere), with depth it takes prior ``none`` only (one material row per object id); ``approx``
+and ``stylized`` (sphere-only tricks) and priors ``shapes``/``centre`` refuse them
+(ValueError naming ``scene`` or ``prior``).
 
 API: `relight.relight` (contract in `relight.api`), `relight.load_scene`
 (= `core.scene.load_scene`), `relight.methods` (registry: ``get``, ``names``, ``register``),
