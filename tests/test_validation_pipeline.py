@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import re
 from pathlib import Path
 
@@ -27,6 +28,9 @@ class FakeBackend:
 
     def reference(self, scene: Scene):
         return {"scene": scene}
+
+    def set_threads(self, n: int) -> None:
+        self.threads = n
 
     def _paint(self, scene: Scene, camera: Camera) -> dict[str, np.ndarray]:
         h, w = camera.h, camera.w
@@ -259,6 +263,9 @@ def test_dask_workers_give_the_serial_metrics(tmp_path):
     assert serial == dask and len(serial) > 100
     docs = [json.loads(p.read_text()) for p in (tmp_path / "dask" / "cells").glob("*.json")]
     assert len({d["data"]["worker"] for d in docs}) >= 1
+    # each worker took its share of this host's cores, not all of them
+    share = max(1, len(os.sched_getaffinity(0)) // 2)
+    assert {d["data"]["process"]["threads"] for d in docs} == {share}
     # the twin: one approx shadow value off by 0.01 (a worker that measured differently)
     # is seen by the comparison, so equality is not vacuous
     class Off(FakeBackend):
@@ -306,3 +313,38 @@ def test_existing_scheduler_gives_the_serial_metrics(tmp_path):
         run(cfg, tmp_path / "sched", backend=FakeBackend(), progress=False,
             log=lambda m: None, scheduler=cluster.scheduler_address)
     assert _without_timing(tmp_path / "sched") == _without_timing(tmp_path / "serial")
+
+
+def _views_per_worker(order) -> tuple[int, int]:
+    """(most views one worker builds, most workers one view is built by)."""
+    views: dict[str, set] = {}
+    built: dict[str, set] = {}
+    for c, w in order:
+        views.setdefault(w, set()).add(c.camera.name)
+        built.setdefault(c.camera.name, set()).add(w)
+    return max(len(v) for v in views.values()), max(len(v) for v in built.values())
+
+
+def test_cells_go_to_workers_in_whole_views(tmp_path):
+    """3 views x 2 cells on 2 workers: 3 cells each, in view order; a worker meets at most
+    2 views and a view at most 2 workers. The twin: handing cells out in turn (round
+    robin) puts every view on both workers, which the same count sees."""
+    from validation.cases import matrix_cameras, matrix_cells
+    from validation.executors import assign
+
+    cfg = fake_config(tmp_path, sweeps=False, views=3)
+    base = Scene()
+    backend = FakeBackend()
+    cams = matrix_cameras(cfg, backend.training_views(cfg.training.views,
+                                                      cfg.training.seed))
+    cells = matrix_cells(cfg, base, cams)
+    order = assign(cells, ["tcp://a:1", "tcp://a:2"])
+    assert sorted(c.name for c, _ in order) == sorted(c.name for c in cells)
+    per = {w: [c for c, x in order if x == w] for w in ("tcp://a:1", "tcp://a:2")}
+    assert abs(len(per["tcp://a:1"]) - len(per["tcp://a:2"])) <= 1
+    for run_ in per.values():  # each worker's cells in view order, no view revisited
+        names = [c.camera.name for c in run_]
+        assert names == sorted(names, key=names.index) and len(set(names)) <= 2
+    assert _views_per_worker(order) == (2, 2)
+    robin = [(c, f"tcp://a:{1 + i % 2}") for i, c in enumerate(cells)]
+    assert _views_per_worker(robin) == (3, 2)

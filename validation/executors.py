@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
+from collections import Counter
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,10 +48,21 @@ class Spec:
     train_light: tuple[float, float, float]
     train_albedo: tuple[float, float, float]
     threads: int = 0  # per-process compute threads (0: leave as they are)
+    host_threads: dict[str, int] = field(default_factory=dict, compare=False)  # Dask
     models: dict[str, Any] = field(default_factory=dict, compare=False)  # preloaded
 
 
 _CONTEXTS: dict[tuple[str, int], Context] = {}
+_THREADS: dict[str, int] = {}  # {"n": compute threads this process was set to}
+
+
+def set_threads(backend: Backend, n: int) -> None:
+    """Give this process ``n`` compute threads (numba, Dr.Jit, torch) once; 0 leaves them.
+    Dask's nanny starts workers with OMP_NUM_THREADS=1 (torch single-threaded) while numba
+    and Dr.Jit still take every core: each worker gets its share of the host instead."""
+    if n and _THREADS.get("n") != n and hasattr(backend, "set_threads"):
+        backend.set_threads(n)
+        _THREADS["n"] = n
 
 
 def context(spec: Spec) -> Context:
@@ -59,8 +72,7 @@ def context(spec: Spec) -> Context:
     ctx = _CONTEXTS.get(key)
     if ctx is None:
         b = spec.backend
-        if spec.threads and hasattr(b, "set_threads"):
-            b.set_threads(spec.threads)
+        set_threads(b, _threads(spec))
         models = {s: spec.models.get(s) or b.load_nerf(Path(p))
                   for s, p in spec.checkpoints.items()}
         geo = Geometry(b, b.reference(spec.base), models, Path(spec.work), spec.run_key)
@@ -81,30 +93,74 @@ def _save_images(spec: Spec):
 
 
 def run_cell(spec: Spec, cell: Cell, folder: str) -> dict[str, Any]:
-    """The saved document of ``cell`` under ``folder``, evaluating it first if absent."""
+    """The saved document of ``cell`` under ``folder``, evaluating it first if absent.
+    ``doc["process"]``: where and when it ran (pid, wall-clock start/end, seconds spent
+    building this process's context first, compute threads)."""
     store = JsonStore(folder, spec.run_key)
     doc = store.load(cell.name)
     if doc is None:
-        doc = evaluate(cell, context(spec), _save_images(spec) if cell.grid else None)
+        start = time.time()
+        t0 = time.perf_counter()
+        ctx = context(spec)
+        ctx_s = time.perf_counter() - t0
+        doc = evaluate(cell, ctx, _save_images(spec) if cell.grid else None)
         doc["cell"] = cell.name
         doc["grid"] = cell.grid
         doc["worker"] = os.getpid()
+        doc["process"] = {"pid": os.getpid(), "start": start, "end": time.time(),
+                          "context_s": ctx_s, "threads": _THREADS.get("n", 0)}
         store.save(cell.name, doc)
     return doc
 
 
-def interleave_views(cells: list[Cell]) -> list[Cell]:
-    """The cells in the order workers should start them: the first cell of every view, then
-    the second of every view, ... so that concurrent workers build different views'
-    geometry instead of waiting on one view's lock."""
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _host(address: str) -> str:
+    return address.rsplit(":", 1)[0]
+
+
+def host_threads(client) -> dict[str, int]:
+    """{worker address: compute threads}: each host's cores shared evenly among the task
+    threads of its workers (at least 1)."""
+    info = client.scheduler_info(n_workers=-1)["workers"]
+    cores = client.run(_cores)
+    per_host: Counter[str] = Counter()
+    for a, w in info.items():
+        per_host[_host(a)] += w.get("nthreads", 1)
+    return {a: max(1, c // max(1, per_host[_host(a)])) for a, c in cores.items()}
+
+
+def _threads(spec: Spec) -> int:
+    """This process's compute threads: ``spec.threads``, else its host's share when it is
+    a Dask worker (a worker the nanny restarts finds its host's value too), else 0."""
+    if spec.threads or not spec.host_threads:
+        return spec.threads
+    try:
+        from distributed import get_worker
+
+        return spec.host_threads.get(_host(get_worker().address), 0)
+    except (ImportError, ValueError):
+        return 0
+
+
+def assign(cells: list[Cell], workers: list[str]) -> list[tuple[Cell, str]]:
+    """(cell, preferred worker) in the order to run them: the view-major ``cells`` cut into
+    one contiguous run per worker, as equal in length as can be, so that each view's
+    geometry is built by one worker and found in its memory for the view's next cells (a
+    view cut between two runs is built by the worker that starts it, at once, and loaded
+    by the other when it gets there). Each run is in view order."""
     by_view: dict[tuple, list[Cell]] = {}
     for c in cells:
         by_view.setdefault((c.camera.name, c.camera.w, c.k), []).append(c)
-    queues = list(by_view.values())
-    out = []
-    for i in range(max((len(q) for q in queues), default=0)):
-        out += [q[i] for q in queues if i < len(q)]
-    return out
+    ordered = [c for q in by_view.values() for c in q]
+    n = max(1, len(workers))
+    bounds = [round(i * len(ordered) / n) for i in range(n + 1)]
+    return [(c, workers[i]) for i in range(n) for c in ordered[bounds[i]:bounds[i + 1]]]
 
 
 @contextlib.contextmanager
@@ -144,10 +200,16 @@ def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
     elif todo:
         from distributed import as_completed
 
+        threads = host_threads(client)
+        workers = sorted(threads)
+        spec = replace(spec, host_threads={_host(a): n for a, n in threads.items()})
         spec_f = client.scatter(spec, broadcast=True)
+        # a worker killed mid-run hands its cells to the others (loose preference)
         futures = {client.submit(run_cell, spec_f, c, str(folder), pure=False,
-                                 priority=-rank, key=f"{desc}-{spec.run_key}-{c.name}"): c
-                   for rank, c in enumerate(interleave_views(todo))}
+                                 workers=[w], allow_other_workers=True,
+                                 priority=len(todo) - rank,
+                                 key=f"{desc}-{spec.run_key}-{c.name}"): c
+                   for rank, (c, w) in enumerate(assign(todo, workers))}
         for fut in as_completed(futures):
             c = futures[fut]
             docs[c.name] = fut.result()
