@@ -315,36 +315,22 @@ def test_existing_scheduler_gives_the_serial_metrics(tmp_path):
     assert _without_timing(tmp_path / "sched") == _without_timing(tmp_path / "serial")
 
 
-def _views_per_worker(order) -> tuple[int, int]:
-    """(most views one worker builds, most workers one view is built by)."""
-    views: dict[str, set] = {}
-    built: dict[str, set] = {}
-    for c, w in order:
-        views.setdefault(w, set()).add(c.camera.name)
-        built.setdefault(c.camera.name, set()).add(w)
-    return max(len(v) for v in views.values()), max(len(v) for v in built.values())
-
-
-def test_cells_go_to_workers_in_whole_views(tmp_path):
-    """3 views x 2 cells on 2 workers: 3 cells each, in view order; a worker meets at most
-    2 views and a view at most 2 workers. The twin: handing cells out in turn (round
-    robin) puts every view on both workers, which the same count sees."""
+def test_each_views_geometry_is_one_dask_job(tmp_path):
+    """3 views x 2 lights: one geometry job per view and source (oracle, nerf, nerf+depth),
+    9 in all, each listing that view's 2 cells; the twin: one per cell and source would be
+    18, the count the shared jobs halve."""
     from validation.cases import matrix_cameras, matrix_cells
-    from validation.executors import assign
+    from validation.executors import geometry_jobs
 
     cfg = fake_config(tmp_path, sweeps=False, views=3)
-    base = Scene()
     backend = FakeBackend()
     cams = matrix_cameras(cfg, backend.training_views(cfg.training.views,
                                                       cfg.training.seed))
-    cells = matrix_cells(cfg, base, cams)
-    order = assign(cells, ["tcp://a:1", "tcp://a:2"])
-    assert sorted(c.name for c, _ in order) == sorted(c.name for c in cells)
-    per = {w: [c for c, x in order if x == w] for w in ("tcp://a:1", "tcp://a:2")}
-    assert abs(len(per["tcp://a:1"]) - len(per["tcp://a:2"])) <= 1
-    for run_ in per.values():  # each worker's cells in view order, no view revisited
-        names = [c.camera.name for c in run_]
-        assert names == sorted(names, key=names.index) and len(set(names)) <= 2
-    assert _views_per_worker(order) == (2, 2)
-    robin = [(c, f"tcp://a:{1 + i % 2}") for i, c in enumerate(cells)]
-    assert _views_per_worker(robin) == (3, 2)
+    cells = matrix_cells(cfg, Scene(), cams)
+    jobs = geometry_jobs(cells)
+    assert sorted({j[-1] for j in jobs}) == ["nerf", "nerf+depth", "oracle"]
+    assert len(jobs) == 9 and len({j[0] for j in jobs}) == 3
+    assert all(len(users) == 2 and {c.camera.name for c in users} == {job[0]}
+               for job, users in jobs.items())
+    per_cell = sum(len({x.geometry for x in c.cases} - {"analytic"}) for c in cells)
+    assert per_cell == 18

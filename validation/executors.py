@@ -13,6 +13,13 @@ in one of three ways with one progress bar:
 - ``scheduler = ADDRESS``: an existing cluster (`dask scheduler` + `dask worker`, started
   from the repository root so that ``validation`` imports, and sharing this file system).
 
+On Dask each view's geometry per source (a NeRF render, the run's costliest step) is its own
+task, run before the cells and spread over the workers, so it is built once, by one worker,
+and the workers share that work evenly; a cell waits for its view's geometry and loads it
+from the work folder (only small dicts travel). Each worker process takes its host's share
+of the cores for numba, Dr.Jit and torch (`host_threads`): the nanny's OMP_NUM_THREADS=1
+alone would leave numba and Dr.Jit one thread per core in every worker.
+
 A worker killed mid-cell loses only that cell: Dask runs it again on another worker, and what
 it saved before (geometry, cache entries) is either complete or absent. The documents come
 back in the order of ``cells`` whichever way they ran, so the outputs are the same.
@@ -92,8 +99,9 @@ def _save_images(spec: Spec):
     return save
 
 
-def run_cell(spec: Spec, cell: Cell, folder: str) -> dict[str, Any]:
-    """The saved document of ``cell`` under ``folder``, evaluating it first if absent.
+def run_cell(spec: Spec, cell: Cell, folder: str, *after: Any) -> dict[str, Any]:
+    """The saved document of ``cell`` under ``folder``, evaluating it first if absent
+    (``after``: what Dask ran first, its view's geometry; unused).
     ``doc["process"]``: where and when it ran (pid, wall-clock start/end, seconds spent
     building this process's context first, compute threads)."""
     store = JsonStore(folder, spec.run_key)
@@ -148,19 +156,24 @@ def _threads(spec: Spec) -> int:
         return 0
 
 
-def assign(cells: list[Cell], workers: list[str]) -> list[tuple[Cell, str]]:
-    """(cell, preferred worker) in the order to run them: the view-major ``cells`` cut into
-    one contiguous run per worker, as equal in length as can be, so that each view's
-    geometry is built by one worker and found in its memory for the view's next cells (a
-    view cut between two runs is built by the worker that starts it, at once, and loaded
-    by the other when it gets there). Each run is in view order."""
-    by_view: dict[tuple, list[Cell]] = {}
+def geometry_jobs(cells: list[Cell]) -> dict[tuple, list[Cell]]:
+    """{(view name, w, h, k, source): the cells that need it}: each view's geometry, one
+    entry per source (``oracle``, each NeRF), in first-use order."""
+    from validation.evaluate import _source
+
+    jobs: dict[tuple, list[Cell]] = {}
     for c in cells:
-        by_view.setdefault((c.camera.name, c.camera.w, c.k), []).append(c)
-    ordered = [c for q in by_view.values() for c in q]
-    n = max(1, len(workers))
-    bounds = [round(i * len(ordered) / n) for i in range(n + 1)]
-    return [(c, workers[i]) for i in range(n) for c in ordered[bounds[i]:bounds[i + 1]]]
+        for src in dict.fromkeys(_source(x) for x in c.cases if x.geometry != "analytic"):
+            jobs.setdefault((c.camera.name, c.camera.w, c.camera.h, c.k, src), []).append(c)
+    return jobs
+
+
+def build_geometry(spec: Spec, cell: Cell, source: str) -> dict[str, Any]:
+    """Build (or find saved) ``source``'s maps of ``cell``'s view in this process, saved
+    under the run's work folder for every worker: {"pid", "seconds"} (nothing big travels)."""
+    t0 = time.perf_counter()
+    context(spec).geometry.maps(cell.camera, cell.k, source)
+    return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
 
 
 @contextlib.contextmanager
@@ -201,15 +214,23 @@ def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
         from distributed import as_completed
 
         threads = host_threads(client)
-        workers = sorted(threads)
         spec = replace(spec, host_threads={_host(a): n for a, n in threads.items()})
         spec_f = client.scatter(spec, broadcast=True)
-        # a worker killed mid-run hands its cells to the others (loose preference)
-        futures = {client.submit(run_cell, spec_f, c, str(folder), pure=False,
-                                 workers=[w], allow_other_workers=True,
-                                 priority=len(todo) - rank,
+        # each view's geometry (the costliest part: a NeRF render per source) is one task,
+        # run first, spread over the workers; a cell waits for its view's and then loads
+        # them from the work folder
+        geo = {}
+        needs: dict[str, list[Any]] = {c.name: [] for c in todo}
+        for rank, (job, users) in enumerate(geometry_jobs(todo).items()):
+            geo[job] = client.submit(build_geometry, spec_f, users[0], job[-1], pure=False,
+                                     priority=2 * len(todo) - rank,
+                                     key=f"{desc}-{spec.run_key}-geo-{'-'.join(map(str, job))}")
+            for c in users:
+                needs[c.name].append(geo[job])
+        futures = {client.submit(run_cell, spec_f, c, str(folder), *needs[c.name],
+                                 pure=False, priority=len(todo) - rank,
                                  key=f"{desc}-{spec.run_key}-{c.name}"): c
-                   for rank, (c, w) in enumerate(assign(todo, workers))}
+                   for rank, c in enumerate(todo)}
         for fut in as_completed(futures):
             c = futures[fut]
             docs[c.name] = fut.result()
