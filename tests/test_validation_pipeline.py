@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import re
 from pathlib import Path
 
@@ -27,6 +28,9 @@ class FakeBackend:
 
     def reference(self, scene: Scene):
         return {"scene": scene}
+
+    def set_threads(self, n: int) -> None:
+        self.threads = n
 
     def _paint(self, scene: Scene, camera: Camera) -> dict[str, np.ndarray]:
         h, w = camera.h, camera.w
@@ -260,6 +264,9 @@ def test_dask_workers_give_the_serial_metrics(tmp_path):
     assert serial == dask and len(serial) > 100
     docs = [json.loads(p.read_text()) for p in (tmp_path / "dask" / "cells").glob("*.json")]
     assert len({d["data"]["worker"] for d in docs}) >= 1
+    # each worker took its share of this host's cores, not all of them
+    share = max(1, len(os.sched_getaffinity(0)) // 2)
+    assert {d["data"]["process"]["threads"] for d in docs} == {share}
     # the twin: one approx shadow value off by 0.01 (a worker that measured differently)
     # is seen by the comparison, so equality is not vacuous
     class Off(FakeBackend):
@@ -307,3 +314,24 @@ def test_existing_scheduler_gives_the_serial_metrics(tmp_path):
         run(cfg, tmp_path / "sched", backend=FakeBackend(), progress=False,
             log=lambda m: None, scheduler=cluster.scheduler_address)
     assert _without_timing(tmp_path / "sched") == _without_timing(tmp_path / "serial")
+
+
+def test_each_views_geometry_is_one_dask_job(tmp_path):
+    """3 views x 2 lights: one geometry job per view and source (oracle, nerf, nerf+depth),
+    9 in all, each listing that view's 2 cells; the twin: one per cell and source would be
+    18, the count the shared jobs halve."""
+    from validation.cases import matrix_cameras, matrix_cells
+    from validation.executors import geometry_jobs
+
+    cfg = fake_config(tmp_path, sweeps=False, views=3)
+    backend = FakeBackend()
+    cams = matrix_cameras(cfg, backend.training_views(cfg.training.views,
+                                                      cfg.training.seed))
+    cells = matrix_cells(cfg, Scene(), cams)
+    jobs = geometry_jobs(cells)
+    assert sorted({j[-1] for j in jobs}) == ["nerf", "nerf+depth", "oracle"]
+    assert len(jobs) == 9 and len({j[0] for j in jobs}) == 3
+    assert all(len(users) == 2 and {c.camera.name for c in users} == {job[0]}
+               for job, users in jobs.items())
+    per_cell = sum(len({x.geometry for x in c.cases} - {"analytic"}) for c in cells)
+    assert per_cell == 18
