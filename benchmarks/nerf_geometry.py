@@ -1,6 +1,6 @@
 """Fast geometry march (`nerf.geometry_march`) against the torch renderer (`render_flat`).
 
-    PYTHONPATH=$PWD python benchmarks/nerf_geometry.py [--ckpt PT] [--cameras JSON]
+    python -m benchmarks.nerf_geometry [--ckpt PT] [--cameras JSON]
         [--view I] [--case W:K[:CROP]] ...
 
 For each case (camera scaled to W pixels wide, k x k sub-samples; CROP = 3 keeps the centre
@@ -17,19 +17,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import nerf  # noqa: E402
-from core.cameras import Camera, load_cameras  # noqa: E402
-from nerf.geometry_march import march_geometry  # noqa: E402
-from nerf.render import (  # noqa: E402
+import nerf
+from core.cameras import Camera, load_cameras
+from nerf.geometry_march import march_geometry
+from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
     RENDER_THREADS,
