@@ -1,6 +1,6 @@
 """Fast geometry march (`nerf.geometry_march`) against the torch renderer (`render_flat`).
 
-    python -m benchmarks.nerf_geometry [--ckpt PT] [--cameras JSON]
+    python -m benchmarks.nerf_geometry --ckpt PT --cameras JSON
         [--view I] [--case W:K[:CROP]] ...
 
 For each case (camera scaled to W pixels wide, k x k sub-samples; CROP = 3 keeps the centre
@@ -90,8 +90,8 @@ def compare(field, cam: Camera, width: int, k: int, crop: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ckpt", default="/work/models/hidden_rgba.pt")
-    ap.add_argument("--cameras", default="/work/models/hidden_data/transforms_test.json")
+    ap.add_argument("--ckpt", required=True, help="a NeRF checkpoint (python -m nerf train)")
+    ap.add_argument("--cameras", required=True, help="transforms_*.json of its dataset")
     ap.add_argument("--view", type=int, default=0)
     ap.add_argument("--case", action="append", default=None,
                     help="W:K[:CROP], e.g. 100:2, 800:3:3 (default 100:2, 800:1:3)")
