@@ -114,6 +114,24 @@ def sphere_name(i: int) -> str:
     return "sphere" if i == 0 else f"sphere[{i}]"
 
 
+def _sphere_above_plane(name: str, sp: Sphere, pl: Plane) -> None:
+    """Refuse a sphere (field ``name``) that reaches below the plane."""
+    bottom = sp.center[2] - sp.radius
+    if bottom < pl.height - 1e-12:
+        raise SceneError(
+            f"{name}.center: sphere below the plane (center.z - radius = {bottom:g} < "
+            f"plane.height = {pl.height:g}); expected center.z >= height + radius")
+
+
+def _light_outside_sphere(label: str, sp: Sphere, li: Light) -> None:
+    """Refuse a light inside a sphere (``label``: "the sphere" or its field name)."""
+    dist = math.dist(li.position, sp.center)
+    if dist <= sp.radius:
+        raise SceneError(
+            f"light.position: inside {label} (distance to centre {dist:g} <= radius "
+            f"{sp.radius:g}); expected a point outside it")
+
+
 class SceneObject(NamedTuple):
     """One object of the scene: its id (mask and label value), kind (``sphere``, ``plane``,
     ``mesh``), field name (``sphere``, ``plane``, ``sphere[1]``, ``mesh[0]``) and the
@@ -157,31 +175,15 @@ class Scene:
             if not isinstance(m, Mesh):
                 raise SceneError(f"mesh[{i}]: expected a Mesh, got {m!r}")
         sp, pl, li = self.sphere, self.plane, self.light
-        bottom = sp.center[2] - sp.radius
-        if bottom < pl.height - 1e-12:
-            raise SceneError(
-                f"sphere.center: sphere below the plane (center.z - radius = {bottom:g} < "
-                f"plane.height = {pl.height:g}); expected center.z >= height + radius")
+        _sphere_above_plane(sphere_name(0), sp, pl)
         if li.position[2] <= pl.height:
             raise SceneError(
                 f"light.position: not above the plane (z = {li.position[2]:g} <= "
                 f"plane.height = {pl.height:g}); expected z > height")
-        dist = math.dist(li.position, sp.center)
-        if dist <= sp.radius:
-            raise SceneError(
-                f"light.position: inside the sphere (distance to centre {dist:g} <= radius "
-                f"{sp.radius:g}); expected a point outside it")
+        _light_outside_sphere("the sphere", sp, li)
         for i, other in enumerate(self.more_spheres, start=1):
-            name, bottom = sphere_name(i), other.center[2] - other.radius
-            if bottom < pl.height - 1e-12:
-                raise SceneError(
-                    f"{name}.center: sphere below the plane (center.z - radius = {bottom:g} "
-                    f"< plane.height = {pl.height:g}); expected center.z >= height + radius")
-            dist = math.dist(li.position, other.center)
-            if dist <= other.radius:
-                raise SceneError(
-                    f"light.position: inside {name} (distance to centre {dist:g} <= radius "
-                    f"{other.radius:g}); expected a point outside it")
+            _sphere_above_plane(sphere_name(i), other, pl)
+            _light_outside_sphere(sphere_name(i), other, li)
         for i, m in enumerate(self.meshes):
             lo, hi = m.bounds
             if lo[2] < pl.height - 1e-6:  # float32 PLY coordinates resting on it
