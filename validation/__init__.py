@@ -12,8 +12,9 @@ built once: scene, camera, k, geometry, prior, method; the sweeps' grids in ``sw
 ``geometry`` (per-view depth, normals and their errors, built once under a lock) and
 ``backend`` (the only module that calls reference, relight and nerf) -> ``config``,
 ``metrics`` (``ssim``: scikit-image's SSIM, fused). ``training`` and ``cache`` build the
-NeRFs once; ``speed`` is Mitsuba's own spp curve; ``outputs/`` writes the tables, figures,
-images and report and imports nothing above it.
+NeRFs once; ``recovery`` fits the scene from each once (``relight fit``, ``[fit]``) and adds
+the ``recovered:<source>`` cases; ``speed`` is Mitsuba's own spp curve; ``outputs/`` writes
+the tables, figures, images and report and imports nothing above it.
 
 On a cluster: start ``dask scheduler`` and, on every machine, ``dask worker tcp://HOST:8786
 --nthreads 1`` from the repository root (``PYTHONPATH`` = the root) on a file system shared

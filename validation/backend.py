@@ -47,6 +47,10 @@ class Backend(Protocol):
     def load_nerf(self, path: Path) -> Any: ...
     def render_nerf(self, model: Any, camera: Camera, k: int) -> dict[str, np.ndarray]: ...
     def source_digest(self, packages: tuple[str, ...]) -> str: ...
+    # the scene fit (`validation.recovery`; only called when [fit] is enabled)
+    def has_labels(self, model: Any) -> bool: ...
+    def fit_scene(self, checkpoint: Path, data_dir: Path, intensity: tuple[float, ...],
+                  views: int) -> dict[str, Any]: ...
 
 
 def source_digest(packages: tuple[str, ...], root: Path = REPO_ROOT) -> str:
@@ -225,6 +229,27 @@ class RealBackend:
 
     def source_digest(self, packages: tuple[str, ...]) -> str:
         return source_digest(packages)
+
+    # -- the scene fit -----------------------------------------------------------------------
+    def has_labels(self, model) -> bool:
+        """True if the loaded NeRF has a label head (the fit needs its object ids)."""
+        return bool(getattr(model, "has_labels", False))
+
+    def fit_scene(self, checkpoint: Path, data_dir: Path, intensity: tuple[float, ...],
+                  views: int) -> dict[str, Any]:
+        """`relight.fit.fit_scene` from the NeRF at ``checkpoint`` and its RGBA dataset,
+        ``views`` training views, the training light's ``intensity`` given: {"toml": the
+        scene file text, "notes": [...], "stats": {...}}, or {"error": one line} where the
+        fit refuses the capture."""
+        from relight.fit import FitError, NerfMaps, fit_scene
+
+        try:
+            res = fit_scene(data_dir, NerfMaps(Path(checkpoint)), intensity=tuple(intensity),
+                            max_views=views)
+        except FitError as e:
+            return {"error": str(e)}
+        return {"toml": res.scene.to_toml(), "notes": list(res.notes),
+                "stats": _jsonable(res.stats)}
 
 
 def _numpy(v) -> np.ndarray:

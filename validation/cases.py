@@ -32,10 +32,10 @@ CANDIDATES_PER_VIEW = 64
 class Case:
     """One relit image: ``method`` from ``geometry`` under ``prior`` (sub-samples k x k)."""
 
-    scene: Scene
+    scene: Scene  # what the relight is given (the cell's; recovered:*: the fitted scene)
     camera: Camera
     k: int
-    geometry: str  # analytic | oracle | nerf | nerf+depth
+    geometry: str  # analytic | oracle | nerf | nerf+depth | recovered:<source>
     prior: str  # shapes | centre | none (analytic geometry: shapes)
     method: str  # exact | approx | stylized
     depth_noise: float = 0.0  # oracle depth plus N(0, sigma^2) (the depth-noise sweep)

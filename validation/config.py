@@ -20,6 +20,10 @@ Two presets ship in ``validation/presets/`` (``quick``, ``full``).
                         azimuth_deg, depth_noise, shininess, camera_elevation_deg,
                         resolutions, nerf_budgets_s (light distances are in sphere radii,
                         elevations about the sphere centre)
+    [fit]               enabled, views (training views the scene fit uses, evenly spread
+                        over the train split), intensity (the training light's intensity
+                        given to the fit; default: the scene file's, since the fit cannot
+                        tell albedo from intensity): `validation.recovery`
 
 Number lists may be written out, or as ``{linspace = [a, b, n]}`` / ``{geomspace = [a, b, n]}``.
 """
@@ -40,6 +44,12 @@ METHODS = ("exact", "approx", "stylized")
 GEOMETRIES = ("analytic", "oracle", "nerf", "nerf+depth")
 NERF_SOURCES = ("nerf", "nerf+depth")  # nerf: RGBA only; nerf+depth: also the depth maps
 PRIORS = ("shapes", "centre", "none")
+RECOVERED = "recovered:"  # geometry recovered:<source>: the scene fitted from it ([fit])
+
+
+def fitted_source(geometry: str) -> str | None:
+    """``nerf`` for ``recovered:nerf`` (`validation.recovery`); None for other geometry."""
+    return geometry[len(RECOVERED):] if geometry.startswith(RECOVERED) else None
 
 
 class ConfigError(ValueError):
@@ -182,6 +192,15 @@ class Sweeps:
 
 
 @dataclass(frozen=True)
+class Fit:
+    """``relight fit`` on each labelled NeRF source (`validation.recovery`)."""
+
+    enabled: bool = False
+    views: int = 12  # training views the fit reads (evenly spread over the train split)
+    intensity: tuple[float, float, float] | None = None  # None: the scene file's intensity
+
+
+@dataclass(frozen=True)
 class MatrixConfig:
     scene: str = "scenes/default.toml"
     resolution: int = 100
@@ -199,6 +218,7 @@ class MatrixConfig:
     training: Training = field(default_factory=Training)
     speed: Speed = field(default_factory=Speed)
     sweeps: Sweeps = field(default_factory=Sweeps)
+    fit: Fit = field(default_factory=Fit)
     source: str = "defaults"  # where it was read from (not a TOML key)
 
     def scene_path(self) -> Path:
@@ -217,7 +237,7 @@ class MatrixConfig:
         return d
 
 
-_SECTIONS = ("matrix", "lights", "colours", "training", "speed", "sweeps")
+_SECTIONS = ("matrix", "lights", "colours", "training", "speed", "sweeps", "fit")
 _MATRIX_KEYS = ("scene", "resolution", "supersample", "views", "view_seed", "methods",
                 "geometries", "cache_dir", "grid_cells", "priors", "min_view_angle_deg")
 _SWEEP_LISTS = {"elevation_deg": (-90.0, 90.0), "distance": (1.0, None),
@@ -369,11 +389,45 @@ def _from_dict(data: dict[str, Any], source: str) -> MatrixConfig:
             raise ConfigError("sweeps.resolutions: expected whole numbers of pixels")
         kw["sweeps"] = Sweeps(**wk)
 
+    if "fit" in data:
+        kw["fit"] = _fit(data["fit"])
+
     cfg = MatrixConfig(**kw)
+    if cfg.fit.enabled:
+        _check_fit(cfg)
     if cfg.speed.view >= cfg.views:
         raise ConfigError(f"speed.view: expected an index < matrix.views = {cfg.views}, "
                           f"got {cfg.speed.view}")
     return cfg
+
+
+def _fit(data: Any) -> Fit:
+    f = _table("fit", data, ("enabled", "views", "intensity"))
+    fk: dict[str, Any] = {}
+    if "enabled" in f:
+        fk["enabled"] = _bool("fit.enabled", f["enabled"])
+    if "views" in f:
+        fk["views"] = _int("fit.views", f["views"], lo=2, hi=1000)
+    if "intensity" in f:
+        inten = _vec3("fit.intensity", f["intensity"], lo=0.0)
+        for i, x in enumerate(inten):
+            if x <= 0.0:
+                raise ConfigError(f"fit.intensity[{i}]: expected a number > 0, got {x:g}")
+        fk["intensity"] = inten
+    return Fit(**fk)
+
+
+def _check_fit(cfg: MatrixConfig) -> None:
+    """An enabled fit needs a NeRF source to fit and enough training views to read."""
+    from reference.dataset import split_counts
+
+    if not any(g in NERF_SOURCES for g in cfg.geometries):
+        raise ConfigError("fit.enabled: the fit needs a NeRF source (nerf or nerf+depth) "
+                          "in matrix.geometries")
+    train = split_counts(cfg.training.views)["train"]
+    if cfg.fit.views > train:
+        raise ConfigError(f"fit.views: expected at most the {train} training views of "
+                          f"training.views = {cfg.training.views}, got {cfg.fit.views}")
 
 
 def load_config(path: str | Path) -> MatrixConfig:

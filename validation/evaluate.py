@@ -23,7 +23,7 @@ import numpy as np
 
 from validation.backend import Backend
 from validation.cases import Case, Cell
-from validation.config import NERF_SOURCES
+from validation.config import NERF_SOURCES, fitted_source
 from validation.geometry import Geometry, noisy
 from validation.metrics import COMPONENTS, measure
 
@@ -45,14 +45,16 @@ class Context:
 
 
 def _source(case: Case) -> str:
+    """The geometry maps ``case`` reads: ``recovered:<source>`` reads <source>'s."""
     return f"budget={case.nerf_budget_s:g}" if case.nerf_budget_s is not None else \
-        case.geometry
+        fitted_source(case.geometry) or case.geometry
 
 
 def geometry_input(case: Case, ctx: Context) -> tuple[dict[str, np.ndarray] | None, float]:
     """The relight call's geometry for ``case`` and the view's geometry seconds."""
-    if case.geometry == "analytic":
-        return None, 0.0
+    if case.geometry == "analytic" or (fitted_source(case.geometry) and
+                                       case.prior == "shapes"):
+        return None, 0.0  # the scene's own shapes (the recovered ones for recovered:*)
     maps = ctx.geometry.maps(case.camera, case.k, _source(case))
     sec = float(maps["seconds"])
     if case.geometry == "oracle":
@@ -100,7 +102,8 @@ def evaluate(cell: Cell, ctx: Context,
                 geo = {**geo, "visibility": vis}
             stages["visibility_s"] += vis_s
         t0, c0 = time.perf_counter(), time.process_time()
-        relit = b.relight(cell.scene, cell.camera, cell.k, case.method, geo, case.prior)
+        # case.scene: the cell's, or for recovered:* the fitted scene edited alike
+        relit = b.relight(case.scene, cell.camera, cell.k, case.method, geo, case.prior)
         sec = time.perf_counter() - t0
         cpu["relight"] += time.process_time() - c0
         tag = f"{case.method}/{case.geometry}/{case.prior}"

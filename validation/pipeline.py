@@ -1,14 +1,16 @@
-"""The whole run: training data and NeRFs (cached), the cases, the matrix, Mitsuba's speed
-series, the sweeps, then ``metrics.csv``, ``metrics.json`` and ``report.html``.
+"""The whole run: training data and NeRFs (cached), the scenes fitted from them (cached,
+``[fit]``), the cases, the matrix, Mitsuba's speed series, the sweeps, then
+``metrics.csv``, ``metrics.json`` and ``report.html``.
 
-    config -> cases (`validation.cases`, `validation.sweeps`) -> executors (serial or Dask)
-    -> evaluate (truth, relit, measurements) -> outputs
+    config -> NeRFs (`validation.training`) -> the scenes fitted from them
+    (`validation.recovery`, ``[fit]``) -> cases (`validation.cases`, `validation.sweeps`)
+    -> executors (serial or Dask) -> evaluate (truth, relit, measurements) -> outputs
 
 Everything finished is persisted as it completes (cells, sweeps, the speed series, each
 view's geometry), stamped with a run key: a hash of the configuration, the scene, the NeRF
-checkpoints' digests and the code. A killed run started again with the same configuration
-skips what is done and ends with the same metrics. Every stage is timed (``stages`` in
-metrics.json and the report).
+checkpoints' and the fits' digests and the code. A killed run started again with the same
+configuration skips what is done and ends with the same metrics. Every stage is timed
+(``stages`` in metrics.json and the report).
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from core.scene import load_scene
 from validation.backend import Backend, RealBackend, start_warm_up, wait_warm_up
 from validation.cache import key_hash
 from validation.cases import matrix_cameras, matrix_cells, view_angles
-from validation.config import NERF_SOURCES, MatrixConfig
+from validation.config import NERF_SOURCES, RECOVERED, MatrixConfig
 from validation.executors import Spec, dask_client, run_cells
+from validation.recovery import add_recovered_cases, run_fits
 from validation.store import JsonStore
 
 
@@ -84,12 +87,19 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
         stages["dataset_build_s"] = next(iter(trained.values())).dataset_s
         stages["nerf_cache_s"] = time.perf_counter() - t0
 
+    fits, recovery, fit_stages = run_fits(cfg, base, backend, trained, out, log)
+    stages.update(fit_stages)
+
     t0 = time.perf_counter()
     train_views = backend.training_views(cfg.training.views, cfg.training.seed)
     cameras = matrix_cameras(cfg, train_views)
     views = [{"name": c.name, "angle_deg": a}
              for c, a in zip(cameras, view_angles(cameras, train_views), strict=True)]
     cells = matrix_cells(cfg, base, cameras)
+    if fits:  # what a user with only the capture gets: the recovered scene, relit
+        cells, invalid = add_recovered_cases(cells, fits)
+        for src, n in invalid.items():
+            recovery[src]["invalid_cells"] = n
     stages["cases_s"] = time.perf_counter() - t0
 
     budgets = {}
@@ -98,8 +108,10 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
         for b in cfg.sweeps.nerf_budgets_s:
             budgets[f"budget={b:g}"] = get_nerf(cfg, base, backend, budget_s=b, log=log)
         stages["nerf_budgets_s"] = time.perf_counter() - t0
-    key = run_key(cfg, base.to_dict(), {s: t.digest for s, t in
-                                        {**trained, **budgets}.items()}, backend)
+    key = run_key(cfg, base.to_dict(), {**{s: t.digest for s, t in
+                                           {**trained, **budgets}.items()},
+                                        **{f"fit:{s}": f.digest for s, f in fits.items()}},
+                  backend)
     checkpoints = {s: str(t.checkpoint) for s, t in {**trained, **budgets}.items()}
     train_light = cfg.training.light or base.light.position
     spec = Spec(backend, base, checkpoints, str(out / "work" / "geometry"),
@@ -137,7 +149,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     results = {"config": cfg.to_dict(), "config_source": cfg.source, "run_key": key,
                "scene": base.to_dict(), "cells": docs, "views": views, "speed": speed,
                "sweeps": sweeps, "training": [t.summary() for t in trained.values()],
-               "stages": stages,
+               "stages": stages, "recovery": recovery,
                "executor": {"workers": workers, "scheduler": scheduler}}
     t0 = time.perf_counter()
     write_outputs(results, cfg, out)
@@ -159,7 +171,7 @@ def _cell_stages(docs: list[dict[str, Any]]) -> dict[str, float]:
         out["cells_metrics_s"] += st.get("metrics_s", 0.0)
         out["cells_visibility_s"] += st.get("visibility_s", 0.0)
         for r in d["rows"]:
-            k = (r["view"], r["geometry"])
+            k = (r["view"], r["geometry"].removeprefix(RECOVERED))  # its source's maps
             if k not in seen and r["geometry"] != "analytic":
                 seen.add(k)
                 out["cells_geometry_s"] += r["geometry_seconds"]

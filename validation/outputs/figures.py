@@ -53,7 +53,8 @@ def speed_chart(path: Path, points: dict[tuple[str, str], tuple[float, float]],
     Infinite PSNR is drawn at 100 dB."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 5))
-    markers = {"analytic": "o", "oracle": "s", "nerf": "^", "nerf+depth": "v"}
+    markers = {"analytic": "o", "oracle": "s", "nerf": "^", "nerf+depth": "v",
+               "recovered:nerf": "P", "recovered:nerf+depth": "X"}
     colours = {"exact": "tab:blue", "approx": "tab:orange", "stylized": "tab:green"}
     for (label, g), (ms, p) in sorted(points.items()):
         m = label.split(" / ")[0]

@@ -1,7 +1,8 @@
 """``report.html``: a self-contained folder (the page and its PNGs under ``images/``).
 
 Tables: method x geometry x component (PSNR / SSIM), composite by region, the error split
-between geometry and shading model; charts: speed against accuracy, NeRF training curve,
+between geometry and shading model, the scene recovered from each NeRF
+(`validation.outputs.recovery`); charts: speed against accuracy, NeRF training curve,
 failure maps and sweep charts; image grids (truth, relit, error) for the chosen cells.
 """
 
@@ -13,11 +14,12 @@ from pathlib import Path
 from typing import Any
 
 from core.atomic import atomic_write_text
-from validation.config import MatrixConfig
+from validation.config import MatrixConfig, fitted_source
 from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
 from validation.outputs import figures
 from validation.outputs.images import ERR_SCALE
 from validation.outputs.provenance import machine, versions
+from validation.outputs.recovery import given, recovery_context
 from validation.outputs.summary import aggregate, fmt, fmt_db, per_image_seconds
 from validation.outputs.tables import all_rows
 
@@ -209,7 +211,7 @@ def speed_points(rows: list[dict[str, Any]], agg: dict, variants) -> dict:
         psnr = agg[(m, g, pr, "composite", "all")]["psnr"]
         gs, vs, ss = (statistics.median(d[k]) for k in ("g", "v", "s"))
         label = f"{m} / {g}" + ("" if pr == "shapes" else f" / {pr}")
-        if g == "analytic":
+        if g == "analytic" or (fitted_source(g) and pr == "shapes"):  # no depth
             pts[(label, g)] = (1e3 * ss, psnr)
         else:
             pts[(label + " (first light)", g)] = (1e3 * (gs + vs + ss), psnr)
@@ -228,10 +230,11 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         cells = [f"{fmt_db(agg[(m, g, pr, c, 'all')]['psnr'])} / "
                  f"{fmt(agg[(m, g, pr, c, 'all')]['ssim'])}" for c in COMPONENTS]
         nonfinite = sum(agg[(m, g, pr, c, "all")]["nonfinite"] for c in COMPONENTS)
-        summary.append({"method": m, "geometry": g, "prior": pr, "cells": cells,
+        summary.append({"method": m, "geometry": g, "prior": pr, "given": given(g, pr),
+                        "cells": cells,
                         "ms": f"{1e3 * secs[(m, g, pr)]:.1f}", "nonfinite": nonfinite,
                         "ood": f"{a['out_of_domain']} of {a['n']}"})
-        by_region.append({"method": m, "geometry": g, "prior": pr,
+        by_region.append({"method": m, "geometry": g, "prior": pr, "given": given(g, pr),
                           "err": f"{a['max_abs_err']:.2e}",
                           "cells": [f"{fmt_db(agg[(m, g, pr, 'composite', r)]['psnr_min'])} / "
                                     f"{fmt(agg[(m, g, pr, 'composite', r)]['ssim'])}"
@@ -305,7 +308,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         "nerf_render_ms": geo_ms["nerf"], "nerf_depth_render_ms": geo_ms["nerf+depth"],
         "oracle_ms": geo_ms["oracle"], "visibility_ms": vis_ms,
         "grids": grids, "err_scale": ERR_SCALE, "trainings": trainings,
-        "nerf_view": nerf_view,
+        "nerf_view": nerf_view, "recovery": recovery_context(results, agg),
         "sweeps": _sweep_context(results, cfg, out, CEILING_DB),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
     }
