@@ -125,7 +125,7 @@ def test_recovery_block_and_fit_files(fit_run):
     rec = doc["recovery"]
     assert set(rec) == {"nerf", "nerf+depth"}
     for src, b in rec.items():
-        assert b["intensity_from"] == "the scene file (true)"
+        assert b["intensity_from"] == "the true one, from the scene file"
         assert set(b["errors"]) >= {"centre", "radius", "height", "albedo_sphere_r",
                                     "light", "ambient_rel", "specular_rel", "shininess_rel"}
         assert all(e["value"] == 0.0 and e["met"] in (True, None) for e in b["errors"].values())
@@ -163,7 +163,7 @@ def test_fit_is_cached_and_keyed_on_its_settings(fit_run, tmp_path):
     res = run(fit_config(tmp, views=4, intensity=[9.0, 9.0, 9.0]), tmp_path / "other",
               backend=fb2, progress=False, log=lambda m: None)
     assert sorted(f[1:] for f in fb2.fits) == [((9.0, 9.0, 9.0), 4)] * 2
-    assert res["recovery"]["nerf"]["intensity_from"] == "given (fit.intensity)"
+    assert res["recovery"]["nerf"]["intensity_from"] == "fit.intensity"
 
 
 def test_a_broken_fit_shows(tmp_path):

@@ -168,8 +168,8 @@ def recovery_block(f: Fitted, truth: Scene, intensity, views: int) -> dict[str, 
 
     block: dict[str, Any] = {"source": f.source, "views": views,
                              "intensity": list(intensity), "intensity_from":
-                             "given (fit.intensity)" if tuple(intensity) != tuple(
-                                 truth.light.intensity) else "the scene file (true)",
+                             "fit.intensity" if tuple(intensity) != tuple(
+                                 truth.light.intensity) else "the true one, from the scene file",
                              "notes": list(f.notes), "stats": f.stats, "error": f.error,
                              "seconds": f.wall_s, "fit_s_this_run": f.fit_s,
                              "cpu_seconds": f.stats.get("cpu_seconds"),
