@@ -207,3 +207,24 @@ def test_real_backend_fit_refuses_a_bad_dataset_in_one_line(tmp_path):
     doc = RealBackend(progress=False).fit_scene(tmp_path / "model.ckpt", tmp_path / "none",
                                                 (8.0, 8.0, 8.0), 6)
     assert doc == {"error": f"data: folder not found: {tmp_path / 'none'}"}
+
+
+def test_dask_workers_give_the_serial_recovered_rows(tmp_path):
+    """The recovered cases (their fitted scenes travel with the cells) on two local Dask
+    workers give the serial metrics, timing apart."""
+    import sys
+
+    import cloudpickle
+    from test_validation_pipeline import _without_timing
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    cloudpickle.register_pickle_by_value(sys.modules[FakeBackend.__module__])
+    broken = TRUTH.replace(plane_albedo=(0.7, 0.7, 0.7))  # finite PSNR: values to compare
+    cfg = fit_config(tmp_path)
+    run(cfg, tmp_path / "serial", backend=FitBackend(broken), progress=False,
+        log=lambda m: None)
+    run(cfg, tmp_path / "dask", backend=FitBackend(broken), progress=False,
+        log=lambda m: None, workers=2)
+    serial = _without_timing(tmp_path / "serial")
+    assert serial == _without_timing(tmp_path / "dask")
+    assert sum(r["geometry"].startswith("recovered:") for r in serial) == 240
