@@ -18,6 +18,19 @@ about a voxel high, and the sphere's cast shadow is partly explained by geometry
 alone constrains a uniform plane weakly); label accuracy 0.997. ``depth_weight`` > 0 (opt
 in) adds the renders' own depth maps: 2000 steps with 0.1 gave depth error 0.011 and
 normal errors 3.0 (sphere) and 3.0 degrees (plane), against 5.8 and 24.5 without.
+
+``tv_density`` (off by default, measured): a uniform plane is textureless, so colour alone
+leaves its height free and the field fills it with bumps (worst in the sphere's shadow and
+near the horizon). The total variation of the raw density where the batch samples is a
+generic smoothness prior, nothing about the scene's shapes. `benchmarks/nerf_relight.py`,
+prior ``none`` composite, RGBA + labels, 2400 steps (2026-12-16, load 6-9):
+``benchmarks/nerf_scene.toml`` 0 -> 22.77 dB, 1e-4 -> 24.95, 3e-4 -> 25.33 (plane normal
+error 25.3 -> 14.5 -> 10.1 degrees); ``benchmarks/hidden_scene.toml`` 0 -> 27.04, 1e-4 ->
+28.55, 1e-3 -> 27.98 (the sphere smoothed too much); the mesh scene
+``benchmarks/hidden_torus.toml`` at 5000 steps, 1e-4: 28.2-29.8 dB a view against 25.8-29.6.
+But on the default scene at 64 px and 1500 steps (`tests/test_nerf_relight_floor.py`'s
+fixture) 3e-4 gave 21.66 against 24.43 dB: the gain does not hold everywhere, so it stays
+opt in (``--config`` with ``tv_density = 1e-4``).
 """
 
 from __future__ import annotations
@@ -67,7 +80,8 @@ class NerfConfig:
     label_hidden: int = 32          # width of the label head's hidden layer
     depth_huber: float = 0.02       # Huber transition (world units): L2 below, L1 above
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
-    tv_density: float = 0.0         # weight of the raw density TV (sampled cells)
+    tv_density: float = 0.0         # weight of the raw density TV (sampled cells): a
+                                    # smoothness prior, off by default (module doc)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
