@@ -2,7 +2,8 @@
 
 A `Case` is one relit image to measure. A `Cell` is the cases that share one truth (the same
 scene, camera and k): the truth is rendered once per cell for all of them. The light and the
-sphere colour are applied to the base scene here and nowhere else (`Cell.scene`).
+colour (of the first sphere, or of the colour's ``object``) are applied to the base scene
+here and nowhere else (`Cell.scene`).
 
 Matrix cells are (light, colour, view), view-major (a view's geometry is loaded once); each
 holds every method x geometry x prior the configuration asks for (`variants`). Sweep cells
@@ -116,17 +117,22 @@ def grid_names(cfg: MatrixConfig) -> set[str]:
 
 
 def matrix_cells(cfg: MatrixConfig, base: Scene, cameras: list[Camera]) -> list[Cell]:
-    """Every (light, colour, view), view-major, each with every variant."""
+    """Every (light, colour, view), view-major, each with every variant the scene takes
+    (`validation.scope`); a colour recolours its ``object`` (`validation.objects`)."""
+    from validation.objects import recolour
+    from validation.scope import scene_variants
+
     chosen = grid_names(cfg)
     cells = []
     k = cfg.supersample
+    kept = scene_variants(cfg, base)[0]
     for v in cameras:
         for light in cfg.lights:
             for colour in cfg.colours:
-                scene = base.replace(light_position=light.position,
-                                     sphere_albedo=colour.albedo)
+                scene = recolour(base.replace(light_position=light.position),
+                                 colour.object, colour.albedo)
                 name = f"{light.name}__{colour.name}__{v.name}"
-                cases = tuple(Case(scene, v, k, g, p, m) for m, g, p in variants(cfg))
+                cases = tuple(Case(scene, v, k, g, p, m) for m, g, p in kept)
                 cells.append(Cell(name, "matrix", scene, v, k, cases,
                                   {"light": light.name, "colour": colour.name,
                                    "view": v.name}, grid=name in chosen))

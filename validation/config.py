@@ -7,9 +7,14 @@ Two presets ship in ``validation/presets/`` (``quick``, ``full``).
     [matrix]            resolution, supersample, views, view_seed, methods, geometries
                         (analytic, oracle, nerf = RGBA only, nerf+depth = with the depth
                         loss), priors (shapes, centre, none), min_view_angle_deg, scene
-                        (path, relative to the repository root), cache_dir, grid_cells
+                        (path, relative to the repository root), scenes (instead of
+                        scene: a list of scene files, each run as its own matrix into
+                        OUT/<file stem>/, `validation.multi`), cache_dir, grid_cells
     [[lights]]          name, position               (at least one)
-    [[colours]]         name, albedo                 (sphere albedo; at least one)
+    [[colours]]         name, albedo, object         (at least one; ``object``: the object
+                        recoloured, an id (1 the first sphere, 2 the plane, 3.. the others)
+                        or a field name (sphere, plane, sphere[1], mesh[0]); default the
+                        first sphere)
     [training]          light, views, resolution, seed, steps (a fixed step count: the
                         same NeRF every run), budget_s (a wall-clock cap; 0: none; the report
                         says when it cut training short), depth_weight (nerf+depth only),
@@ -135,6 +140,7 @@ class NamedLight:
 class NamedColour:
     name: str
     albedo: tuple[float, float, float]
+    object: int | str | None = None  # the object recoloured (None: the first sphere)
 
 
 @dataclass(frozen=True)
@@ -199,6 +205,7 @@ class MatrixConfig:
     training: Training = field(default_factory=Training)
     speed: Speed = field(default_factory=Speed)
     sweeps: Sweeps = field(default_factory=Sweeps)
+    scenes: tuple[str, ...] = ()  # several scenes, one matrix each (`validation.multi`)
     source: str = "defaults"  # where it was read from (not a TOML key)
 
     def scene_path(self) -> Path:
@@ -214,16 +221,52 @@ class MatrixConfig:
 
         d = asdict(self)
         d.pop("source")
+        if not d["scenes"]:  # keys only where used: a one-scene config keeps its run key
+            d.pop("scenes")
+        for c in d["colours"]:
+            if c["object"] is None:
+                c.pop("object")
         return d
+
+    def for_scene(self, scene: str) -> MatrixConfig:
+        """This configuration on one scene of ``scenes`` (a one-scene config)."""
+        from dataclasses import replace
+
+        return replace(self, scene=scene, scenes=())
 
 
 _SECTIONS = ("matrix", "lights", "colours", "training", "speed", "sweeps")
-_MATRIX_KEYS = ("scene", "resolution", "supersample", "views", "view_seed", "methods",
+_MATRIX_KEYS = ("scene", "scenes", "resolution", "supersample", "views", "view_seed", "methods",
                 "geometries", "cache_dir", "grid_cells", "priors", "min_view_angle_deg")
 _SWEEP_LISTS = {"elevation_deg": (-90.0, 90.0), "distance": (1.0, None),
                 "azimuth_deg": (None, None), "depth_noise": (0.0, None),
                 "shininess": (1.0, None), "camera_elevation_deg": (0.0, 90.0),
                 "resolutions": (8.0, 2048.0), "nerf_budgets_s": (1.0, None)}
+
+
+def _scenes(name: str, v: Any) -> tuple[str, ...]:
+    """A non-empty list of scene paths with distinct file stems (their output folders)."""
+    if not isinstance(v, list) or not v:
+        raise ConfigError(f"{name}: expected a non-empty list of scene files, got {v!r}")
+    paths = tuple(_str(f"{name}[{i}]", x) for i, x in enumerate(v))
+    stems = [Path(p).stem for p in paths]
+    for i, s in enumerate(stems):
+        if s in stems[:i]:
+            raise ConfigError(f"{name}[{i}]: file name {s!r} used twice (each scene writes "
+                              f"OUT/<file stem>/)")
+    return paths
+
+
+def _object(name: str, v: Any) -> int | str:
+    """An object id (>= 1) or a field name (``sphere``, ``plane``, ``sphere[1]``,
+    ``mesh[0]``); whether the scene has it is checked against the scene
+    (`validation.objects.resolve`)."""
+    if isinstance(v, bool) or not isinstance(v, (int, str)) or v in ("", 0):
+        raise ConfigError(f"{name}: expected an object id >= 1 or a name such as sphere, "
+                          f"plane, sphere[1], mesh[0], got {v!r}")
+    if isinstance(v, int) and v < 1:
+        raise ConfigError(f"{name}: expected an object id >= 1, got {v}")
+    return v
 
 
 def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConfig:
@@ -270,9 +313,12 @@ def _from_dict(data: dict[str, Any], source: str) -> MatrixConfig:
         "geometries": lambda n, v: _choices(n, v, GEOMETRIES),
         "priors": lambda n, v: _choices(n, v, PRIORS),
         "min_view_angle_deg": lambda n, v: _num(n, v, lo=0.0, hi=45.0),
+        "scenes": _scenes,
     }
     for k, v in m.items():
         kw[k] = checks[k](f"matrix.{k}", v)
+    if "scene" in m and "scenes" in m:
+        raise ConfigError("matrix.scenes: give either scene or scenes, not both")
 
     for sec, cls, key, lo in (("lights", NamedLight, "position", None),
                               ("colours", NamedColour, "albedo", 0.0)):
@@ -283,13 +329,16 @@ def _from_dict(data: dict[str, Any], source: str) -> MatrixConfig:
             raise ConfigError(f"{sec}: expected a non-empty array of tables ([[{sec}]])")
         out = []
         for i, it in enumerate(items):
-            t = _table(f"{sec}[{i}]", it, ("name", key))
+            extra = ("object",) if sec == "colours" else ()
+            t = _table(f"{sec}[{i}]", it, ("name", key, *extra))
             for req in ("name", key):
                 if req not in t:
                     raise ConfigError(f"{sec}[{i}].{req}: missing")
+            more = {"object": _object(f"{sec}[{i}].object", t["object"])} \
+                if "object" in t else {}
             out.append(cls(_name(f"{sec}[{i}].name", t["name"]),
                            _vec3(f"{sec}[{i}].{key}", t[key], lo=lo,
-                                 hi=1.0 if sec == "colours" else None)))
+                                 hi=1.0 if sec == "colours" else None), **more))
         names = [o.name for o in out]
         if len(set(names)) != len(names):
             raise ConfigError(f"{sec}: names must be unique, got {names}")

@@ -26,6 +26,7 @@ from validation.cases import Case, Cell
 from validation.config import NERF_SOURCES
 from validation.geometry import Geometry, noisy
 from validation.metrics import COMPONENTS, measure
+from validation.objects import materials, regions
 
 TIMING_COLUMNS = ("seconds", "reference_seconds", "geometry_seconds", "visibility_seconds",
                   "metrics_seconds")
@@ -41,7 +42,7 @@ class Context:
     ref: Any
     geometry: Geometry
     train_light: tuple[float, float, float]
-    train_albedo: tuple[float, float, float]
+    train_albedo: tuple[tuple[float, float, float], ...]  # every object's, in id order
 
 
 def _source(case: Case) -> str:
@@ -79,7 +80,8 @@ def evaluate(cell: Cell, ctx: Context,
            "visibility": 0.0}
     stages: dict[str, Any] = {"reference_s": ref_s, "relight_s": {}, "metrics_s": 0.0,
                               "visibility_s": 0.0, "cpu_s": cpu}
-    cache: dict = {}
+    # all, sphere, plane, and object_<id> per object on a scene of more objects
+    cache: dict = {"regions": regions(cell.scene, truth["mask"])}
     ood = {m: bool(b.domain_warnings(cell.scene, m)) for m in {c.method for c in cell.cases}}
     warns = {m: "; ".join(b.domain_warnings(cell.scene, m)) for m in ood}
     rows, relit_all, geo_err = [], {}, {}
@@ -140,7 +142,7 @@ def evaluate(cell: Cell, ctx: Context,
 def _nerf_view(cell: Cell, ctx: Context, truth: dict[str, np.ndarray]) -> dict[str, Any]:
     """The NeRF's own novel view, under the light and colour it was trained on."""
     if (tuple(cell.scene.light.position) != tuple(ctx.train_light)
-            or tuple(cell.scene.sphere.albedo) != tuple(ctx.train_albedo)):
+            or materials(cell.scene) != tuple(map(tuple, ctx.train_albedo))):
         return {}
     out = {}
     for src in sorted({c.geometry for c in cell.cases} & set(NERF_SOURCES)):

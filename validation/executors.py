@@ -53,7 +53,7 @@ class Spec:
     images: str | None  # report images folder (None: none)
     run_key: str
     train_light: tuple[float, float, float]
-    train_albedo: tuple[float, float, float]
+    train_albedo: tuple[tuple[float, float, float], ...]  # every object's (objects.materials)
     threads: int = 0  # per-process compute threads (0: leave as they are)
     host_threads: dict[str, int] = field(default_factory=dict, compare=False)  # Dask
     models: dict[str, Any] = field(default_factory=dict, compare=False)  # preloaded

@@ -35,6 +35,13 @@ def region_masks(mask: np.ndarray) -> dict[str, np.ndarray]:
             **{r: m == v for r, v in _MASK_VALUE.items()}}
 
 
+def object_masks(mask: np.ndarray, ids) -> dict[str, np.ndarray]:
+    """``object_<id>`` regions: {f"object_{i}": mask == i} for each id of ``ids`` (mask
+    (h, w) object ids, as float or int)."""
+    m = np.rint(np.asarray(mask)).astype(np.int64)
+    return {f"object_{int(i)}": m == int(i) for i in ids}
+
+
 def finite(img: np.ndarray) -> tuple[np.ndarray, int]:
     """(image with non-finite values set to 0 (+inf to a large value), count of bad pixels).
 

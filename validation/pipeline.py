@@ -24,6 +24,7 @@ from validation.cache import key_hash
 from validation.cases import matrix_cameras, matrix_cells, view_angles
 from validation.config import NERF_SOURCES, MatrixConfig
 from validation.executors import Spec, dask_client, run_cells
+from validation.objects import describe, materials
 from validation.store import JsonStore
 
 
@@ -37,7 +38,10 @@ def run_key(cfg: MatrixConfig, scene_dict: dict, nerf_digests: dict[str, str],
 def preflight(cfg: MatrixConfig, backend: Backend | None = None) -> None:
     """Refuse, before anything is written, what the run would fail on later: too few
     views far enough from the training views, a prior this relight does not have."""
+    from validation.scope import check
+
     backend = backend or RealBackend(progress=False)
+    check(cfg, load_scene(cfg.scene_path()))  # variants, colours' objects, sweeps
     matrix_cameras(cfg, backend.training_views(cfg.training.views, cfg.training.seed))
     if any(p != "shapes" for p in cfg.priors) and isinstance(backend, RealBackend):
         import inspect
@@ -55,6 +59,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     """Run everything ``cfg`` asks for into ``out``; returns the results document.
     ``workers``/``scheduler``: run the cells on Dask (see `validation.executors`)."""
     from validation.outputs import write_outputs
+    from validation.scope import scene_variants
     from validation.speed import mitsuba_series
     from validation.sweeps import sweep_cells
     from validation.training import get_nerf, is_cached
@@ -104,7 +109,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     train_light = cfg.training.light or base.light.position
     spec = Spec(backend, base, checkpoints, str(out / "work" / "geometry"),
                 str(out / "images" / "cells"), key, tuple(train_light),
-                tuple(base.sphere.albedo), threads=0)
+                materials(base), threads=0)
 
     with dask_client(workers, scheduler) as client:
         if client is None:  # this process evaluates: reuse what it has loaded
@@ -138,7 +143,8 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
                "scene": base.to_dict(), "cells": docs, "views": views, "speed": speed,
                "sweeps": sweeps, "training": [t.summary() for t in trained.values()],
                "stages": stages,
-               "executor": {"workers": workers, "scheduler": scheduler}}
+               "executor": {"workers": workers, "scheduler": scheduler},
+               "objects": describe(base), "skipped": scene_variants(cfg, base)[1]}
     t0 = time.perf_counter()
     write_outputs(results, cfg, out)
     stages["outputs_s"] = time.perf_counter() - t0

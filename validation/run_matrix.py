@@ -55,7 +55,11 @@ def main(argv=None) -> int:
     if args.workers < 0:
         raise UserError(f"--workers: expected an integer >= 0, got {args.workers}")
     cfg = load_config(args.config) if args.config else load_preset(args.preset or "quick")
-    load_scene(cfg.scene_path())  # a bad scene is refused before anything is written
+    from validation.multi import scene_configs
+
+    one = [cfg] if not cfg.scenes else [c for _, c in scene_configs(cfg)]
+    for c in one:
+        load_scene(c.scene_path())  # a bad scene is refused before anything is written
     name = Path(args.config).stem if args.config else (args.preset or "quick")
     out = Path(args.out) if args.out else Path("out") / name
     if out.exists() and not out.is_dir():
@@ -64,13 +68,22 @@ def main(argv=None) -> int:
     from validation.pipeline import preflight
     from validation.pipeline import run as run_pipeline
 
-    preflight(cfg)
+    for c in one:
+        preflight(c)
     if args.scheduler:
         _reach(args.scheduler)
     t0 = time.perf_counter()
-    run_pipeline(cfg, out, progress=not args.no_progress,
-                 log=lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True),
-                 workers=args.workers, scheduler=args.scheduler)
+    kw = {"progress": not args.no_progress, "workers": args.workers,
+          "scheduler": args.scheduler,
+          "log": lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True)}
+    if cfg.scenes:  # one matrix per scene into out/<stem>/, and an index
+        from validation.multi import run as run_scenes
+
+        run_scenes(cfg, out, **kw)
+        print(f"{PROG}: wrote {out / 'metrics.csv'}, {out / 'report.html'} and one folder "
+              f"per scene in {time.perf_counter() - t0:.0f} s")
+        return 0
+    run_pipeline(cfg, out, **kw)
     print(f"{PROG}: wrote {out / 'metrics.csv'}, {out / 'metrics.json'}, "
           f"{out / 'report.html'} in {time.perf_counter() - t0:.0f} s")
     return 0

@@ -30,7 +30,7 @@ import numpy as np
 
 from core.cli import ArgumentParser, UserError, run
 from validation import score_io
-from validation.metrics import measure, region_masks
+from validation.metrics import measure, object_masks, region_masks
 
 PROG = "python -m validation.score"
 FIELDS = ("view", "component", "region", "psnr", "ssim", "max_abs_err", "mse", "nonfinite",
@@ -52,10 +52,8 @@ def parser() -> ArgumentParser:
 
 def regions(mask: np.ndarray) -> dict[str, np.ndarray]:
     """``mask`` (h, w) object ids -> {region: (h, w) bool}: all, sphere, plane, object_<id>."""
-    out = region_masks(mask)
     ids = np.unique(np.rint(mask).astype(np.int64))
-    out.update({f"object_{i}": np.rint(mask) == i for i in ids if i > 2})
-    return out
+    return {**region_masks(mask), **object_masks(mask, [i for i in ids if i > 2])}
 
 
 def score_frame(truth: dict[str, np.ndarray], pred: dict[str, np.ndarray], mask: np.ndarray

@@ -15,7 +15,7 @@ from typing import Any
 from core.atomic import atomic_write_text
 from validation.config import MatrixConfig
 from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
-from validation.outputs import figures
+from validation.outputs import figures, objects
 from validation.outputs.images import ERR_SCALE
 from validation.outputs.provenance import machine, versions
 from validation.outputs.summary import aggregate, fmt, fmt_db, per_image_seconds
@@ -308,6 +308,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         "nerf_view": nerf_view,
         "sweeps": _sweep_context(results, cfg, out, CEILING_DB),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
+        "by_object": objects.by_object(results, agg, vs), "skipped": objects.skipped(results),
     }
     html = _env().get_template("report.html.j2").render(**ctx)
     atomic_write_text(out / "report.html", html)

@@ -1,0 +1,87 @@
+"""The scene's objects as the matrix sees them: which one a colour recolours, and their regions.
+
+    >>> resolve(scene, "mesh[0]")           # SceneObject(id=4, kind='mesh', ...) (or by id: 4)
+    >>> recolour(scene, 4, (0.9, 0.2, 0.1))  # a copy with that object's albedo changed
+    >>> object_regions(scene)               # ["object_1", "object_2", "object_3", ...]
+
+A ``[[colours]]`` entry recolours one object (``object``: an id or a field name of
+`core.scene.Scene.objects`; default the first sphere, id 1), and only that one: the others
+keep the scene file's albedo. On a scene with more than the first sphere and the plane the
+matrix also measures one region per object, ``object_<id>`` (the truth's mask equal to that
+id; ``sphere`` and ``plane`` stay as they were, so ``object_1`` and ``object_2`` repeat them),
+for every object of the scene whether a view sees it or not (an unseen one gives NaN).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from core.scene import Scene, SceneObject
+from validation.metrics import object_masks, region_masks
+
+Albedo = tuple[float, float, float]
+
+
+def resolve(scene: Scene, obj: int | str | None, field: str = "object") -> SceneObject:
+    """The object named by ``obj`` (an id, a field name, or None: the first sphere);
+    ValueError naming ``field`` if the scene has no such object."""
+    objs = scene.objects()
+    if obj is None:
+        return objs[0]
+    for o in objs:
+        if o.id == obj or o.name == obj:
+            return o
+    have = ", ".join(f"{o.id} ({o.name})" for o in objs)
+    raise ValueError(f"{field}: the scene has no object {obj!r}; it has {have}")
+
+
+def recolour(scene: Scene, obj: int | str | None, albedo: Albedo) -> Scene:
+    """``scene`` with the albedo of object ``obj`` (see `resolve`) set to ``albedo``."""
+    o = resolve(scene, obj)
+    if o.id == 1:
+        return scene.replace(sphere_albedo=albedo)
+    if o.kind == "plane":
+        return scene.replace(plane_albedo=albedo)
+    if o.kind == "sphere":
+        i = scene.more_spheres.index(o.shape)
+        more = list(scene.more_spheres)
+        more[i] = replace(o.shape, albedo=albedo)
+        return replace(scene, more_spheres=tuple(more))
+    i = [m.name for m in scene.meshes].index(o.name)
+    meshes = list(scene.meshes)
+    meshes[i] = replace(o.shape, albedo=albedo)
+    return replace(scene, meshes=tuple(meshes))
+
+
+def materials(scene: Scene) -> tuple[Albedo, ...]:
+    """Every object's albedo in id order (what a colour changes)."""
+    return tuple(tuple(o.shape.albedo) for o in scene.objects())
+
+
+def has_objects(scene: Scene) -> bool:
+    """More than the first sphere and the plane: the matrix measures ``object_<id>``."""
+    return len(scene.objects()) > 2
+
+
+def object_regions(scene: Scene) -> list[str]:
+    """The per-object region names of ``scene`` (empty for one sphere on the plane)."""
+    return [f"object_{o.id}" for o in scene.objects()] if has_objects(scene) else []
+
+
+def regions(scene: Scene, mask: np.ndarray) -> dict[str, np.ndarray]:
+    """{region: (h, w) bool} for the truth ``mask`` (h, w) of ``scene``: all, sphere, plane
+    and, on a scene with more objects, ``object_<id>`` for every object of the scene."""
+    out = region_masks(mask)
+    if has_objects(scene):
+        out.update(object_masks(mask, [o.id for o in scene.objects()]))
+    return out
+
+
+def describe(scene: Scene) -> list[dict]:
+    """[{"id", "kind", "name", "region"}] for the report (region: the row's region name)."""
+    per = has_objects(scene)
+    return [{"id": o.id, "kind": o.kind, "name": o.name,
+             "region": f"object_{o.id}" if per else ("sphere" if o.id == 1 else "plane")}
+            for o in scene.objects()]
