@@ -1,0 +1,91 @@
+"""The NeRF-only path on a mesh scene: a real NeRF (RGBA + label PNGs), relit with ``exact`` and
+prior ``none`` on held-out views to a new light and a new mesh colour, against Mitsuba.
+
+One module fixture renders a Mitsuba dataset of ``tests/mesh_scene.toml`` (a torus and a
+sphere that no other test or benchmark tunes on; 64 x 64, 36 views), trains the default
+NeRF for a fixed step count (the NeRF does not depend on the machine's load), and takes two
+views 5-15 degrees from every training camera. The relit composite (the NeRF's depth points,
+normals, learned labels choosing the materials, and its transmittance for the shadows;
+nothing from the scene's shapes) is held to a floor under the measured value; the negative
+twin lengthens the NeRF's depth by 5% (the transmittance recomputed from the moved points)
+and must fall below it.
+
+Measured (19:10 UTC, load average 7-9, beside a matrix run): 23.90 dB; depth x 1.05:
+15.03 dB. Training the 1500 steps took 248 s of wall time at that load and the whole module
+79 s of CPU time (one training thread), so about 60-90 s of training on a quiet machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.nerf_relight import pooled_psnr, unseen_cameras
+from core.cameras import load_cameras
+from core.scene import load_scene
+
+SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"
+STEPS = 1500
+RES, K = 48, 2
+NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
+NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
+MEASURED_DB = 23.90  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 22.0      # 1.9 dB under it
+
+
+@pytest.fixture(scope="module")
+def relit(tmp_path_factory):
+    import nerf
+    from reference.dataset import write_dataset
+    from reference.renderer import ReferenceRenderer
+    from relight.geometry import parse_geometry
+
+    root = tmp_path_factory.mktemp("nerf_relight_mesh")
+    scene = load_scene(SCENE)
+    write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
+    stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
+                       progress=False)
+    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
+    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
+    train = load_cameras(root / "data" / "transforms_train.json")
+    cams = [c for c, _ in unseen_cameras(train, 2, RES)]
+    lit = scene.replace(light_position=NEW_LIGHT)
+    lit = replace(lit, meshes=(replace(lit.meshes[0], albedo=NEW_ALBEDO),))
+    ren = ReferenceRenderer(lit)
+    truths = [ren.render(c, k=K, components=("composite",))["composite"] for c in cams]
+    src = parse_geometry(f"nerf:{root / 'm.pt'}")
+    maps = [src.maps(c, K, "none") for c in cams]
+    return lit, cams, truths, src, maps
+
+
+def _psnr(relit, perturb: str | None = None) -> float:
+    import relight
+
+    scene, cams, truths, src, maps = relit
+    pairs = []
+    for cam, truth, m in zip(cams, truths, maps, strict=True):
+        m = dict(m)
+        if perturb == "depth":
+            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
+        m["visibility"] = src.visibility(cam, K, m, scene.light.position)
+        o, d = cam.rays(K, dtype=np.float32)
+        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=K, **m)
+        pairs.append((truth, out["composite"]))
+    return pooled_psnr(pairs, "composite")
+
+
+@pytest.mark.slow
+def test_mesh_scene_prior_none_composite_floor(relit):
+    got = _psnr(relit)
+    print(f"mesh scene, prior none composite {got:.2f} dB")
+    assert got >= FLOOR_DB
+
+
+@pytest.mark.slow
+def test_mesh_scene_depth_five_percent_long_falls_below_floor(relit):
+    got = _psnr(relit, "depth")
+    print(f"mesh scene, depth x 1.05 composite {got:.2f} dB")
+    assert got < FLOOR_DB
