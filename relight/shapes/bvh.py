@@ -1,11 +1,12 @@
 """A bounding volume hierarchy over triangles, and exact ray casting through it (numba).
 
     >>> bvh = build_bvh(vertices, faces)      # vertices (V, 3) float64, faces (F, 3) int
-    >>> # inside a kernel: closest_hit(ox, ..., bvh arrays, stack) / any_hit(...)
+    >>> # inside a kernel: closest_hit(ox, ..., bvh arrays, stack) / any_hit(...) /
+    >>> # any_hit_hinted(..., stack, hint)   (shadow rays: the last blocker tried first)
 
-Build: triangles sorted by centroid along the longest axis of their centroids' box, split
-where the surface area heuristic is lowest (`_sah_split`), at most `LEAF` triangles per
-leaf. Nodes are flat arrays: ``lo``, ``hi`` (M, 3) float64
+Build: at each node the triangles are sorted by centroid along each of the three axes and
+split where the surface area heuristic is lowest over all three (`_sah_split`), at most
+`LEAF` triangles per leaf. Nodes are flat arrays: ``lo``, ``hi`` (M, 3) float64
 bounds; ``first`` (M,) int32 (an inner node's left child, the right one is ``first + 1``, or a
 leaf's first triangle) and ``count`` (M,) int32 (0 for an inner node); a tree of no
 triangles is one node with ``first = -1``. Triangles are stored in
@@ -47,7 +48,7 @@ def _area(lo, hi):
 
 @njit(cache=True)
 def _sah_split(tlo, thi, order, s, e):
-    """The split index in (s, e) of triangles sorted along one axis that minimises the
+    """(cost, split index in (s, e)) of triangles sorted along one axis that minimises the
     surface area heuristic: area(left) * n_left + area(right) * n_right."""
     n = e - s
     left = np.empty(n)
@@ -70,7 +71,7 @@ def _sah_split(tlo, thi, order, s, e):
         cost = left[i - 1] + _area(lo, hi) * (n - i)
         if cost < best:
             best, at = cost, s + i
-    return at
+    return best, at
 
 
 @njit(cache=True)
@@ -108,9 +109,20 @@ def _build(tlo, thi, cen, leaf, sah):
         if e - s <= leaf or ext[axis] <= 0.0:
             first[node], count[node] = s, e - s
             continue
-        sub = order[s:e]
-        order[s:e] = sub[np.argsort(cen[sub, axis], kind="mergesort")]
-        mid = _sah_split(tlo, thi, order, s, e) if sah else s + (e - s) // 2
+        sub = order[s:e].copy()
+        if sah:  # the lowest SAH cost over the three axes' centroid orders
+            best, mid, best_order = np.inf, s + (e - s) // 2, sub
+            for ax in range(3):
+                if ext[ax] <= 0.0:
+                    continue
+                order[s:e] = sub[np.argsort(cen[sub, ax], kind="mergesort")]
+                cost, at = _sah_split(tlo, thi, order, s, e)
+                if cost < best:
+                    best, mid, best_order = cost, at, order[s:e].copy()
+            order[s:e] = best_order
+        else:
+            order[s:e] = sub[np.argsort(cen[sub, axis], kind="mergesort")]
+            mid = s + (e - s) // 2
         first[node], count[node] = used, 0
         st_node[sp], st_s[sp], st_e[sp], st_d[sp] = used, s, mid, dep + 1
         st_node[sp + 1], st_s[sp + 1], st_e[sp + 1], st_d[sp + 1] = used + 1, mid, e, dep + 1
@@ -228,8 +240,33 @@ def closest_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2,
 @njit(**CALLED)
 def any_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack):
     """True when some triangle is hit at 0 < t < t_max (a shadow ray)."""
+    return blocker(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack) >= 0
+
+
+@njit(**CALLED)
+def any_hit_hinted(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack,
+                   hint):
+    """`any_hit`, trying stored triangle ``hint[0]`` first (int32 (1,), -1: none), and
+    setting it to the blocker found. The answer is the same; shadow rays of neighbouring
+    pixels are mostly blocked by the same triangle, so keeping the last one found (one hint
+    per image row) skips most occluded rays' traversals."""
+    j = hint[0]
+    if j >= 0:
+        t, _, _ = triangle(ox, oy, oz, dx, dy, dz, v0, e1, e2, j, 0.0, t_max)
+        if t < BIG:
+            return True
+    j = blocker(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack)
+    if j >= 0:
+        hint[0] = j
+        return True
+    return False
+
+
+@njit(**CALLED)
+def blocker(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack):
+    """A stored triangle hit at 0 < t < t_max (the first met), or -1."""
     if first[0] < 0:
-        return False
+        return -1
     ix, iy, iz = inverse(dx), inverse(dy), inverse(dz)
     sp = 1
     stack[0] = 0
@@ -242,9 +279,9 @@ def any_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, sta
             for j in range(first[node], first[node] + count[node]):
                 t, _, _ = triangle(ox, oy, oz, dx, dy, dz, v0, e1, e2, j, 0.0, t_max)
                 if t < BIG:
-                    return True
+                    return j
             continue
         stack[sp] = first[node]
         stack[sp + 1] = first[node] + 1
         sp += 2
-    return False
+    return -1

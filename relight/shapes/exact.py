@@ -34,7 +34,7 @@ from relight.shapes.trace import first_hit, lit_by
 
 @njit(**CALLED)
 def shade_ray(ox, oy, oz, dx, dy, dz, sph, sph_id, mat, light, amb, plane, lo, hi, first,
-              count, v0, e1, e2, tri_obj, tri_n, stack):
+              count, v0, e1, e2, tri_obj, tri_n, stack, hint):
     """(id, t, nx, ny, nz, ambient rgb, diffuse rgb, specular rgb, lit) of one unit ray."""
     h = first_hit(ox, oy, oz, dx, dy, dz, sph, sph_id, plane, lo, hi, first, count, v0, e1,
                   e2, tri_obj, tri_n, stack)
@@ -53,7 +53,7 @@ def shade_ray(ox, oy, oz, dx, dy, dz, sph, sph_id, mat, light, amb, plane, lo, h
     if n_l <= 0.0:
         return oid, t, nx, ny, nz, ar, ag, ab, z, z, z, z, z, z, z
     if not lit_by(px, py, pz, gx, gy, gz, own, light, sph, lo, hi, first, count, v0, e1, e2,
-                  stack):
+                  stack, hint):
         return oid, t, nx, ny, nz, ar, ag, ab, z, z, z, z, z, z, z
     if n_v <= 0.0:
         return oid, t, nx, ny, nz, ar, ag, ab, z, z, z, z, z, z, 1.0
@@ -79,6 +79,7 @@ def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count
     scale = 1.0 / (k * k)
     for i in prange(h):
         stack = np.empty(STACK, np.int32)
+        hint = np.full(1, -1, np.int32)  # the row's last shadow-ray blocker
         for j in range(w):
             a0 = a1 = a2 = f0 = f1 = f2 = s0 = s1 = s2 = lit = 0.0
             for a in range(k):
@@ -89,7 +90,7 @@ def kernel(o, d, k, sph, sph_id, mat, light, amb_in, plane, lo, hi, first, count
                     ox, oy, oz = float(o[y, x, 0]), float(o[y, x, 1]), float(o[y, x, 2])
                     s = shade_ray(ox, oy, oz, dx * inv, dy * inv, dz * inv, sph, sph_id, mat,
                                   light, amb_in, plane, lo, hi, first, count, v0, e1, e2,
-                                  tri_obj, tri_n, stack)
+                                  tri_obj, tri_n, stack, hint)
                     a0, a1, a2 = a0 + s[5], a1 + s[6], a2 + s[7]
                     f0, f1, f2 = f0 + s[8], f1 + s[9], f2 + s[10]
                     s0, s1, s2 = s0 + s[11], s1 + s[12], s2 + s[13]

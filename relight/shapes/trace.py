@@ -19,7 +19,7 @@ import math
 
 from numba import njit
 
-from relight.shapes.bvh import BIG, any_hit, closest_hit
+from relight.shapes.bvh import BIG, any_hit_hinted, closest_hit
 from relight.shapes.jit import CALLED, SCALAR
 
 RAY_EPS = 1500.0 * 2.0 ** -24
@@ -84,9 +84,11 @@ def first_hit(ox, oy, oz, dx, dy, dz, sph, sph_id, plane, lo, hi, first, count, 
 
 
 @njit(**CALLED)
-def lit_by(px, py, pz, gx, gy, gz, own, light, sph, lo, hi, first, count, v0, e1, e2, stack):
+def lit_by(px, py, pz, gx, gy, gz, own, light, sph, lo, hi, first, count, v0, e1, e2, stack,
+           hint):
     """True when the segment from the surface point p (geometric normal g, sphere index
-    ``own`` or -1) to the light is unblocked."""
+    ``own`` or -1) to the light is unblocked. ``hint``: int32 (1,), the last triangle found
+    blocking a shadow ray (`relight.shapes.bvh.any_hit_hinted`; -1 for none)."""
     mag = (1.0 + max(abs(px), abs(py), abs(pz))) * RAY_EPS
     if gx * (light[0] - px) + gy * (light[1] - py) + gz * (light[2] - pz) < 0.0:
         mag = -mag
@@ -99,4 +101,5 @@ def lit_by(px, py, pz, gx, gy, gz, own, light, sph, lo, hi, first, count, v0, e1
     for s in range(sph.shape[0]):
         if s != own and sphere_hit(ox, oy, oz, dx, dy, dz, sph, s, 0.0) < t_max:
             return False
-    return not any_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack)
+    return not any_hit_hinted(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2,
+                              stack, hint)
