@@ -10,7 +10,9 @@
 local Dask cluster of N processes, ``--scheduler ADDRESS`` on an existing one; the default
 is serial, and every way gives the same metrics. A killed run started again with the same
 configuration and ``--out`` resumes where it stopped. Bad input exits 2 with one line, and
-nothing is written to ``--out``. Run as a file from the repository root it runs itself as
+nothing is written to ``--out``. A configuration with ``[matrix] scenes = [...]`` (the
+``shapes`` preset) runs one matrix per scene into ``--out``/<scene file stem>/ and writes an
+index there (`validation.multi`). Run as a file from the repository root it runs itself as
 the module ``validation.run_matrix`` (the same as ``python -m validation``).
 """
 
