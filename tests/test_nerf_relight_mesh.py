@@ -11,8 +11,7 @@ twin lengthens the NeRF's depth by 5% (the transmittance recomputed from the mov
 and must fall below it.
 
 Measured (19:10 UTC, load average 7-9, beside a matrix run): 23.90 dB; depth x 1.05:
-15.03 dB. Training the 1500 steps took 248 s of wall time at that load and the whole module
-79 s of CPU time (one training thread), so about 60-90 s of training on a quiet machine.
+15.03 dB; again at 19:40 (load 13): the same two values, training 82 s, the module 125 s.
 """
 
 from __future__ import annotations
