@@ -3,7 +3,8 @@
 ``metrics.csv``, ``metrics.json`` and ``report.html``.
 
     config -> NeRFs (`validation.training`) -> the scenes fitted from them
-    (`validation.recovery`, ``[fit]``) -> cases (`validation.cases`, `validation.sweeps`)
+    (`validation.recovery`, ``[fit]``; each source's NeRF and fit in a process of its own,
+    `validation.sources`) -> cases (`validation.cases`, `validation.sweeps`)
     -> executors (serial or Dask) -> evaluate (truth, relit, measurements) -> outputs
 
 Everything finished is persisted as it completes (cells, sweeps, the speed series, each
@@ -27,6 +28,7 @@ from validation.cases import matrix_cameras, matrix_cells, view_angles
 from validation.config import NERF_SOURCES, RECOVERED, MatrixConfig
 from validation.executors import Spec, dask_client, run_cells
 from validation.recovery import add_recovered_cases, run_fits
+from validation.sources import build_sources
 from validation.store import JsonStore
 
 
@@ -75,19 +77,18 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
 
     sources = [g for g in cfg.geometries if g in NERF_SOURCES]
     trained: dict[str, Any] = {}
-    if sources:
+    fitted: dict[str, Any] = {}
+    if sources:  # each source trains and is fitted in a process of its own, concurrently
         t0 = time.perf_counter()
         child = (start_warm_up(cfg.methods) if isinstance(backend, RealBackend) and not all(
             is_cached(cfg, base, backend, s) for s in sources) else None)
-        for s in sources:
-            trained[s] = get_nerf(cfg, base, backend, log=log, source=s)
-            stages[f"train_{s}_s"] = trained[s].train_s
+        trained, fitted, built = build_sources(cfg, base, backend, sources, log)
+        stages.update(built)
         if child is not None and (why := wait_warm_up(child)):
             log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")
-        stages["dataset_build_s"] = next(iter(trained.values())).dataset_s
-        stages["nerf_cache_s"] = time.perf_counter() - t0
+        stages["nerf_cache_s"] = time.perf_counter() - t0  # the NeRFs and their fits
 
-    fits, recovery, fit_stages = run_fits(cfg, base, backend, trained, out, log)
+    fits, recovery, fit_stages = run_fits(cfg, base, backend, trained, out, log, fitted)
     stages.update(fit_stages)
 
     t0 = time.perf_counter()

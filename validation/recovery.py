@@ -131,11 +131,14 @@ def fit_file(source: str) -> str:
 
 
 def run_fits(cfg: MatrixConfig, base: Scene, backend: Backend,
-             trained: dict[str, TrainedNerf], out: Path, log=print
+             trained: dict[str, TrainedNerf], out: Path, log=print,
+             done: dict[str, Fitted] | None = None
              ) -> tuple[dict[str, Fitted], dict[str, dict[str, Any]], dict[str, float]]:
     """Fit every labelled NeRF source (``[fit]`` enabled): ({source: Fitted} of the fits
-    that gave a scene, {source: recovery block}, {stage: seconds}). Writes
+    that gave a scene, {source: recovery block}, {stage: seconds} of the fits made here).
+    ``done``: fits already made (`validation.sources`), used as they are. Writes
     ``out/fit_<source>.toml``."""
+    done = done or {}
     fits: dict[str, Fitted] = {}
     blocks: dict[str, dict[str, Any]] = {}
     stages: dict[str, float] = {}
@@ -150,9 +153,11 @@ def run_fits(cfg: MatrixConfig, base: Scene, backend: Backend,
         if not backend.has_labels(backend.load_nerf(t.checkpoint)):
             blocks[src] = {"source": src, "skipped": "its checkpoint has no label head"}
             continue
-        t0 = time.perf_counter()
-        f = get_fit(cfg, base, backend, t, log)
-        stages[f"fit_{src}_s"] = time.perf_counter() - t0
+        f = done.get(src)
+        if f is None:
+            t0 = time.perf_counter()
+            f = get_fit(cfg, base, backend, t, log)
+            stages[f"fit_{src}_s"] = time.perf_counter() - t0
         if f.toml is not None:
             atomic_write_text(out / fit_file(src), f.toml)
         blocks[src] = recovery_block(f, truth, fit_intensity(cfg, base), cfg.fit.views)

@@ -81,21 +81,32 @@ def is_cached(cfg: MatrixConfig, scene: Scene, backend: Backend, source: str = "
         "nerf", nerf_key(cfg, scene, backend, source=source)) is not None
 
 
-def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
-             budget_s: float | None = None, log=print, source: str = "nerf") -> TrainedNerf:
-    """The cached (or freshly built) dataset and NeRF ``source`` for ``cfg``."""
-    cache = Cache(cfg.cache_path())
+def get_dataset(cfg: MatrixConfig, scene: Scene, backend: Backend, log=print
+                ) -> tuple[Path, float]:
+    """The cached (or freshly built) training dataset entry for ``cfg``, and the seconds
+    spent building it in this call (0 if cached)."""
     t = cfg.training
-    spent = {"dataset": 0.0, "train": 0.0}
+    spent = [0.0]
 
     def build_dataset(folder: Path) -> None:
         log(f"building the training dataset: {t.views} views at {t.resolution}x{t.resolution}")
         t0 = time.perf_counter()
         out = folder / "data"
         backend.build_dataset(training_scene(cfg, scene), t.views, t.resolution, t.seed, out)
-        spent["dataset"] = time.perf_counter() - t0
+        spent[0] = time.perf_counter() - t0
 
-    data = cache.get_or_build("datasets", dataset_key(cfg, scene, backend), build_dataset)
+    entry = Cache(cfg.cache_path()).get_or_build("datasets", dataset_key(cfg, scene, backend),
+                                                  build_dataset)
+    return entry, spent[0]
+
+
+def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
+             budget_s: float | None = None, log=print, source: str = "nerf") -> TrainedNerf:
+    """The cached (or freshly built) dataset and NeRF ``source`` for ``cfg``."""
+    cache = Cache(cfg.cache_path())
+    t = cfg.training
+    data, dataset_s = get_dataset(cfg, scene, backend, log)
+    spent = {"dataset": dataset_s, "train": 0.0}
     budget = t.budget_s if budget_s is None else budget_s
     opts = t.nerf_options(source)
 
