@@ -4,15 +4,22 @@
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+# Two stamps: what a run needs (report, full, bench), and on top of it what the tests, the
+# linter and the screenshot need (pytest, ruff, playwright, Debian's chromium).
+STAMP := $(VENV)/.installed-run
+DEV_STAMP := $(VENV)/.installed-dev
 
 .PHONY: setup report full screenshot test lint bench clean
 
-setup: $(STAMP)
+setup: $(DEV_STAMP)
 
 $(STAMP): pyproject.toml scripts/setup.sh
-	PYTHON=$(PYTHON) sh scripts/setup.sh
+	PYTHON=$(PYTHON) sh scripts/setup.sh run
 	touch $(STAMP)
+
+$(DEV_STAMP): $(STAMP)
+	sh scripts/setup.sh dev
+	touch $(DEV_STAMP)
 
 report: $(STAMP)
 	$(PY) -m validation --preset quick --out out/quick
@@ -21,15 +28,15 @@ full: $(STAMP)
 	$(PY) -m validation --preset full --out out/full
 
 # docs/report.png from the quick report (made first if missing).
-screenshot: $(STAMP)
+screenshot: $(DEV_STAMP)
 	[ -f out/quick/report.html ] || $(MAKE) report
 	$(PY) scripts/screenshot.py --html out/quick/report.html --out docs/report.png
 
-test: $(STAMP)
+test: $(DEV_STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
-lint: $(STAMP)
+lint: $(DEV_STAMP)
 	$(PY) -m ruff check .
 
 bench: $(STAMP)
