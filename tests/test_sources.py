@@ -3,6 +3,8 @@ and fits as one after the other, each built once under its cache lock."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from pathlib import Path
 
 import pytest
@@ -12,7 +14,7 @@ from core.scene import load_scene
 from validation.backend import RealBackend
 from validation.cache import Cache
 from validation.config import config_from_dict
-from validation.sources import build_sources
+from validation.sources import _result, build_sources
 from validation.training import nerf_key
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,3 +71,24 @@ def test_concurrent_sources_equal_sequential_ones(tmp_path):
         entry = Cache(cfg.cache_path()).lookup("nerf", nerf_key(cfg, base, RealBackend(
             progress=False), source=s))
         assert entry is not None and entry / "model.ckpt" == par[s].checkpoint
+
+
+def test_a_child_that_dies_is_an_error_not_a_wait():
+    ctx = multiprocessing.get_context("spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=os._exit, args=(3,), daemon=True)
+    proc.start()
+    send.close()
+    with pytest.raises(RuntimeError, match=r"building nerf\+depth died \(exit 3\)"):
+        _result(proc, recv, "nerf+depth")
+
+
+def test_a_childs_exception_is_raised_here():
+    ctx = multiprocessing.get_context("spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    send.send(("error", ValueError("training.views: too few")))
+    send.close()
+    proc = ctx.Process(target=os._exit, args=(0,), daemon=True)
+    proc.start()
+    with pytest.raises(ValueError, match="^training.views: too few$"):
+        _result(proc, recv, "nerf")

@@ -19,7 +19,6 @@ weights are bitwise the ones a sequential run gives (``tests/test_sources.py``).
 
 from __future__ import annotations
 
-import contextlib
 import multiprocessing
 import time
 
@@ -50,11 +49,46 @@ def build_source(cfg: MatrixConfig, base: Scene, backend: Backend, source: str,
     return t, fit, stages
 
 
-def _child(cfg: MatrixConfig, base: Scene, source: str
-           ) -> tuple[TrainedNerf, Fitted | None, dict[str, float]]:
-    """`build_source` in a child process (no progress bar: the parent draws its own)."""
-    return build_source(cfg, base, RealBackend(progress=False), source,
-                        log=lambda msg: print(f"[{source}] {msg}", flush=True))
+def _child(conn, cfg: MatrixConfig, base: Scene, source: str) -> None:
+    """`build_source` in a child process (no progress bar: the parent draws its own); sends
+    ("ok", result) or ("error", exception) down ``conn``."""
+    _die_with_parent()
+    try:
+        res = build_source(cfg, base, RealBackend(progress=False), source,
+                           log=lambda msg: print(f"[{source}] {msg}", flush=True))
+        conn.send(("ok", res))
+    except BaseException as e:  # noqa: BLE001 - the parent raises it
+        conn.send(("error", e))
+        raise
+    finally:
+        conn.close()
+
+
+def _start(cfg: MatrixConfig, base: Scene, source: str):
+    """A started child building ``source``, and the end of its pipe this process reads."""
+    ctx = multiprocessing.get_context("spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(send, cfg, base, source), daemon=True,
+                       name=f"build-{source}")
+    proc.start()
+    send.close()  # this process keeps only the reading end: EOF when the child is gone
+    return proc, recv
+
+
+def _result(proc, recv, source: str):
+    """What the child sent; its exception raised here, or a RuntimeError if it died."""
+    try:
+        status, value = recv.recv()
+    except EOFError:
+        proc.join()
+        raise RuntimeError(f"the process building {source} died (exit {proc.exitcode}) "
+                           f"before it sent its result") from None
+    finally:
+        recv.close()
+    proc.join()
+    if status == "error":
+        raise value
+    return value
 
 
 def build_sources(cfg: MatrixConfig, base: Scene, backend: Backend, sources: list[str],
@@ -76,17 +110,20 @@ def build_sources(cfg: MatrixConfig, base: Scene, backend: Backend, sources: lis
     stages["dataset_build_s"] = get_dataset(cfg, base, backend, log)[1] if todo else 0.0
     here = todo[0] if todo else None
     results: dict[str, tuple[TrainedNerf, Fitted | None, dict[str, float]]] = {}
-    n_child = len(todo) - 1 if parallel else 0
-    pool = (multiprocessing.get_context("spawn").Pool(n_child, initializer=_die_with_parent)
-            if n_child > 0 else contextlib.nullcontext())
-    with pool:  # leaving it early (an error here) terminates the children
-        pending = {s: pool.apply_async(_child, (cfg, base, s)) for s in todo
-                   if n_child > 0 and s != here}
+    children = {}
+    try:
+        if parallel:
+            children = {s: _start(cfg, base, s) for s in todo if s != here}
         for s in [here, *sources]:  # this process's own first, then what is left
-            if s is not None and s not in pending and s not in results:
+            if s is not None and s not in children and s not in results:
                 results[s] = build_source(cfg, base, backend, s, log)
-        for s, res in pending.items():
-            results[s] = res.get()
+        for s in list(children):
+            results[s] = _result(*children.pop(s), s)
+    finally:  # an error here: the other builds stop (their partial entries are removed
+        for proc, recv in children.values():  # by the next build of the same key)
+            proc.terminate()
+            proc.join()
+            recv.close()
     for s in sources:  # in the order asked, whichever process built them
         t, f, st = results[s]
         trained[s] = t
