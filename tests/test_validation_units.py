@@ -246,14 +246,60 @@ def test_fused_ssim_equals_scikit_image(shape):
     assert np.abs(ssim_map(TruthStats.of(a), moved) - ref).max() > 1e-6
 
 
-def test_identical_images_are_measured_once_and_agree():
+def test_identical_images_are_measured_once_and_agree(monkeypatch):
+    import validation.metrics as vm
+
+    calls = []
+    real = vm._measure_one
+    monkeypatch.setattr(vm, "_measure_one", lambda *a: calls.append(a[0]) or real(*a))
+    monkeypatch.setattr(vm, "_MEASURED", vm.OrderedDict())
     mask = np.ones((12, 12))
     truth = {"composite": np.full((12, 12, 3), 0.3)}
     test = {"composite": truth["composite"] + 0.01}
     cache: dict = {}
     a = measure(truth, test, mask, ("composite",), cache)
     b = measure(truth, {"composite": test["composite"].copy()}, mask, ("composite",), cache)
-    assert a == b and len(cache["seen"]) == 1
+    assert a == b and len(calls) == 1
+    # another cell with the same truth bytes: measured before, not again
+    c = measure({"composite": truth["composite"].copy()}, test, mask, ("composite",), {})
+    assert c == a and len(calls) == 1
+    # the twin: another truth, or other regions, is measured afresh
+    other = {"composite": truth["composite"] + 0.02}
+    assert measure(other, test, mask, ("composite",), {}) != a and len(calls) == 2
+    mask2 = mask.copy()
+    mask2[:, :6] = 2
+    measure(truth, test, mask2, ("composite",), {})
+    assert len(calls) == 3
+
+
+@pytest.mark.parametrize("shape", [(300, 260, 3), (9, 11, 3), (300, 260), (8, 7)])
+def test_prepass_equals_the_numpy_expressions(shape):
+    from core.imageio import srgb_encode
+    from validation.metrics import finite
+    from validation.prepass import encode, prepass
+
+    rng = np.random.default_rng(shape[0])
+    t = rng.uniform(-0.1, 1.2, shape)
+    t[..., :2] = rng.uniform(0, 0.004, t[..., :2].shape)  # the linear part of sRGB
+    raw = (t + rng.normal(0, 0.05, shape)).astype(np.float32)
+    raw.flat[3], raw.flat[40], raw.flat[-5] = np.nan, np.inf, -np.inf
+    for shadow in (False, True):
+        t_d = t if shadow else srgb_encode(t)
+        assert np.array_equal(encode(t, shadow), t_d)
+        x_lin, _ = finite(raw)
+        x_d = x_lin if shadow else srgb_encode(x_lin)
+        sq, err = (t_d - x_d) ** 2, np.abs(t - x_lin)
+        bad = ~np.isfinite(raw.astype(np.float64))
+        if len(shape) == 3:
+            sq, err, bad = sq.mean(axis=-1), err.max(axis=-1), bad.any(axis=-1)
+        got = prepass(raw, t, t_d, shadow)
+        assert np.array_equal(got[0].reshape(shape), x_d)
+        assert np.array_equal(got[1], sq) and np.array_equal(got[2], err)
+        assert np.array_equal(got[3], bad)
+        # the twin: one value one ulp away is told apart
+        nudged = sq.copy()
+        nudged.flat[5] = np.nextafter(nudged.flat[5], 2.0)
+        assert not np.array_equal(got[1], nudged)
 
 
 # -- cases: views and geometry errors -------------------------------------------------------

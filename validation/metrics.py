@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.imageio import srgb_encode
+from validation.prepass import encode, prepass
 from validation.ssim import TruthStats
 from validation.ssim import ssim_map as fast_ssim_map
 
@@ -95,10 +97,6 @@ class Measurement:
     nonfinite: int
 
 
-def _region_mean(img: np.ndarray, m: np.ndarray) -> float:
-    return float(img[m].mean())
-
-
 def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.ndarray,
             components: tuple[str, ...] = COMPONENTS, cache: dict | None = None
             ) -> list[Measurement]:
@@ -106,56 +104,98 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
 
     ``truth``/``test``: {component: (h, w, 3) linear RGB or (h, w) shadow}; ``mask``: (h, w).
     ``cache``: a dict kept across calls with the same ``truth`` and ``mask`` (one cell's
-    cases), so the truth's display values, SSIM window means and regions are computed once,
-    and an image met before (the same bytes) is measured once. One SSIM map and one squared
-    error map per component; the region values are means over them.
+    cases), so the truth's display values, SSIM window means and regions are computed once.
+    One SSIM map and one squared error map per component; the region values are means over
+    them. The measurements of a (truth, regions, image) met before, in this cell or an
+    earlier one, are taken from `_MEASURED` (keyed by the three's sha1: the same bytes give
+    the same numbers), so the components that do not change with the sphere's colour (the
+    specular and the shadow) are measured once per light and view.
     """
     cache = {} if cache is None else cache
     if "regions" not in cache:
         cache["regions"] = region_masks(mask)
     regions = cache["regions"]
+    if "region_index" not in cache:
+        cache["region_index"] = _region_index(regions)
+    rix, rdigest = cache["region_index"]
     out = []
     for c in components:
         if c not in truth or c not in test:
             raise ValueError(f"component {c!r}: missing from the "
                              f"{'truth' if c not in truth else 'image under test'}")
-        if c not in cache:
-            t_lin, _ = finite(truth[c])
-            t_d = display(t_lin, c)
-            cache[c] = (t_lin, t_d, TruthStats.of(t_d))
-        t_lin, t_d, t_stats = cache[c]
         raw = np.asarray(test[c])
+        if c not in cache:
+            t_raw = np.asarray(truth[c])
+            if raw.shape != t_raw.shape:
+                raise ValueError(f"component {c!r}: shape {raw.shape} does not match the "
+                                 f"truth's {t_raw.shape}")
+            t_lin, _ = finite(t_raw)
+            t_d = encode(t_lin, c == "shadow")
+            cache[c] = (t_lin, t_d, None, _digest(t_lin))
+        t_lin, t_d, t_stats, t_key = cache[c]
         if raw.shape != t_lin.shape:
             raise ValueError(f"component {c!r}: shape {raw.shape} does not match the "
                              f"truth's {t_lin.shape}")
-        seen = cache.setdefault("seen", {})
-        key = (c, raw.dtype.str, hashlib.sha1(np.ascontiguousarray(raw).view(np.uint8)
-                                              ).hexdigest())
-        if key not in seen:
-            seen[key] = _measure_one(c, t_lin, t_d, t_stats, raw, regions)
-        out += seen[key]
+        key = (c, t_key, rdigest, raw.dtype.str, raw.shape, _digest(raw))
+        got = _MEASURED.get(key)
+        if got is None:
+            if t_stats is None:  # the truth's SSIM window means, once per cell
+                t_stats = TruthStats.of(t_d)
+                cache[c] = (t_lin, t_d, t_stats, t_key)
+            got = _measure_one(c, t_lin, t_d, t_stats, raw, rix)
+            _remember(key, got)
+        else:
+            _MEASURED.move_to_end(key)
+        out += got
     return out
 
 
-def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats,
-                 raw: np.ndarray, regions: dict[str, np.ndarray]) -> list[Measurement]:
-    x_lin, _ = finite(raw)
-    x_d = display(x_lin, c)
-    smap = fast_ssim_map(t_stats, x_d)
-    sq = (t_d - x_d) ** 2
-    err = np.abs(t_lin - x_lin)
-    if sq.ndim == 3:
-        sq = sq.mean(axis=-1)  # the mean over pixels and channels, as skimage's MSE
-        err = err.max(axis=-1)
-    bad_px = ~np.isfinite(np.asarray(raw, dtype=np.float64))
-    if bad_px.ndim == 3:
-        bad_px = bad_px.any(axis=-1)
+# (component, truth sha1, regions sha1, dtype, shape, image sha1) -> its measurements; the
+# most recently used kept (a few cells' worth)
+_MEASURED: OrderedDict[tuple, list[Measurement]] = OrderedDict()
+MEASURED_MAX = 4096
+
+
+def _remember(key: tuple, got: list[Measurement]) -> None:
+    _MEASURED[key] = got
+    while len(_MEASURED) > MEASURED_MAX:
+        _MEASURED.popitem(last=False)
+
+
+def _digest(a: np.ndarray) -> str:
+    return hashlib.sha1(np.ascontiguousarray(a).view(np.uint8)).hexdigest()
+
+
+def _region_index(regions: dict[str, np.ndarray]
+                  ) -> tuple[list[tuple[str, np.ndarray | None, bool]], str]:
+    """([(region, flat pixel indices or None for every pixel, non-empty)], sha1 of the
+    regions): a region's pixels taken with ``take`` are the boolean index's, in its order."""
+    h = hashlib.sha1()
     out = []
     for r, m in regions.items():
-        if m.any():
-            e = _region_mean(sq, m)
-            out.append(Measurement(c, r, _psnr(e), _region_mean(smap, m), e,
-                                   float(err[m].max()), int(bad_px[m].sum())))
+        m = np.asarray(m, dtype=bool)
+        h.update(r.encode() + b"\0" + str(m.shape).encode())
+        h.update(np.packbits(m).tobytes())
+        out.append((r, None if m.all() else np.flatnonzero(m), bool(m.any())))
+    return out, h.hexdigest()
+
+
+def _take(img: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
+    return img if idx is None else img.ravel().take(idx)
+
+
+def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats,
+                 raw: np.ndarray, rix: list[tuple[str, np.ndarray | None, bool]]
+                 ) -> list[Measurement]:
+    x_d, sq, err, bad_px = prepass(raw, t_lin, t_d, c == "shadow")
+    smap = fast_ssim_map(t_stats, x_d)
+    out = []
+    for r, idx, nonempty in rix:
+        if nonempty:
+            e = float(_take(sq, idx).mean())
+            out.append(Measurement(c, r, _psnr(e), float(_take(smap, idx).mean()), e,
+                                   float(_take(err, idx).max()),
+                                   int(_take(bad_px, idx).sum())))
         else:
             out.append(Measurement(c, r, math.nan, math.nan, math.nan, math.nan, 0))
     return out

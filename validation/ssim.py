@@ -67,49 +67,88 @@ def _ssim_body(x, ux, uxx, y):
 
     Rows in parallel: first the horizontal window sums of y, y^2 and x*y per row, then per
     output row the sum of its 7 rows of those, and the formula. The sums are taken in the
-    order `_box_body` takes the truth's, so an image equal to the truth scores exactly 1."""
+    order `_box_body` takes the truth's (tap by tap, -3 to 3, from 0), so an image equal to
+    the truth scores exactly 1. Each row is one flat run of w*c values, and a tap adds the
+    row shifted by its offset to the sums (the reflected border columns apart), so the inner
+    loops run over contiguous memory (vectorised); every value is the same sum as tap by
+    tap per pixel."""
     h, w, c = x.shape
-    hs = np.empty((3, h, w, c))
-    for i in numba.prange(h):
-        for j in range(w):
-            for ch in range(c):
-                s = 0.0
-                q = 0.0
-                p = 0.0
-                for d in range(-R, R + 1):  # the same sums, in the same order, as _box_body
-                    jj = _reflect(j + d, w)
-                    v = y[i, jj, ch]
-                    s += v
-                    q += v * v
-                    p += v * x[i, jj, ch]
-                hs[0, i, j, ch] = s
-                hs[1, i, j, ch] = q
-                hs[2, i, j, ch] = p
-    out = np.empty((h, w))
     n = WIN * WIN
+    wc = w * c
+    hs = np.empty((3, h, wc))
+    xf = x.reshape(h, wc)
+    yf = y.reshape(h, wc)
+    lo = R * c
+    hi = (w - R) * c
     for i in numba.prange(h):
-        acc = np.zeros((3, w, c))
+        s = hs[0, i]
+        q = hs[1, i]
+        p = hs[2, i]
+        yr = yf[i]
+        xr = xf[i]
+        for t in range(wc):
+            s[t] = 0.0
+            q[t] = 0.0
+            p[t] = 0.0
+        for d in range(-R, R + 1):
+            off = d * c
+            # borders: reflected columns
+            for j in range(R):
+                jj = _reflect(j + d, w)
+                for ch in range(c):
+                    v = yr[jj * c + ch]
+                    t = j * c + ch
+                    s[t] += v
+                    q[t] += v * v
+                    p[t] += v * xr[jj * c + ch]
+            for j in range(w - R, w):
+                jj = _reflect(j + d, w)
+                for ch in range(c):
+                    v = yr[jj * c + ch]
+                    t = j * c + ch
+                    s[t] += v
+                    q[t] += v * v
+                    p[t] += v * xr[jj * c + ch]
+            for t in range(lo, hi):
+                v = yr[t + off]
+                s[t] += v
+                q[t] += v * v
+                p[t] += v * xr[t + off]
+    out = np.empty((h, w))
+    uxf = ux.reshape(h, wc)
+    uxxf = uxx.reshape(h, wc)
+    for i in numba.prange(h):
+        acc = np.zeros((3, wc))
+        ratio = np.empty(wc)
         for d in range(-R, R + 1):
             ii = _reflect(i + d, h)
             for k in range(3):
-                for j in range(w):
-                    for ch in range(c):
-                        acc[k, j, ch] += hs[k, ii, j, ch]
+                a = acc[k]
+                src = hs[k, ii]
+                for t in range(wc):
+                    a[t] += src[t]
+        uxr = uxf[i]
+        uxxr = uxxf[i]
+        a0 = acc[0]
+        a1r = acc[1]
+        a2r = acc[2]
+        for t in range(wc):
+            uy = a0[t] / n
+            uyy = a1r[t] / n
+            uxy = a2r[t] / n
+            mx = uxr[t]
+            vx = COV_NORM * (uxxr[t] - mx * mx)
+            vy = COV_NORM * (uyy - uy * uy)
+            vxy = COV_NORM * (uxy - mx * uy)
+            n1 = 2.0 * mx * uy + C1
+            n2 = 2.0 * vxy + C2
+            d1 = mx * mx + uy * uy + C1
+            d2 = vx + vy + C2
+            ratio[t] = (n1 * n2) / (d1 * d2)
         for j in range(w):
             tot = 0.0
             for ch in range(c):
-                uy = acc[0, j, ch] / n
-                uyy = acc[1, j, ch] / n
-                uxy = acc[2, j, ch] / n
-                mx = ux[i, j, ch]
-                vx = COV_NORM * (uxx[i, j, ch] - mx * mx)
-                vy = COV_NORM * (uyy - uy * uy)
-                vxy = COV_NORM * (uxy - mx * uy)
-                a1 = 2.0 * mx * uy + C1
-                a2 = 2.0 * vxy + C2
-                b1 = mx * mx + uy * uy + C1
-                b2 = vx + vy + C2
-                tot += (a1 * a2) / (b1 * b2)
+                tot += ratio[j * c + ch]
             out[i, j] = tot / c
     return out
 
