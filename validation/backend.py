@@ -25,6 +25,7 @@ from core.cameras import Camera, box_downsample
 from core.scene import Scene
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+CONVERTED_MAX = 10  # float64 copies of geometry maps kept (a view's, for two NeRF sources)
 
 
 class Backend(Protocol):
@@ -69,6 +70,7 @@ class RealBackend:
         self._ray_key: tuple | None = None
         self._grids: dict[int, Any] = {}
         self._ray_val: tuple[np.ndarray, np.ndarray] | None = None
+        self._conv: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def __getstate__(self) -> dict[str, Any]:  # sent to Dask workers: settings only
         return {"progress": self.progress}
@@ -124,7 +126,29 @@ class RealBackend:
                camera.c2w.tobytes())
         if self._ray_key != key:
             self._ray_key, self._ray_val = key, camera.rays(k)
+            self._conv.clear()  # another view: its maps are other arrays
         return self._ray_val
+
+    def _f64(self, a: np.ndarray) -> np.ndarray:
+        """``a`` as C-contiguous float64, converted once per array object of this view (the
+        cases of a cell, and the cells of a view, pass the same geometry maps)."""
+        a = np.asarray(a)
+        if a.dtype == np.float64 and a.flags.c_contiguous:
+            return a
+        key = (id(a), a.shape)
+        got = self._conv.get(key)
+        if got is None or got[0] is not a:  # the source is kept, so its id is not reused
+            while len(self._conv) >= CONVERTED_MAX:
+                self._conv.pop(next(iter(self._conv)))  # the oldest
+            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=np.float64))
+        return got[1]
+
+    def _ones(self, shape: tuple[int, ...]) -> np.ndarray:
+        """float64 ones of ``shape`` (the opacity of oracle depth), made once per view."""
+        key = ("ones", shape)
+        if key not in self._conv:
+            self._conv[key] = (np.empty(0), np.ones(shape))
+        return self._conv[key][1]
 
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
                 geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
@@ -144,15 +168,16 @@ class RealBackend:
             if prior == "none":  # the source's own normal, labels and transmittance
                 for name in ("normal", "labels", "visibility"):
                     if geometry is not None and name in geometry:
-                        kw[name] = geometry[name]
+                        kw[name] = (geometry[name] if name == "labels" else
+                                    self._f64(geometry[name]))
         if geometry is not None:
             # float64 and C-contiguous like the rays, opacity always given (ones for oracle
             # depth): every depth-based call then has one signature, so relight's compiled
             # kernels are compiled once for oracle and NeRF geometry alike.
-            kw["depth"] = np.ascontiguousarray(geometry["depth"], dtype=np.float64)
+            kw["depth"] = self._f64(geometry["depth"])
             opa = geometry.get("opacity")
-            kw["opacity"] = (np.ones_like(kw["depth"]) if opa is None else
-                             np.ascontiguousarray(opa, dtype=np.float64))
+            kw["opacity"] = (self._ones(kw["depth"].shape) if opa is None else
+                             self._f64(opa))
         out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
         return {c: _to_pixels(np.asarray(v), camera, k) for c, v in out.items()}
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,32 @@ class Context:
     geometry: Geometry
     train_light: tuple[float, float, float]
     train_albedo: tuple[float, float, float]
+    # the shadow rays of the last (view, light): {(source, view, k, light): (transmittance,
+    # seconds)}; the cells of one view and light (its colours) share them
+    visibility: dict[tuple, tuple[np.ndarray | None, float]] = field(default_factory=dict)
+
+
+def _visibility(case: Case, cell: Cell, ctx: Context, geo: dict[str, np.ndarray],
+                cpu: dict[str, float]) -> tuple[np.ndarray | None, float, bool]:
+    """(transmittance (h*k, w*k) or None, seconds it took, computed now) of ``case``'s
+    source towards ``cell``'s light. It depends on the source's geometry of the view and
+    the light position only (not the colour), so it is computed once per (view, light,
+    source) and kept while the cells of that view and light run."""
+    cam = cell.camera
+    view = (cam.name, cam.w, cam.h, cam.c2w.tobytes(), cell.k,
+            tuple(float(x) for x in cell.scene.light.position))
+    key = (_source(case), *view)
+    got = ctx.visibility.get(key)
+    if got is not None:
+        return got[0], got[1], False
+    if any(k[1:] != view for k in ctx.visibility):
+        ctx.visibility.clear()  # another view or light
+    t0, c0 = time.perf_counter(), time.process_time()
+    vis = ctx.backend.visibility(ctx.geometry.models[key[0]], cell.scene, geo, cam, cell.k)
+    sec = time.perf_counter() - t0
+    cpu["visibility"] += time.process_time() - c0
+    ctx.visibility[key] = (vis, sec)
+    return vis, sec, True
 
 
 def _source(case: Case) -> str:
@@ -83,22 +109,15 @@ def evaluate(cell: Cell, ctx: Context,
     ood = {m: bool(b.domain_warnings(cell.scene, m)) for m in {c.method for c in cell.cases}}
     warns = {m: "; ".join(b.domain_warnings(cell.scene, m)) for m in ood}
     rows, relit_all, geo_err = [], {}, {}
-    vis_cache: dict[str, tuple[np.ndarray | None, float]] = {}
     for case in cell.cases:
         geo, geo_s = geometry_input(case, ctx)
         vis_s = 0.0
         if case.prior == "none" and geo is not None:
-            src = _source(case)
-            if src not in vis_cache:  # this light's shadow rays, once per source
-                t0, c0 = time.perf_counter(), time.process_time()
-                vis = b.visibility(ctx.geometry.models[src], cell.scene, geo, cell.camera,
-                                   cell.k)
-                vis_cache[src] = (vis, time.perf_counter() - t0)
-                cpu["visibility"] += time.process_time() - c0
-            vis, vis_s = vis_cache[src]
+            vis, vis_s, fresh = _visibility(case, cell, ctx, geo, cpu)
             if vis is not None:
                 geo = {**geo, "visibility": vis}
-            stages["visibility_s"] += vis_s
+            if fresh:
+                stages["visibility_s"] += vis_s
         t0, c0 = time.perf_counter(), time.process_time()
         relit = b.relight(cell.scene, cell.camera, cell.k, case.method, geo, case.prior)
         sec = time.perf_counter() - t0
