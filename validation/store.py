@@ -94,8 +94,11 @@ def locked(path: str | Path):
 
 
 def save_npz(path: str | Path, run_key: str, **arrays: np.ndarray) -> None:
+    """``arrays`` under ``run_key``, atomically; not compressed (a view's geometry at
+    800 x 800, k = 3 is about 130 MB: zlib took seconds of CPU to write it and again in every
+    process that read it)."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, __run_key__=np.array(run_key), **arrays)
+    np.savez(buf, __run_key__=np.array(run_key), **arrays)
     atomic_write_bytes(path, buf.getvalue())
 
 
