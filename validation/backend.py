@@ -100,6 +100,14 @@ class RealBackend:
         dr.set_thread_count(n)
         torch.set_num_threads(n)
 
+    def warm_up(self, methods: tuple[str, ...]) -> None:
+        """Import Mitsuba, torch, nerf and relight and load relight's compiled kernels for
+        ``methods`` (a Dask worker, before its first cell)."""
+        import nerf  # noqa: F401
+        import reference.renderer  # noqa: F401
+
+        compile_kernels(list(methods))
+
     def reference_render(self, ref, scene: Scene, camera: Camera, k: int
                          ) -> dict[str, np.ndarray]:
         ref.set_scene(scene)

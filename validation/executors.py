@@ -176,6 +176,35 @@ def build_geometry(spec: Spec, cell: Cell, source: str) -> dict[str, Any]:
     return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
 
 
+def warm_up(backend: Backend, methods: tuple[str, ...]) -> dict[str, Any]:
+    """Import what cells need and load (or compile) their kernels in this process: the
+    backend's (``backend.warm_up(methods)`` where it has one) and the metrics' own.
+    {"pid", "seconds"}."""
+    import numpy as np
+
+    from validation.metrics import measure
+
+    t0 = time.perf_counter()
+    hook = getattr(backend, "warm_up", None)
+    if hook is not None:
+        hook(methods)
+    rng = np.random.default_rng(0)
+    for n in (16, 256):  # the serial and the threaded kernels
+        truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
+        test = {c: v + 0.01 for c, v in truth.items()}
+        measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
+    return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
+
+
+def warm_workers(client, backend: Backend, methods: tuple[str, ...]) -> list[Any]:
+    """One `warm_up` task on every worker, each pinned to its worker (futures; the cells
+    submitted later queue behind it on that worker)."""
+    workers = list(client.scheduler_info(n_workers=-1)["workers"])
+    return [client.submit(warm_up, backend, tuple(methods), workers=[w],
+                          allow_other_workers=False, pure=False, key=f"warm-up-{w}-{i}")
+            for i, w in enumerate(workers)]
+
+
 @contextlib.contextmanager
 def dask_client(workers: int = 0, scheduler: str | None = None) -> Iterator[Any]:
     """None (serial), a client of a local cluster of ``workers`` processes, or of the

@@ -13,6 +13,7 @@ metrics.json and the report).
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -23,7 +24,7 @@ from validation.backend import Backend, RealBackend, start_warm_up, wait_warm_up
 from validation.cache import key_hash
 from validation.cases import matrix_cameras, matrix_cells, view_angles
 from validation.config import NERF_SOURCES, MatrixConfig
-from validation.executors import Spec, dask_client, run_cells
+from validation.executors import Spec, dask_client, run_cells, warm_workers
 from validation.store import JsonStore
 
 
@@ -53,7 +54,20 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
         progress: bool = True, log=print, workers: int = 0,
         scheduler: str | None = None) -> dict[str, Any]:
     """Run everything ``cfg`` asks for into ``out``; returns the results document.
-    ``workers``/``scheduler``: run the cells on Dask (see `validation.executors`)."""
+    ``workers``/``scheduler``: run the cells on Dask (see `validation.executors`). The
+    cluster is started first, and its workers import and load their compiled kernels
+    (`validation.executors.warm_workers`) while this process sets up the reference, the
+    NeRFs and the cases; it is stopped after the sweeps, or on an error."""
+    stack = contextlib.ExitStack()
+    try:
+        return _run(stack, cfg, out, backend, progress, log, workers, scheduler)
+    finally:
+        stack.close()
+
+
+def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
+         backend: Backend | None, progress: bool, log, workers: int,
+         scheduler: str | None) -> dict[str, Any]:
     from validation.outputs import write_outputs
     from validation.speed import mitsuba_series
     from validation.sweeps import sweep_cells
@@ -65,6 +79,12 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     t_run = time.perf_counter()
     stages: dict[str, float] = {}
     base = load_scene(cfg.scene_path())
+    t0 = time.perf_counter()
+    client = stack.enter_context(dask_client(workers, scheduler))
+    if client is not None:
+        # held until the cells are done (a future nobody holds may be cancelled)
+        warming = warm_workers(client, backend, cfg.methods)  # runs while we go on
+        stages["cluster_start_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     ref = backend.reference(base)
@@ -106,7 +126,7 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
                 str(out / "images" / "cells"), key, tuple(train_light),
                 tuple(base.sphere.albedo), threads=0)
 
-    with dask_client(workers, scheduler) as client:
+    with stack:  # the cluster (if any), stopped at the end of the block
         if client is None:  # this process evaluates: reuse what it has loaded
             spec = replace(spec, models={s: backend.load_nerf(Path(p))
                                          for s, p in checkpoints.items()})
@@ -116,6 +136,9 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
         t0 = time.perf_counter()
         docs = run_cells(cells, spec, out / "cells", client, progress, "matrix")
         stages["matrix_s"] = time.perf_counter() - t0
+        if client is not None:  # seconds of work summed over the workers
+            stages["workers_warm_up_s"] = sum(f.result()["seconds"] for f in warming
+                                              if f.status == "finished")
 
         t0 = time.perf_counter()
         speed_view = [c for c in cells if c.camera.name == cameras[cfg.speed.view].name][0]
