@@ -335,3 +335,28 @@ def test_each_views_geometry_is_one_dask_job(tmp_path):
                for job, users in jobs.items())
     per_cell = sum(len({x.geometry for x in c.cases} - {"analytic"}) for c in cells)
     assert per_cell == 18
+
+
+def test_shadow_rays_once_per_view_light_and_source(tmp_path):
+    """prior ``none``: the field's shadow rays depend on the view, the light and the NeRF
+    source, not on the sphere's colour: 2 views x 2 lights x 2 sources = 8 calls for 2
+    colours; the twin, once per cell, would be 16."""
+    from dataclasses import replace
+
+    from validation.config import NamedColour
+
+    calls = []
+
+    class Counting(FakeBackend):
+        def visibility(self, model, scene, geometry, camera, k):
+            calls.append((camera.name, tuple(scene.light.position)))
+            return np.ones(np.shape(geometry["depth"]))
+
+    cfg = fake_config(tmp_path, sweeps=False, priors=["shapes", "none"])
+    cfg = replace(cfg, colours=(*cfg.colours, NamedColour("white", (0.9, 0.9, 0.9))))
+    run(cfg, tmp_path / "out", backend=Counting(), progress=False, log=lambda m: None)
+    with open(tmp_path / "out" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["colour"] for r in rows} == {"y", "white"}
+    assert any(r["prior"] == "none" for r in rows)
+    assert len(calls) == 8 and len(set(calls)) == 4
