@@ -202,7 +202,7 @@ def test_cli_refuses_unknown_method(tmp_path, cmd, message):
 def test_run_matrix_refuses_bad_config(tmp_path):
     scene, cameras, out = _inputs(tmp_path)
     check_refused(matrix_cmd(tmp_path, scene, cameras, out, resolutoin="100"), tmp_path, out,
-                  "matrix.resolutoin: unknown key; expected one of scene, resolution")
+                  "matrix.resolutoin: unknown key; expected one of scene, scenes, resolution")
     bad = tmp_path / "bad.toml"
     bad.write_text("[matrix\n")
     cmd = [sys.executable, str(ROOT / "validation" / "run_matrix.py"), "--config", str(bad),
