@@ -62,7 +62,10 @@ def _turn(n: np.ndarray, deg: float) -> np.ndarray:
     return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
 
 
-def _psnr(relit, perturb: str | None = None) -> float:
+def relit_psnr(relit, perturb: str | None = None, k: int = K) -> float:
+    """Pooled composite PSNR of ``relit`` (scene, cameras, truths, source, maps) relit with
+    ``exact`` + prior ``none`` at supersampling ``k``, the maps perturbed as ``perturb`` says
+    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed."""
     import relight
 
     scene, cams, truths, src, maps = relit
@@ -73,22 +76,22 @@ def _psnr(relit, perturb: str | None = None) -> float:
             m["depth"] = (m["depth"] * 1.05).astype(np.float32)
         elif perturb == "normal":
             m["normal"] = _turn(m["normal"], 10.0)
-        m["visibility"] = src.visibility(cam, K, m, scene.light.position)
-        o, d = cam.rays(K, dtype=np.float32)
-        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=K, **m)
+        m["visibility"] = src.visibility(cam, k, m, scene.light.position)
+        o, d = cam.rays(k, dtype=np.float32)
+        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=k, **m)
         pairs.append((truth, out["composite"]))
     return pooled_psnr(pairs, "composite")
 
 
 @pytest.mark.slow
 def test_prior_none_composite_floor(relit):
-    got = _psnr(relit)
+    got = relit_psnr(relit)
     print(f"prior none composite {got:.2f} dB")
     assert got >= FLOOR_DB
 
 
 @pytest.mark.slow
 def test_depth_five_percent_long_falls_below_floor(relit):
-    got = _psnr(relit, "depth")
+    got = relit_psnr(relit, "depth")
     print(f"depth x 1.05 composite {got:.2f} dB")
     assert got < FLOOR_DB

@@ -19,10 +19,10 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
+from test_nerf_relight_floor import relit_psnr
 
-from benchmarks.nerf_relight import pooled_psnr, unseen_cameras
+from benchmarks.nerf_relight import unseen_cameras
 from core.cameras import load_cameras
 from core.scene import load_scene
 
@@ -60,31 +60,15 @@ def relit(tmp_path_factory):
     return lit, cams, truths, src, maps
 
 
-def _psnr(relit, perturb: str | None = None) -> float:
-    import relight
-
-    scene, cams, truths, src, maps = relit
-    pairs = []
-    for cam, truth, m in zip(cams, truths, maps, strict=True):
-        m = dict(m)
-        if perturb == "depth":
-            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
-        m["visibility"] = src.visibility(cam, K, m, scene.light.position)
-        o, d = cam.rays(K, dtype=np.float32)
-        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=K, **m)
-        pairs.append((truth, out["composite"]))
-    return pooled_psnr(pairs, "composite")
-
-
 @pytest.mark.slow
 def test_mesh_scene_prior_none_composite_floor(relit):
-    got = _psnr(relit)
+    got = relit_psnr(relit, k=K)
     print(f"mesh scene, prior none composite {got:.2f} dB")
     assert got >= FLOOR_DB
 
 
 @pytest.mark.slow
 def test_mesh_scene_depth_five_percent_long_falls_below_floor(relit):
-    got = _psnr(relit, "depth")
+    got = relit_psnr(relit, "depth", k=K)
     print(f"mesh scene, depth x 1.05 composite {got:.2f} dB")
     assert got < FLOOR_DB
