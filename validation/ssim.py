@@ -92,16 +92,9 @@ def _ssim_body(x, ux, uxx, y):
             p[t] = 0.0
         for d in range(-R, R + 1):
             off = d * c
-            # borders: reflected columns
-            for j in range(R):
-                jj = _reflect(j + d, w)
-                for ch in range(c):
-                    v = yr[jj * c + ch]
-                    t = j * c + ch
-                    s[t] += v
-                    q[t] += v * v
-                    p[t] += v * xr[jj * c + ch]
-            for j in range(w - R, w):
+            # borders: reflected columns (the first R, then the last R)
+            for b in range(2 * R):
+                j = b if b < R else w - 2 * R + b
                 jj = _reflect(j + d, w)
                 for ch in range(c):
                     v = yr[jj * c + ch]
