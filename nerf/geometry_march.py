@@ -1,7 +1,9 @@
-"""Geometry of a `RadianceField` without its colour: depth, opacity, normal, labels per ray.
+"""Geometry of a `RadianceField`, and on request its colour: depth, opacity, normal, labels,
+rgb per ray.
 
     >>> out = march_geometry(field, rays_o, rays_d)   # (..., 3) world rays, unit directions
     >>> out["depth"], out["opacity"], out["normal"], out["point"], out.get("labels")
+    >>> march_geometry(field, rays_o, rays_d, rgb=True)["rgb"]   # + the colour head
 
 One fused numba kernel marches every ray the way `nerf.render.render_flat` does at inference
 (the same box and ``near``, midpoint samples ``field.step`` apart, segments of
@@ -18,11 +20,17 @@ composites the same quantities:
   ``DEPTH_MIN_OPACITY``;
 - ``labels`` (...) uint8 (a field with a label head): argmax over ids 1.. of the label
   head's softmax composited over the samples heavier than the render weight threshold,
-  0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel.
+  0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel;
+- ``rgb`` (..., 3) (with ``rgb=True``): sum_i w_i c_i over the same heavy samples, c_i =
+  softplus(head([f_i, sh(d)])) as `nerf.field.RadianceField.colour` -- the colour head runs
+  in the kernel too; the view direction is constant along a ray, so its SH encoding and its
+  part of the first layer (plus the bias) are computed once per ray, and per heavy sample
+  only the feature part. `nerf.render.render_camera` serves every map from here (one march)
+  with the default ``smoothed`` normals.
 
-The only differences to the torch path are floating point: the kernel marches in float64
-from the float32 rays torch sees, torch in float32 (a sample on an occupancy cell boundary
-can fall on the other side).
+The only differences to the torch path are floating point: the kernel marches and runs the
+heads in float64 from the float32 rays and grids torch sees, torch in float32 (a sample on
+an occupancy cell boundary can fall on the other side).
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ from nerf.render import (
     TERMINATE_T,
     WINDOW_SEGMENTS,
 )
+from nerf.sh import C0, C1, C2, C3
 
 _BLOCK = 256  # rays per work item of the kernel
 
@@ -63,12 +72,33 @@ def _cell(u, n):  # pragma: no cover - compiled
     return min(max(int(math.floor(u)), 0), n - 1)
 
 
+@njit(inline="always", cache=True)
+def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
+    """Fill out[:(degree + 1)**2] with `nerf.sh.sh_encode` of the unit direction (x, y, z)."""
+    out[0] = C0
+    if degree >= 1:
+        out[1], out[2], out[3] = -C1 * y, C1 * z, -C1 * x
+    if degree >= 2:
+        xx, yy, zz, xy, yz, xz = x * x, y * y, z * z, x * y, y * z, x * z
+        out[4], out[5], out[6] = C2[0] * xy, C2[1] * yz, C2[2] * (2 * zz - xx - yy)
+        out[7], out[8] = C2[3] * xz, C2[4] * (xx - yy)
+    if degree >= 3:
+        out[9] = C3[0] * y * (3 * xx - yy)
+        out[10] = C3[1] * xy * z
+        out[11] = C3[2] * y * (4 * zz - xx - yy)
+        out[12] = C3[3] * z * (2 * zz - 3 * xx - 3 * yy)
+        out[13] = C3[4] * x * (4 * zz - xx - yy)
+        out[14] = C3[5] * z * (xx - yy)
+        out[15] = C3[6] * x * (xx - 3 * yy)
+
+
 @njit(parallel=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
-           feats, w1, b1, w2, b2, has_labels, heavy, ggrid, has_normals, label_min,
-           depth_min, rays_o, rays_d, depth, opacity, point, normal,
-           labels):  # pragma: no cover - compiled
-    """Fill depth, opacity (N,), point, normal (N, 3), labels (N,) uint8 for rays (N, 3)."""
+           feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
+           heavy, ggrid, has_normals, label_min, depth_min, rays_o, rays_d, depth, opacity,
+           point, normal, labels, rgb):  # pragma: no cover - compiled
+    """Fill depth, opacity (N,), point, normal, rgb (N, 3), labels (N,) uint8 for rays
+    (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2."""
     nx, ny, nz = raw.shape
     ox_n, oy_n, oz_n = occ.shape
     cx_n, cy_n, cz_n = occ_c.shape
@@ -79,12 +109,18 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
     nl = b2.shape[0]
     nh = b1.shape[0]
     nc = feats.shape[3]
+    nhc = cb1.shape[0]
+    n_dir = (sh_degree + 1) ** 2
     n_blocks = (n + _BLOCK - 1) // _BLOCK
     for blk in prange(n_blocks):
         lsum = np.zeros(max(nl, 1))
         f = np.zeros(max(nc, 1))
         hid = np.zeros(max(nh, 1))
         logit = np.zeros(max(nl, 1))
+        sh = np.zeros(16)
+        base = np.zeros(max(nhc, 1))  # colour head layer 1 on the direction, + bias
+        hidc = np.zeros(max(nhc, 1))
+        csum = np.zeros(3)
         o = np.empty(3)
         d = np.empty(3)
         ext = np.empty(3)
@@ -108,6 +144,15 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
             dsum = 0.0
             for q in range(nl):
                 lsum[q] = 0.0
+            for a in range(3):
+                csum[a] = 0.0
+            if has_rgb:  # the direction part of the colour head, once per ray
+                _sh_encode(rays_d[r, 0], rays_d[r, 1], rays_d[r, 2], sh_degree, sh)
+                for hh in range(nhc):
+                    acc = cb1[hh]
+                    for k in range(n_dir):
+                        acc += cw1[hh, nc + k] * sh[k]
+                    base[hh] = acc
             for j in range(n_seg):
                 tm = t0 + (j + 0.5) * seg
                 ci = min(_cell(o[0] + tm * d[0], ox_n) // block, cx_n - 1)
@@ -137,7 +182,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                         op += w
                         dsum += w * t
                         tau += ti
-                        if has_labels and w > heavy:
+                        if (has_labels or has_rgb) and w > heavy:
                             for c in range(nc):
                                 f[c] = (gx * (gy * (gz * feats[i0, j0, k0, c]
                                                     + fz * feats[i0, j0, k0 + 1, c])
@@ -148,6 +193,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                                                 + fy * (gz * feats[i0 + 1, j0 + 1, k0, c]
                                                         + fz * feats[i0 + 1, j0 + 1, k0 + 1,
                                                                      c])))
+                        if has_labels and w > heavy:
                             for hh in range(nh):
                                 acc = b1[hh]
                                 for c in range(nc):
@@ -166,12 +212,26 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                                 norm += logit[q]
                             for q in range(nl):
                                 lsum[q] += w * logit[q] / norm
+                        if has_rgb and w > heavy:
+                            for hh in range(nhc):
+                                acc = base[hh]
+                                for c in range(nc):
+                                    acc += cw1[hh, c] * f[c]
+                                hidc[hh] = acc if acc > 0.0 else 0.0
+                            for a in range(3):
+                                acc = cb2[a]
+                                for hh in range(nhc):
+                                    acc += cw2[a, hh] * hidc[hh]
+                                # torch's softplus (beta 1, threshold 20)
+                                csum[a] += w * (acc if acc > 20.0 else math.log1p(math.exp(acc)))
                 if (j + 1) % window == 0 and math.exp(-tau) < t_stop:
                     break
             fg = op > depth_min
             dep = dsum / max(op, depth_min) if fg else 0.0
             opacity[r] = op
             depth[r] = dep
+            for a in range(3):
+                rgb[r, a] = csum[a]
             for a in range(3):
                 point[r, a] = rays_o[r, a] + dep * rays_d[r, a]
                 normal[r, a] = 0.0
@@ -207,16 +267,28 @@ def _f32(x) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(x, dtype=np.float32))
 
 
+def _head(head) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Weights (H, I), bias (H,), weights (O, H), bias (O,) of a Linear -> ReLU -> Linear
+    head, or empty stand-ins (no head: the kernel's loops over it run zero times)."""
+    if head is None:
+        return (np.zeros((1, 1), np.float32), np.zeros(0, np.float32),
+                np.zeros((1, 1), np.float32), np.zeros(0, np.float32))
+    lin1, lin2 = head[0], head[2]
+    return (_f32(lin1.weight.detach().cpu()), _f32(lin1.bias.detach().cpu()),
+            _f32(lin2.weight.detach().cpu()), _f32(lin2.bias.detach().cpu()))
+
+
 @torch.no_grad()
 def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True,
-                   labels: bool = True, normal_blur: float = DEFAULT_BLUR) -> dict:
-    """Depth, opacity, point, normal and labels of rays ``rays_o``, ``rays_d`` (..., 3)
-    (world, unit directions; numpy or torch) through ``field``, as `nerf.render.render_flat`
-    composites them (see the module docstring).
+                   labels: bool = True, rgb: bool = False,
+                   normal_blur: float = DEFAULT_BLUR) -> dict:
+    """Depth, opacity, point, normal, labels (and colour) of rays ``rays_o``, ``rays_d``
+    (..., 3) (world, unit directions; numpy or torch) through ``field``, as
+    `nerf.render.render_flat` composites them (see the module docstring).
 
     Returns numpy arrays: ``depth``, ``opacity`` (...) float32; ``point`` (..., 3) float32;
     ``normal`` (..., 3) float32 when ``normals``; ``labels`` (...) uint8 when ``labels`` and
-    the field has a label head.
+    the field has a label head; ``rgb`` (..., 3) float32 when ``rgb``.
     """
     if not isinstance(field, RadianceField):
         raise ValueError(f"field: expected a RadianceField, got {type(field).__name__}")
@@ -244,15 +316,11 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     step_ratio = field.config.step_ratio
     m = max(1, round(RENDER_OCC_BLOCK / step_ratio))
     has_labels = bool(labels and field.has_labels)
-    if has_labels:
-        lin1, lin2 = field.label_head[0], field.label_head[2]
-        feats = _f32(field.features.detach().cpu().reshape(*shape, -1))
-        w1, b1 = _f32(lin1.weight.detach().cpu()), _f32(lin1.bias.detach().cpu())
-        w2, b2 = _f32(lin2.weight.detach().cpu()), _f32(lin2.bias.detach().cpu())
-    else:
-        feats = np.zeros((1, 1, 1, 1), np.float32)
-        w1, b1, w2, b2 = (np.zeros((1, 1), np.float32), np.zeros(0, np.float32),
-                          np.zeros((1, 1), np.float32), np.zeros(0, np.float32))
+    rgb = bool(rgb)
+    feats = (_f32(field.features.detach().cpu().reshape(*shape, -1)) if has_labels or rgb
+             else np.zeros((1, 1, 1, 1), np.float32))
+    w1, b1, w2, b2 = _head(field.label_head if has_labels else None)
+    cw1, cb1, cw2, cb2 = _head(field.head if rgb else None)
     ggrid = (_f32(smoothed_gradient_grid(field, normal_blur).cpu().reshape(*shape, 3))
              if normals else np.zeros((1, 1, 1, 3), np.float32))
     heavy = max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
@@ -262,17 +330,21 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     point = np.empty((n, 3), np.float32)
     normal = np.empty((n, 3), np.float32)
     lab = np.empty(n, np.uint8)
+    colour = np.empty((n, 3), np.float32)
     if n:
         _march(raw, float(field.shift), float(field.voxel),
                np.asarray(field.lo.detach().cpu(), np.float64), float(field.near),
                float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
-               float(heavy), ggrid, bool(normals), float(LABEL_MIN_OPACITY),
-               float(DEPTH_MIN_OPACITY), o, d, depth, opacity, point, normal, lab)
+               cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
+               bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY), o, d,
+               depth, opacity, point, normal, lab, colour)
     out = {"depth": depth.reshape(lead), "opacity": opacity.reshape(lead),
            "point": point.reshape(lead + (3,))}
     if normals:
         out["normal"] = normal.reshape(lead + (3,))
     if has_labels:
         out["labels"] = lab.reshape(lead)
+    if rgb:
+        out["rgb"] = colour.reshape(lead + (3,))
     return out

@@ -22,10 +22,13 @@ only above a one-step opacity of ``RENDER_OCC_THRESHOLD`` (leftover fog is skipp
 coarse skipping grid groups ``RENDER_OCC_BLOCK`` cells, rays are marched front to back in
 windows of ``WINDOW_SEGMENTS`` coarse segments and stop once their transmittance is below
 ``TERMINATE_T`` (early ray termination), samples lighter than ``RENDER_WEIGHT_THRESHOLD``
-get no colour and lighter than ``NORMAL_WEIGHT_THRESHOLD`` no normal, and `render_camera`
-uses ``RENDER_THREADS`` torch threads. On the benchmark model (180 s) this took an 800 x 800
-view from 20.3 s to about 5 s at the same test PSNR; normals moved < 0.3 deg (99th
-percentile). Training renders whole rays (`render_rays`).
+get no colour and lighter than ``NORMAL_WEIGHT_THRESHOLD`` no normal, and
+`render_camera_torch` uses ``RENDER_THREADS`` torch threads. On the benchmark model (180 s)
+this took an 800 x 800 view from 20.3 s to about 5 s at the same test PSNR; normals moved
+< 0.3 deg (99th percentile). `render_camera` with the default ``smoothed`` normals serves
+every map from `nerf.geometry_march` instead: one numba kernel that marches and composites
+exactly so (colour and labels included), in float64. Training renders whole rays
+(`render_rays`).
 """
 
 from __future__ import annotations
@@ -209,9 +212,10 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
                   outputs=None) -> dict[str, np.ndarray]:
     """Render a camera at k x k sub-samples per pixel.
 
-    ``outputs``: None (every map) or some of `OUTPUTS`; without ``rgb`` (and with the
-    default ``smoothed`` normals) the maps come from `nerf.geometry_march` (one numba kernel,
-    no colour evaluation; the same maps to float rounding), otherwise from the torch path.
+    ``outputs``: None (every map) or some of `OUTPUTS`. With the default ``smoothed``
+    normals every requested map comes from one march of `nerf.geometry_march` (one numba
+    kernel that also runs the colour and label heads; `render_camera_torch`'s maps to float
+    rounding); any other ``normal_method`` goes through `render_camera_torch`.
 
     Returns float32 numpy maps at sub-sample resolution, i.e. what
     ``render_camera(field, camera.scaled(k))`` gives: ``rgb`` (h*k, w*k, 3), ``depth``
@@ -221,22 +225,32 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
     ``LABEL_MIN_OPACITY``).
     Box-average with `core.cameras.box_downsample` for pixel values.
     """
+    wanted = OUTPUTS
     if outputs is not None:
         wanted = (outputs,) if isinstance(outputs, str) else tuple(outputs)
         bad = [x for x in wanted if x not in OUTPUTS]
         if bad or not wanted:
             raise ValueError(f"outputs: expected some of {', '.join(OUTPUTS)}, got "
                              f"{outputs!r}")
-        if "rgb" not in wanted and normal_method == "smoothed":
-            from nerf.geometry_march import march_geometry
+    if normal_method == "smoothed":
+        from nerf.geometry_march import march_geometry
 
-            rays_o, rays_d = camera.rays(k)
-            g = march_geometry(field, rays_o, rays_d, normals="normal" in wanted,
-                               labels="labels" in wanted, normal_blur=normal_blur)
-            return {key: g[key] for key in wanted if key in g}
-        maps = render_camera(field, camera, k, normal_method=normal_method,
-                             normal_blur=normal_blur)
-        return {key: maps[key] for key in wanted if key in maps}
+        rays_o, rays_d = camera.rays(k)
+        maps = march_geometry(field, rays_o, rays_d, normals="normal" in wanted,
+                              labels="labels" in wanted, rgb="rgb" in wanted,
+                              normal_blur=normal_blur)
+    else:
+        maps = render_camera_torch(field, camera, k, normal_method=normal_method,
+                                   normal_blur=normal_blur)
+    return {key: maps[key] for key in wanted if key in maps}
+
+
+def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
+                        normal_method: str = DEFAULT_METHOD,
+                        normal_blur: float = DEFAULT_BLUR) -> dict[str, np.ndarray]:
+    """Every map of `render_camera` through the torch path (`render_flat`, with
+    ``RENDER_THREADS`` torch threads): the reference the numba kernel is tested against,
+    and the path of the normal methods other than ``smoothed``."""
     rays_o, rays_d = camera.rays(k)
     hk, wk = rays_o.shape[:2]
     threads = torch.get_num_threads()

@@ -1,5 +1,5 @@
-"""The fused geometry march (nerf/geometry_march.py) against hand-worked fields and the
-torch renderer. Each floor has a twin that shows it bites."""
+"""The fused geometry (and colour) march (nerf/geometry_march.py) against hand-worked fields
+and the torch renderer. Each floor has a twin that shows it bites."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from core.cameras import Camera, look_at
 from nerf.bounds import Box
 from nerf.config import NerfConfig
 from nerf.geometry_march import march_geometry
-from nerf.render import LABEL_MIN_OPACITY, render_camera, render_flat
+from nerf.render import LABEL_MIN_OPACITY, render_camera, render_camera_torch, render_flat
 
 
 def _field(res: int = 33, n_labels: int = 0):
@@ -137,7 +137,7 @@ def test_ball_normals_are_radial():
 def test_agrees_with_the_torch_renderer_on_a_labelled_field():
     field = _ball(centre=(0.1, -0.05, 0.0), radius=0.55, n_labels=4, seed=3)
     cam = _camera(40)
-    ref = render_camera(field, cam, 1)
+    ref = render_camera_torch(field, cam, 1)
     fast = render_camera(field, cam, 1, outputs=("depth", "opacity", "normal", "labels"))
     assert set(fast) == {"depth", "opacity", "normal", "labels"}
     fg = ref["opacity"] > 0.01
@@ -156,6 +156,83 @@ def test_agrees_with_the_torch_renderer_on_a_labelled_field():
     assert np.max(np.abs(moved["opacity"] - ref["opacity"])) > 0.5
 
 
+def _paint(field, seed: int, bias=(21.0, 0.0, -3.0)):
+    """Colour head weights ~ N(0, 0.25) and output bias ``bias``: channel 0 reaches the
+    linear branch of softplus (pre-activation > 20), channel 2 its exponential tail."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in field.head.parameters():
+            p.copy_(torch.randn(p.shape, generator=g) * 0.5)
+        field.head[2].bias += torch.tensor(bias)
+    return field
+
+
+def _rgb_err(a, b):
+    """max |a - b| / max(1, |b|): absolute for values ~1, relative for the bright ones."""
+    return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+
+
+@pytest.mark.parametrize("n_labels, painted", [(0, False), (4, True)])
+def test_rgb_agrees_with_the_torch_renderer(n_labels, painted):
+    # measured: max |d rgb| 1.8e-6 (default head, values <= 0.82), 1.2e-5 relative
+    # (painted head, values up to 20.6) -- float64 against float32
+    field = _ball(centre=(0.1, -0.05, 0.0), radius=0.55, n_labels=n_labels, seed=3)
+    if painted:
+        _paint(field, 5)
+    cam = _camera(40)
+    ref = render_camera_torch(field, cam, 1)
+    fast = render_camera(field, cam, 1)  # every map from one march of the kernel
+    assert list(fast) == list(ref)
+    assert ("labels" in fast) == (n_labels > 0)
+    fg = ref["opacity"] > 0.5
+    assert fg.sum() > 300 and np.all(ref["rgb"][fg].max(-1) > 0.05)
+    assert np.all(fast["rgb"][ref["opacity"] == 0] == 0)
+    assert _rgb_err(fast["rgb"], ref["rgb"]) < 1e-4
+    assert np.max(np.abs(fast["opacity"] - ref["opacity"])) < 1e-4
+    if n_labels:
+        assert np.mean(fast["labels"] == ref["labels"]) > 0.999
+    # the same colour straight from march_geometry, and through render_flat
+    o, d = cam.rays(1)
+    got = march_geometry(field, o, d, normals=False, labels=False, rgb=True)
+    assert np.array_equal(got["rgb"], fast["rgb"])
+    flat = render_flat(field, o.reshape(-1, 3), d.reshape(-1, 3), normals=False)
+    assert _rgb_err(got["rgb"].reshape(-1, 3), flat["rgb"].numpy()) < 1e-4
+    assert np.array_equal(render_camera(field, cam, 1, outputs="rgb")["rgb"], fast["rgb"])
+
+
+@pytest.mark.parametrize("layer, column", [(0, 1), (0, -2), (2, None)])
+def test_rgb_comparison_bites_on_a_perturbed_colour_head(layer, column):
+    """Twin: a colour head off by 0.1 in one feature column (layer 0, column 1), one view-
+    direction column (layer 0, column -2: an SH degree-3 term) or the output bias fails the
+    1e-4 of the agreement test by far (measured: 8.3e-6 unperturbed; 0.11, 0.094, 0.064)."""
+    field = _paint(_ball(centre=(0.1, -0.05, 0.0), radius=0.55, seed=3), 5, (0.0, 0.0, 0.0))
+    cam = _camera(32)
+    ref = render_camera_torch(field, cam, 1)["rgb"]
+    assert _rgb_err(render_camera(field, cam, 1, outputs="rgb")["rgb"], ref) < 1e-4
+    with torch.no_grad():
+        lin = field.head[layer]
+        if column is None:
+            lin.bias += 0.1
+        else:
+            lin.weight[:, column] += 0.1
+    assert _rgb_err(render_camera(field, cam, 1, outputs="rgb")["rgb"], ref) > 1e-3
+
+
+def test_other_normal_methods_stay_on_the_torch_path():
+    field = _ball(res=25)
+    cam = _camera(12)
+    for method in ("samples", "depth"):
+        got = render_camera(field, cam, 1, normal_method=method)
+        want = render_camera_torch(field, cam, 1, normal_method=method)
+        assert list(got) == list(want)
+        for key in got:
+            assert np.array_equal(got[key], want[key]), (method, key)
+    # twin: the kernel's maps are not bit-equal to the torch path's
+    fast = render_camera(field, cam, 1)
+    ref = render_camera_torch(field, cam, 1)
+    assert not all(np.array_equal(fast[key], ref[key]) for key in fast)
+
+
 def test_shapes_and_requested_outputs():
     field = _ball()
     cam = _camera(10)
@@ -167,9 +244,12 @@ def test_shapes_and_requested_outputs():
     maps = render_camera(field, cam, 2, outputs=["depth"])
     assert list(maps) == ["depth"] and np.array_equal(maps["depth"], out["depth"])
     assert set(render_camera(field, cam, 1, outputs=("rgb", "depth"))) == {"rgb", "depth"}
+    rgb = march_geometry(field, o, d, rgb=True)["rgb"]
+    assert rgb.shape == (20, 20, 3) and rgb.dtype == np.float32
+    assert "rgb" not in out
     assert "normal" not in march_geometry(field, o, d, normals=False)
-    empty = march_geometry(field, np.zeros((0, 3)), np.zeros((0, 3)))
-    assert empty["depth"].shape == (0,)
+    empty = march_geometry(field, np.zeros((0, 3)), np.zeros((0, 3)), rgb=True)
+    assert empty["depth"].shape == (0,) and empty["rgb"].shape == (0, 3)
     lab = _ball(n_labels=3)
     got = march_geometry(lab, o, d)
     assert got["labels"].shape == (20, 20) and got["labels"].dtype == np.uint8
