@@ -19,7 +19,8 @@ Training reads the RGBA PNGs and the label PNGs (and the depth EXRs only with
   normal method of `nerf.normals` (``smoothed`` at several blurs); also the median, and the
   mean off silhouettes (each object's mask eroded by ``ERODE`` pixels);
 - label accuracy: the fraction of pixels whose rendered id equals the reference's;
-- render seconds of one 800 x 800 view (a test camera at 8x).
+- render seconds of one 800 x 800 view (a test camera at 8x; `nerf.render_camera` with its
+  default normals, so the numba kernel of `nerf.geometry_march`, colour included).
 Times are wall clock on whatever else the machine is doing: quote the load average with them.
 """
 

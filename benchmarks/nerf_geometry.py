@@ -1,7 +1,7 @@
 """Fast geometry march (`nerf.geometry_march`) against the torch renderer (`render_flat`).
 
     python -m benchmarks.nerf_geometry --ckpt PT --cameras JSON
-        [--view I] [--case W:K[:CROP]] ...
+        [--view I] [--case W:K[:CROP]] ... [--colour W:K] ... [--no-colour]
 
 For each case (camera scaled to W pixels wide, k x k sub-samples; CROP = 3 keeps the centre
 1/3 x 1/3 of the sub-sample rays) both paths get the same rays; the table gives the seconds
@@ -10,7 +10,14 @@ of each (the numba one after a warm-up call, so no compile time), the largest an
 (median, 99th percentile, max, degrees) and the label agreement over rays both label, and
 the load average. ``--full W:K`` also times the whole view through
 ``render_camera(..., outputs=("depth", "opacity", "normal", "labels"))`` (fast path only: the
-torch one takes tens of minutes there). Both paths were given only the checkpoint (no ground truth).
+torch one takes tens of minutes there). ``--colour W:K`` (default 800:1) times the colour of
+the whole view: the torch path (`nerf.render.render_camera_torch`, what
+``render_camera(..., outputs=("rgb",))`` cost before the kernel composited the colour) against
+``render_camera(..., outputs=("rgb",))`` (the kernel, ``march_geometry(..., rgb=True)``) and
+the kernel's every map in one march (and the torch path's colour alone, `render_flat`
+without normals nor labels), in wall and CPU seconds (`time.process_time`: all
+threads), with the largest |d rgb| and the display PSNR (`nerf.metrics.psnr_display`) of each
+against the other. Both paths were given only the checkpoint (no ground truth).
 """
 
 from __future__ import annotations
@@ -25,11 +32,13 @@ import torch
 import nerf
 from core.cameras import Camera, load_cameras
 from nerf.geometry_march import march_geometry
+from nerf.metrics import psnr_display
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
     RENDER_THREADS,
     render_camera,
+    render_camera_torch,
     render_flat,
 )
 
@@ -88,6 +97,43 @@ def compare(field, cam: Camera, width: int, k: int, crop: int) -> dict:
     return row
 
 
+def _timed(fn):
+    """fn(), wall seconds, CPU seconds (every thread of the process)."""
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
+def _torch_rgb(field, cam: Camera, k: int) -> np.ndarray:
+    """The torch path's colour alone: `render_flat` without normals nor labels."""
+    o, d = cam.rays(k)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(RENDER_THREADS)
+    try:
+        return render_flat(field, o.reshape(-1, 3), d.reshape(-1, 3), normals=False,
+                           labels=False)["rgb"].numpy()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def colour(field, cam: Camera, width: int, k: int) -> dict:
+    """The whole view's rgb through the torch path and the kernel (see the docstring)."""
+    c = Camera(cam.c2w, width, round(cam.h * width / cam.w), cam.camera_angle_x, cam.name)
+    o, d = c.rays(1)
+    march_geometry(field, o[:1, :64], d[:1, :64], rgb=True)  # compile / load the kernel
+    fast, w_fast, c_fast = _timed(lambda: render_camera(field, c, k, outputs=("rgb",)))
+    every, w_all, c_all = _timed(lambda: render_camera(field, c, k))
+    ref, w_torch, c_torch = _timed(lambda: render_camera_torch(field, c, k))
+    _, w_flat, c_flat = _timed(lambda: _torch_rgb(field, c, k))
+    a, b = fast["rgb"], ref["rgb"]
+    return {"rays": a.shape[0] * a.shape[1], "w_torch": w_torch, "c_torch": c_torch,
+            "w_flat": w_flat, "c_flat": c_flat,
+            "w_fast": w_fast, "c_fast": c_fast, "w_all": w_all, "c_all": c_all,
+            "rgb_max": float(np.abs(a - b).max()), "rgb_max_all": float(
+                np.abs(every["rgb"] - b).max()),
+            "psnr_fast_vs_torch": psnr_display(a, b), "psnr_torch_vs_fast": psnr_display(b, a)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ckpt", required=True, help="a NeRF checkpoint (python -m nerf train)")
@@ -97,6 +143,10 @@ def main(argv=None) -> int:
                     help="W:K[:CROP], e.g. 100:2, 800:3:3 (default 100:2, 800:1:3)")
     ap.add_argument("--full", action="append", default=[],
                     help="W:K, time the fast path of render_camera on the whole view")
+    ap.add_argument("--colour", action="append", default=None,
+                    help="W:K, time the whole view's rgb, torch path against the kernel "
+                         "(default 800:1)")
+    ap.add_argument("--no-colour", action="store_true", help="skip the colour timing")
     a = ap.parse_args(argv)
     field = nerf.load_checkpoint(a.ckpt)
     cam = load_cameras(a.cameras)[a.view]
@@ -127,6 +177,20 @@ def main(argv=None) -> int:
         la = os.getloadavg()
         print(f"{width}px k={k} whole view, fast render_camera: {maps['depth'].size} rays in "
               f"{dt:.2f} s; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}", flush=True)
+    for spec in [] if a.no_colour else a.colour or ["800:1"]:
+        width, k = (int(x) for x in spec.split(":"))
+        la0 = os.getloadavg()
+        r = colour(field, cam, width, k)
+        la = os.getloadavg()
+        print(f"{width}px k={k} whole view, colour: {r['rays']} rays; torch (every map) "
+              f"{r['w_torch']:.2f} s wall / {r['c_torch']:.2f} s CPU, torch rgb alone "
+              f"{r['w_flat']:.2f} s / {r['c_flat']:.2f} s CPU; kernel rgb "
+              f"{r['w_fast']:.2f} s / {r['c_fast']:.2f} s CPU (x{r['c_torch'] / r['c_fast']:.0f}"
+              f" CPU); kernel every map {r['w_all']:.2f} s / {r['c_all']:.2f} s CPU; "
+              f"|d rgb| max {r['rgb_max']:.2e} (every map {r['rgb_max_all']:.2e}); display "
+              f"PSNR kernel vs torch {r['psnr_fast_vs_torch']:.2f} dB, torch vs kernel "
+              f"{r['psnr_torch_vs_fast']:.2f} dB; load before {la0[0]:.2f} {la0[1]:.2f} "
+              f"{la0[2]:.2f}, after {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}", flush=True)
     return 0
 
 

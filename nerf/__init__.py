@@ -6,8 +6,10 @@
     >>> grid = nerf.density_grid(field)   # nerf.visibility.DensityGrid: sigma, lo, voxel
 
 Dense density + feature grids (coarse to fine), a tiny view-dependent colour head and
-occupancy-based empty-space skipping, pure torch. ``render_camera(field, camera, k)`` returns
-maps at sub-sample resolution (h*k, w*k): the same as rendering ``camera.scaled(k)``.
+occupancy-based empty-space skipping, trained in pure torch. ``render_camera(field, camera,
+k)`` returns maps at sub-sample resolution (h*k, w*k): the same as rendering
+``camera.scaled(k)``; with the default normals it marches in one numba kernel
+(`nerf.geometry_march`, colour and labels included).
 """
 
 from nerf.checkpoint import CheckpointError, load_checkpoint
