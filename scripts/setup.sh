@@ -23,18 +23,33 @@ apt_install() {
     fi
 }
 
+# compile_bytecode: write the bytecode of every installed module and of the checkout's own.
+# Where PYTHONDONTWRITEBYTECODE is set (it is on this project's machines) Python reads
+# bytecode but never writes it, so without this every process (each test subprocess, each
+# Dask worker) compiles every module it imports from source: importing torch, numba, scipy,
+# scikit-image and the pipeline took 7.4 s against 2.5 s with the bytecode (load 2.7,
+# 2026-12-17). A file edited later is compiled in memory as usual. Already compiled files
+# are skipped, so a second call costs a second or two. One file does not compile (torch
+# ships it in Python 3.12 syntax, for its own tests, and nothing here imports it): skipped.
+compile_bytecode() {
+    .venv/bin/python -m compileall -q -j 0 -x 'py312_intrinsics' .venv/lib core nerf \
+        reference relight validation benchmarks >/dev/null ||
+        echo "setup: some modules have no bytecode (they compile on import)" >&2
+}
+
 if [ "$WHAT" = run ]; then
     [ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
     # One resolve for everything; torch is pinned (torch==2.13.0 in pyproject.toml): its CPU
-    # wheel is on disk, anything looser downloads a CUDA build. --no-compile: no bytecode for
-    # the thousands of files no run imports (Python writes it for those it does, once).
+    # wheel is on disk, anything looser downloads a CUDA build.
     # shellcheck disable=SC2046
     $PIP $(.venv/bin/python -c "import tomllib; print(' '.join(tomllib.load(open(
         'pyproject.toml', 'rb'))['project']['dependencies']))")
     ldconfig -p 2>/dev/null | grep -Eq 'libLLVM(-19|\.so\.19)' ||
         apt_install libllvm19 "Mitsuba's llvm_ad_rgb variant needs libLLVM 19"
+    compile_bytecode
 else
     $PIP -e '.[dev]'
+    compile_bytecode
     [ -x /usr/bin/chromium ] || apt_install chromium "the browser test of the report"
 fi
 echo "setup: ready (.venv, $WHAT)"
