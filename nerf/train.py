@@ -21,6 +21,15 @@ plus ``sparsity_weight`` x the per-ray sum of sample opacities, plus ``distortio
 the mip-NeRF 360 distortion loss (per ray, distances in world units), plus ``tv_density``
 and ``tv_features`` x the total variation of the grids over the cells the batch sampled.
 
+Snapshots (``snapshots``: {seconds: path}): the model as a run with that time budget as
+its cap would have finished it, taken from this one run. A budget that caps a fixed step
+count only cuts the schedule short, so until the cut both runs take the same steps, and the
+copy is what the capped run would have saved (its occupancy updated, its held-out PSNR
+scored, both on the copy: this run goes on unchanged). A budget this run never reaches gets
+the final model. Saving and scoring a snapshot are not training time, like the curve's
+evaluations. One run of 480 s then gives the whole 30-480 s budget sweep, instead of five
+runs of 930 s together.
+
 Determinism: weights and batches come from ``seed`` (``torch.manual_seed`` and a seeded
 generator). With a step count (and the cap not hit) two runs with the same seed on the same
 CPU give identical checkpoints. When the time budget drives or cuts the schedule, the number
@@ -31,9 +40,11 @@ reproducible.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -145,9 +156,29 @@ def _settings(config, budget_s, steps, depth_weight) -> NerfConfig:
     return config
 
 
+def _snapshot_plan(snapshots, steps: int) -> list[tuple[float, Path]]:
+    """[(seconds, path)] in increasing seconds; a snapshot asks for a fixed step count."""
+    if not snapshots:
+        return []
+    if not isinstance(snapshots, Mapping):
+        raise ValueError(f"snapshots: expected a mapping of seconds to paths, got "
+                         f"{type(snapshots).__name__}")
+    if not steps:
+        raise ValueError("snapshots: expected a fixed step count (steps > 0): without one the "
+                         "budget drives the schedule and a shorter budget is another run")
+    plan = []
+    for b, path in snapshots.items():
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not (
+                math.isfinite(b) and b > 0):
+            raise ValueError(f"snapshots: expected seconds > 0 as keys, got {b!r}")
+        plan.append((float(b), Path(path)))
+    return sorted(plan)
+
+
 def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None = 180.0,
           steps: int | None = None, depth_weight: float | None = None, seed: int = 0,
-          config: NerfConfig | dict | None = None, progress: bool = True) -> dict:
+          config: NerfConfig | dict | None = None, progress: bool = True,
+          snapshots: Mapping[float, str | Path] | None = None) -> dict:
     """Train on the dataset in ``data_dir`` and write the checkpoint ``out_path``.
 
     ``steps``: a fixed step count (overrides ``config.steps``; None: the config's, where 0
@@ -156,9 +187,13 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
     step count (None: no cap). ``depth_weight``: overrides ``config.depth_weight`` (default
     0: no depth supervision). Returns stats: steps, seconds, budget_hit, inputs, final
     held-out PSNR, model size, and ``curve`` (a list of {seconds, step, psnr} on the held-out
-    split).
+    split). ``snapshots`` ({seconds: path}, with a step count): also write, at each of those
+    seconds of training, the checkpoint a run capped there would have written (module
+    docstring); stats then list them under ``snapshots`` ({budget_s, file, steps, seconds,
+    psnr, budget_hit} each).
     """
     config = _settings(config, budget_s, steps, depth_weight)
+    plan = _snapshot_plan(snapshots, config.steps)
     threads = set_threads()
     device = best_device()
     use_depth = config.depth_weight > 0
@@ -184,6 +219,30 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         if config.steps:
             return min(step / config.steps, 1.0)
         return min(seconds / budget_s, 1.0)
+
+    def stats_of(f: RadianceField, step: int, seconds: float, hit: bool, psnr: float) -> dict:
+        return {"steps": step, "steps_planned": config.steps or None, "budget_hit": hit,
+                "inputs": inputs, "seconds": round(seconds, 3),
+                "wall_seconds": round(time.perf_counter() - t_wall, 3), "psnr": psnr,
+                "params": f.n_params(), "res": f.res, "shape": list(f.shape),
+                "voxel": f.voxel, "device": str(device), "threads": threads, "seed": seed,
+                "budget_s": budget_s, "bounds_source": data.bounds_source,
+                "bounds": data.bounds.to_dict(), "n_labels": n_labels,
+                "train_views": len(data.splits["train"].cameras),
+                "occupied": float(f.occ.float().mean())}
+
+    taken: list[dict] = []
+
+    def take(b: float, path: Path, step: int, seconds: float) -> None:
+        """Save the run capped at ``b`` seconds as it would have ended (module docstring)."""
+        snap = copy.deepcopy(field)
+        snap.update_occupancy()
+        score = round(evaluate(snap, data, config.eval_views), 3)
+        snap_curve = [*curve, {"seconds": round(seconds, 3), "step": step, "psnr": score}]
+        st = stats_of(snap, step, seconds, True, score) | {"budget_s": b}
+        save_checkpoint(path, snap, curve=snap_curve, stats=st, inputs=inputs)
+        taken.append({"budget_s": b, "file": path.name, "steps": step,
+                      "seconds": round(seconds, 3), "psnr": score, "budget_hit": True})
 
     p = 0.0
     n_rays = config.batch_rays
@@ -235,6 +294,10 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             budget_hit, p = True, 1.0
         elif not config.steps and p >= 1.0:
             budget_hit = True
+        while plan and seconds >= plan[0][0] and p < 1.0:  # a run capped here stops now
+            t_snap = time.perf_counter()
+            take(*plan.pop(0), step, seconds)
+            t_start += time.perf_counter() - t_snap  # saving is not training time
         bar.n = int(100 * p)
         bar.set_postfix(loss=f"{loss.item():.2e}", res=field.res, step=step,
                         rays=n_rays, refresh=False)
@@ -250,14 +313,13 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
                 next_eval += 1
     bar.close()
     field.update_occupancy()
-    stats = {"steps": step, "steps_planned": config.steps or None, "budget_hit": budget_hit,
-             "inputs": inputs, "seconds": round(seconds, 3),
-             "wall_seconds": round(time.perf_counter() - t_wall, 3), "psnr": curve[-1]["psnr"],
-             "params": field.n_params(), "res": field.res, "shape": list(field.shape),
-             "voxel": field.voxel, "device": str(device), "threads": threads, "seed": seed,
-             "budget_s": budget_s, "bounds_source": data.bounds_source,
-             "bounds": data.bounds.to_dict(), "n_labels": n_labels,
-             "train_views": len(data.splits["train"].cameras),
-             "occupied": float(field.occ.float().mean())}
+    stats = stats_of(field, step, seconds, budget_hit, curve[-1]["psnr"])
+    for b, path in plan:  # budgets this run never reached: it ended before them
+        save_checkpoint(path, field, curve=curve, stats=stats | {"budget_s": b}, inputs=inputs)
+        taken.append({"budget_s": b, "file": path.name, "steps": step,
+                      "seconds": round(seconds, 3), "psnr": curve[-1]["psnr"],
+                      "budget_hit": budget_hit})
+    if taken:
+        stats["snapshots"] = taken
     save_checkpoint(out_path, field, curve=curve, stats=stats, inputs=inputs)
     return stats | {"curve": curve}

@@ -167,3 +167,59 @@ def test_train_rejects_a_bad_budget_and_no_schedule(tmp_path):
         nerf.train(tmp_path, tmp_path / "m.pt", budget_s=-1.0)
     with pytest.raises(ValueError, match="steps: expected a step count > 0"):
         nerf.train(tmp_path, tmp_path / "m.pt", budget_s=None)
+
+
+def _step_clock(monkeypatch):
+    """nerf.train's clock reads one second per training step (render_rays calls), nothing
+    else: where a time budget cuts a run no longer depends on the machine."""
+    import importlib
+
+    nt = importlib.import_module("nerf.train")  # the module (nerf.train is the function)
+    ticks = [0]
+    real = nt.render_rays
+
+    def counted(*a, **kw):
+        ticks[0] += 1
+        return real(*a, **kw)
+    monkeypatch.setattr(nt, "render_rays", counted)
+    monkeypatch.setattr(nt.time, "perf_counter", lambda: float(ticks[0]))
+
+
+def _state(path):
+    return {k: v.clone() for k, v in nerf.load_checkpoint(path).state_dict().items()}
+
+
+@pytest.mark.slow
+def test_a_snapshot_is_the_run_a_budget_would_have_cut(tmp_path, monkeypatch):
+    """One 14-step run with snapshots at 5 and 30 "seconds" gives, bit for bit, a run capped
+    at 5 s (5 steps) and, for the budget it never reached, its own final model; and it goes
+    on exactly as a run without snapshots."""
+    _step_clock(monkeypatch)
+    data = write_toy_dataset(tmp_path / "data", res=12, views=6)
+    cfg = SMALL | {"steps": 14, "eval_points": 2}
+    snaps = {5.0: tmp_path / "s5.pt", 30.0: tmp_path / "s30.pt"}
+    s = nerf.train(data, tmp_path / "m.pt", budget_s=None, config=cfg, progress=False,
+                   snapshots=snaps)
+    capped = nerf.train(data, tmp_path / "c5.pt", budget_s=5.0, config=cfg, progress=False)
+    nerf.train(data, tmp_path / "p.pt", budget_s=None, config=cfg, progress=False)
+    assert capped["budget_hit"] and capped["steps"] == 5
+    assert [(x["budget_s"], x["steps"], x["budget_hit"]) for x in s["snapshots"]] == [
+        (5.0, 5, True), (30.0, 14, False)]
+    assert s["snapshots"][0]["psnr"] == capped["psnr"]
+    for a, b in ((snaps[5.0], tmp_path / "c5.pt"), (snaps[30.0], tmp_path / "p.pt"),
+                 (tmp_path / "m.pt", tmp_path / "p.pt")):
+        sa, sb = _state(a), _state(b)
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa), (a, b)
+    # the twin: the 5 s snapshot is not the final model (the comparison can fail)
+    sa, sb = _state(snaps[5.0]), _state(tmp_path / "p.pt")
+    assert not all(torch.equal(sa[k], sb[k]) for k in sa if sa[k].shape == sb[k].shape)
+    assert nerf.load_checkpoint(snaps[5.0]).stats["budget_s"] == 5.0
+
+
+def test_snapshots_need_a_step_count_and_seconds(tmp_path):
+    with pytest.raises(ValueError, match="snapshots: expected a fixed step count"):
+        nerf.train(tmp_path, tmp_path / "m.pt", budget_s=10.0, config={"steps": 0},
+                   snapshots={5.0: tmp_path / "s.pt"})
+    with pytest.raises(ValueError, match="snapshots: expected seconds > 0"):
+        nerf.train(tmp_path, tmp_path / "m.pt", budget_s=None, steps=10,
+                   snapshots={-1.0: tmp_path / "s.pt"})

@@ -83,11 +83,18 @@ class FakeBackend:
         out.mkdir(parents=True)
         (out / "transforms_train.json").write_text('{"frames": []}')
 
-    def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int, config):
+    def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int, config,
+                   snapshots=None):
         self.nerf_trainings += 1
         out_path.write_bytes(b"fake checkpoint " + str(budget_s).encode())
+        taken = []
+        for b, path in (snapshots or {}).items():  # one step a second, like the curve
+            path.write_bytes(b"fake checkpoint " + str(b).encode())
+            taken.append({"budget_s": b, "file": path.name, "steps": min(int(b), 10),
+                          "seconds": min(b, 2.0), "psnr": 20.0, "budget_hit": b < 2.0})
         return {"steps": 10, "curve": [{"seconds": 1.0, "step": 5, "psnr": 20.0},
-                                       {"seconds": 2.0, "step": 10, "psnr": 25.0}]}
+                                       {"seconds": 2.0, "step": 10, "psnr": 25.0}],
+                **({"snapshots": taken} if taken else {})}
 
     def load_nerf(self, path: Path):
         return path.read_bytes()
@@ -114,7 +121,8 @@ def one_run(tmp_path_factory):
     return out, res
 
 
-def fake_config(tmp_path: Path, sweeps: bool = True, **matrix) -> MatrixConfig:
+def fake_config(tmp_path: Path, sweeps: bool = True, steps: int | None = None,
+                **matrix) -> MatrixConfig:
     data = {
         "matrix": {"resolution": 12, "supersample": 2, "views": 2, "grid_cells": 1,
                    "cache_dir": str(tmp_path / "cache"), **matrix},
@@ -129,6 +137,8 @@ def fake_config(tmp_path: Path, sweeps: bool = True, **matrix) -> MatrixConfig:
     }
     if not sweeps:
         data["sweeps"] = {"enabled": False}
+    if steps is not None:
+        data["training"]["steps"] = steps
     return config_from_dict(data)
 
 
@@ -198,6 +208,24 @@ def test_finished_run_is_not_recomputed_and_other_config_is(tmp_path):
     fb2 = FakeBackend()
     run(other, out, backend=fb2, progress=False, log=lambda m: None)
     assert fb2.reference_renders > 0
+
+
+def test_budget_sweep_from_snapshots_of_one_run(tmp_path):
+    """With a fixed step count the budget sweep's NeRFs are snapshots of the nerf source's
+    own run (no training of their own); without one, each budget is its own run."""
+    cfg, fixed = fake_config(tmp_path / "budget"), fake_config(tmp_path / "steps", steps=10)
+    for c, trainings, snap in ((fixed, 2, "nerf"), (cfg, 3, None)):
+        fb = FakeBackend()
+        res = run(c, tmp_path / f"out{trainings}", backend=fb, progress=False,
+                  log=lambda m: None)
+        assert fb.nerf_trainings == trainings  # nerf, nerf+depth (+ the 2 s budget's run)
+        (b,) = res["budget_nerfs"].values()
+        assert b["stats"].get("snapshot_of") == snap
+        rows = [r for r in res["sweeps"]["rows"] if r["sweep"] == "nerf_budget"]
+        assert rows and all(r["nerf_budget_s"] == 2.0 for r in rows)
+        html = (tmp_path / f"out{trainings}" / "report.html").read_text()
+        assert ("snapshots of the nerf source" in html) == (snap is not None)
+    assert (tmp_path / "out2" / "report.html").read_text().count("2 s: 2 steps") == 1
 
 
 def test_corrupt_cache_entry_is_rebuilt(tmp_path):

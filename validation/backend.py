@@ -44,7 +44,8 @@ class Backend(Protocol):
     def build_dataset(self, scene: Scene, views: int, res: int, seed: int, out: Path
                       ) -> None: ...
     def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int,
-                   config: dict[str, Any]) -> dict[str, Any]: ...
+                   config: dict[str, Any], snapshots: dict[float, Path] | None = None
+                   ) -> dict[str, Any]: ...
     def load_nerf(self, path: Path) -> Any: ...
     def render_nerf(self, model: Any, camera: Camera, k: int) -> dict[str, np.ndarray]: ...
     def source_digest(self, packages: tuple[str, ...]) -> str: ...
@@ -207,9 +208,11 @@ class RealBackend:
         write_dataset(scene, out, views=views, res=res, seed=seed, renderer=self._ref)
 
     def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int,
-                   config: dict[str, Any]) -> dict[str, Any]:
+                   config: dict[str, Any], snapshots: dict[float, Path] | None = None
+                   ) -> dict[str, Any]:
         """nerf.train; ``config["steps"]`` is the fixed step count, ``budget_s`` a cap (0:
-        none). Passed as ``steps=``/``depth_weight=`` where nerf.train takes them."""
+        none), ``snapshots`` {seconds: path} the checkpoints of shorter budgets taken from
+        the same run. Passed as ``steps=``/``depth_weight=`` where nerf.train takes them."""
         import nerf
 
         kw: dict[str, Any] = {}
@@ -223,6 +226,8 @@ class RealBackend:
             # this nerf.train lets the clock drive the schedule whenever a budget is given:
             # the fixed step count alone keeps training reproducible (no cap)
             budget = None
+        if snapshots:
+            kw["snapshots"] = snapshots
         stats = nerf.train(data_dir, out_path, budget_s=budget, seed=seed, config=config,
                            progress=self.progress, **kw)
         return _jsonable(stats)

@@ -81,7 +81,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     from validation.scope import scene_variants
     from validation.speed import mitsuba_series
     from validation.sweeps import sweep_cells
-    from validation.training import get_nerf, is_cached
+    from validation.training import budget_nerfs, is_cached
 
     backend = backend or RealBackend(progress=progress)
     out = Path(out)
@@ -130,9 +130,8 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
 
     budgets = {}
     if cfg.sweeps.enabled and cfg.sweeps.nerf_budgets_s and "nerf" in sources:
-        t0 = time.perf_counter()
-        for b in cfg.sweeps.nerf_budgets_s:
-            budgets[f"budget={b:g}"] = get_nerf(cfg, base, backend, budget_s=b, log=log)
+        t0 = time.perf_counter()  # snapshots of the nerf source's run where it can give them
+        budgets = budget_nerfs(cfg, base, backend, trained.get("nerf"), log)
         stages["nerf_budgets_s"] = time.perf_counter() - t0
     key = run_key(cfg, base.to_dict(), {**{s: t.digest for s, t in
                                            {**trained, **budgets}.items()},
@@ -178,6 +177,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     results = {"config": cfg.to_dict(), "config_source": cfg.source, "run_key": key,
                "scene": base.to_dict(), "cells": docs, "views": views, "speed": speed,
                "sweeps": sweeps, "training": [t.summary() for t in trained.values()],
+               "budget_nerfs": {name: t.summary() for name, t in budgets.items()},
                "stages": stages, "recovery": recovery,
                "executor": {"workers": workers, "scheduler": scheduler},
                "objects": describe(base), "skipped": scene_variants(cfg, base)[1]}

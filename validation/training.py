@@ -66,12 +66,32 @@ def dataset_key(cfg: MatrixConfig, scene: Scene, backend: Backend) -> dict[str, 
             "code": backend.source_digest(("core", "reference"))}
 
 
+def snapshot_budgets(cfg: MatrixConfig, source: str, budget_s: float | None = None
+                     ) -> tuple[float, ...]:
+    """The budget sweep's budgets (``sweeps.nerf_budgets_s``) that ``source``'s own run
+    gives as snapshots (`nerf.train`: a budget that caps a fixed step count only cuts the
+    same run short): the ``nerf`` source's main run, when training has a fixed step count.
+    Otherwise () and each budget is a run of its own (`budget_nerfs`)."""
+    s = cfg.sweeps
+    if (source != "nerf" or budget_s is not None or not (s.enabled and s.nerf_budgets_s)
+            or not cfg.training.nerf_options(source).get("steps")):
+        return ()
+    return tuple(s.nerf_budgets_s)
+
+
+def snapshot_file(budget_s: float) -> str:
+    return f"snapshot_{budget_s:g}s.ckpt"
+
+
 def nerf_key(cfg: MatrixConfig, scene: Scene, backend: Backend, budget_s: float | None = None,
              source: str = "nerf") -> dict[str, Any]:
     t = cfg.training
-    return {"dataset": dataset_key(cfg, scene, backend),
-            "budget_s": t.budget_s if budget_s is None else budget_s, "seed": t.seed,
-            "nerf": t.nerf_options(source), "code": backend.source_digest(("core", "nerf"))}
+    key = {"dataset": dataset_key(cfg, scene, backend),
+           "budget_s": t.budget_s if budget_s is None else budget_s, "seed": t.seed,
+           "nerf": t.nerf_options(source), "code": backend.source_digest(("core", "nerf"))}
+    if snaps := snapshot_budgets(cfg, source, budget_s):
+        key["snapshots_s"] = list(snaps)
+    return key
 
 
 def is_cached(cfg: MatrixConfig, scene: Scene, backend: Backend, source: str = "nerf"
@@ -109,13 +129,17 @@ def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
     spent = {"dataset": dataset_s, "train": 0.0}
     budget = t.budget_s if budget_s is None else budget_s
     opts = t.nerf_options(source)
+    snaps = snapshot_budgets(cfg, source, budget_s)
 
     def build_nerf(folder: Path) -> None:
         steps = opts.get("steps")
-        log(f"training the NeRF ({source}): {steps or 'default'} steps, a cap of "
-            f"{budget:g} s" if budget else f"training the NeRF ({source}): {steps} steps")
+        log((f"training the NeRF ({source}): {steps or 'default'} steps, a cap of "
+             f"{budget:g} s" if budget else f"training the NeRF ({source}): {steps} steps")
+            + (f", snapshots at {', '.join(f'{b:g}' for b in snaps)} s" if snaps else ""))
         t0 = time.perf_counter()
-        stats = backend.train_nerf(data / "data", folder / CKPT, budget, t.seed, opts)
+        stats = backend.train_nerf(data / "data", folder / CKPT, budget, t.seed, opts,
+                                   **({"snapshots": {b: folder / snapshot_file(b)
+                                                     for b in snaps}} if snaps else {}))
         spent["train"] = time.perf_counter() - t0
         atomic_write_text(folder / STATS, json.dumps(stats, indent=1))
 
@@ -124,3 +148,26 @@ def get_nerf(cfg: MatrixConfig, scene: Scene, backend: Backend,
     stats = json.loads((entry / STATS).read_text())
     return TrainedNerf(data / "data", entry / CKPT, entry_digest(entry), stats,
                        spent["dataset"], spent["train"], source, opts.get("steps"))
+
+
+def budget_nerfs(cfg: MatrixConfig, scene: Scene, backend: Backend, main: TrainedNerf | None,
+                 log=print) -> dict[str, TrainedNerf]:
+    """{"budget=<s>": NeRF} for the budget sweep: the snapshots of ``main`` (the ``nerf``
+    source's run, `snapshot_budgets`), costing no training of their own, or else one cached
+    run per budget. Each snapshot's digest is its run's plus its budget (the entry's digest
+    covers every file in it)."""
+    out: dict[str, TrainedNerf] = {}
+    taken = {float(x["budget_s"]): x for x in (main.stats.get("snapshots", ())
+                                                if main is not None else ())}
+    for b in cfg.sweeps.nerf_budgets_s:
+        snap = taken.get(float(b))
+        if snap is not None and main is not None:
+            stats = {k: v for k, v in main.stats.items() if k not in ("snapshots", "curve")}
+            stats |= {k: snap[k] for k in ("steps", "seconds", "psnr", "budget_hit")}
+            stats |= {"budget_s": b, "snapshot_of": main.source}
+            out[f"budget={b:g}"] = TrainedNerf(main.dataset, main.checkpoint.parent / snap["file"],
+                                               f"{main.digest}@{b:g}s", stats, 0.0, 0.0,
+                                               main.source, main.steps_asked)
+        else:
+            out[f"budget={b:g}"] = get_nerf(cfg, scene, backend, budget_s=b, log=log)
+    return out

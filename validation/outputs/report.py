@@ -77,6 +77,19 @@ def boundary_sentence(method: str, info: dict[str, Any], top_elevation: dict[flo
             f"{info['flagged_pass']} of the other positions): " + WHY.get(method, "") + ".")
 
 
+def budget_note(nerfs: dict[str, dict[str, Any]]) -> str:
+    """One line on where the budget sweep's NeRFs came from, and the steps each reached."""
+    if not nerfs:
+        return ""
+    parts = [f"{name.removeprefix('budget=')} s: {n['stats'].get('steps', '?')} steps"
+             for name, n in nerfs.items()]
+    snap = [n["stats"].get("snapshot_of") for n in nerfs.values()]
+    how = (f"snapshots of the {snap[0]} source's own run (a time budget only caps its fixed "
+           f"step count, so a shorter budget is the same run cut short)"
+           if all(snap) else "one training run per budget")
+    return f"Each budget's NeRF: {how}. " + "; ".join(parts) + "."
+
+
 def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, ceiling: float
                    ) -> dict | None:
     sw = results.get("sweeps")
@@ -116,7 +129,9 @@ def _sweep_context(results: dict[str, Any], cfg: MatrixConfig, out: Path, ceilin
         if rs:
             png = f"images/sweep_{sweep}.png"
             figures.sweep_chart(out / png, rs, param, methods, f"{sweep} sweep", log_x)
-            charts.append({"png": png, "title": f"{sweep} sweep"})
+            charts.append({"png": png, "title": f"{sweep} sweep",
+                           "note": budget_note(results.get("budget_nerfs", {}))
+                           if sweep == "nerf_budget" else ""})
     degenerate = []
     for label in dict.fromkeys(r["label"] for r in rows if r["sweep"] == "degenerate"):
         cells = []
