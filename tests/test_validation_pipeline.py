@@ -365,6 +365,32 @@ def test_each_views_geometry_is_one_dask_job(tmp_path):
     assert per_cell == 18
 
 
+def test_a_views_colours_under_one_light_are_one_dask_task(tmp_path):
+    """2 colours x 2 lights x 2 views: 4 tasks of the 2 colours sharing a view and a light
+    (their specular, shadow and shadow rays are the same), in the cells' order; sweep cells
+    stay one a task."""
+    from dataclasses import replace
+
+    from validation.cases import matrix_cameras, matrix_cells
+    from validation.config import NamedColour
+    from validation.executors import cell_groups
+
+    cfg = fake_config(tmp_path, sweeps=False)
+    cfg = replace(cfg, colours=(*cfg.colours, NamedColour("b", (0.1, 0.2, 0.8))))
+    backend = FakeBackend()
+    cams = matrix_cameras(cfg, backend.training_views(cfg.training.views,
+                                                      cfg.training.seed))
+    cells = matrix_cells(cfg, Scene(), cams)
+    groups = cell_groups(cells)
+    assert len(cells) == 8 and [len(g) for g in groups] == [2, 2, 2, 2]
+    assert [c for g in groups for c in g] == cells
+    for g in groups:
+        assert len({(c.camera.name, c.labels["light"]) for c in g}) == 1
+        assert {c.labels["colour"] for c in g} == {"y", "b"}
+    sweeps = [replace(c, kind="shininess") for c in cells]
+    assert [len(g) for g in cell_groups(sweeps)] == [1] * 8
+
+
 def test_shadow_rays_once_per_view_light_and_source(tmp_path):
     """prior ``none``: the field's shadow rays depend on the view, the light and the NeRF
     source, not on the sphere's colour: 2 views x 2 lights x 2 sources = 8 calls for 2

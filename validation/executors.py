@@ -13,16 +13,19 @@ in one of three ways with one progress bar:
 - ``scheduler = ADDRESS``: an existing cluster (`dask scheduler` + `dask worker`, started
   from the repository root so that ``validation`` imports, and sharing this file system).
 
-On Dask each view's geometry per source (a NeRF render, the run's costliest step) is its own
+On Dask the cells of one view and light (the matrix's colours) are one task (`cell_groups`:
+what a colour does not change is then measured once, as serially). Each view's geometry per
+source (a NeRF render, the run's costliest step) is its own
 task, run before the cells and spread over the workers, so it is built once, by one worker,
 and the workers share that work evenly; a cell waits for its view's geometry and loads it
 from the work folder (only small dicts travel). Each worker process takes its host's share
 of the cores for numba, Dr.Jit and torch (`host_threads`): the nanny's OMP_NUM_THREADS=1
 alone would leave numba and Dr.Jit one thread per core in every worker.
 
-A worker killed mid-cell loses only that cell: Dask runs it again on another worker, and what
-it saved before (geometry, cache entries) is either complete or absent. The documents come
-back in the order of ``cells`` whichever way they ran, so the outputs are the same.
+A worker killed mid-cell loses only the cells it had not saved: Dask runs their group again
+on another worker (the saved ones load), and what it saved before (geometry, cache entries)
+is either complete or absent. The documents come back in the order of ``cells`` whichever
+way they ran, so the outputs are the same.
 """
 
 from __future__ import annotations
@@ -119,6 +122,32 @@ def run_cell(spec: Spec, cell: Cell, folder: str, *after: Any) -> dict[str, Any]
                           "context_s": ctx_s, "threads": _THREADS.get("n", 0)}
         store.save(cell.name, doc)
     return doc
+
+
+def run_group(spec: Spec, cells: list[Cell], folder: str, *after: Any) -> list[dict[str, Any]]:
+    """`run_cell` for each of ``cells`` in order, in this process (``after``: unused, the
+    geometry the group waited for). A killed worker loses only the cells it had not saved:
+    Dask runs the group again and the saved ones are loaded."""
+    return [run_cell(spec, c, folder) for c in cells]
+
+
+def cell_groups(cells: list[Cell]) -> list[list[Cell]]:
+    """``cells`` in order, in runs that share a view and a light (a matrix cell's colours):
+    a colour changes neither the specular nor the shadow, so one process measures those
+    once (`validation.metrics` reuses a measurement it has made) and traces prior
+    ``none``'s shadow rays once (`validation.evaluate`); split over workers, each would
+    redo them. Sweep cells are groups of one."""
+    groups: list[list[Cell]] = []
+    last = None
+    for c in cells:
+        key = ((c.camera.name, c.k, c.labels.get("light"), c.labels.get("view"))
+               if c.kind == "matrix" else None)
+        if key is not None and key == last:
+            groups[-1].append(c)
+        else:
+            groups.append([c])
+        last = key
+    return groups
 
 
 def _cores() -> int:
@@ -256,14 +285,16 @@ def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
                                      key=f"{desc}-{spec.run_key}-geo-{'-'.join(map(str, job))}")
             for c in users:
                 needs[c.name].append(geo[job])
-        futures = {client.submit(run_cell, spec_f, c, str(folder), *needs[c.name],
-                                 pure=False, priority=len(todo) - rank,
-                                 key=f"{desc}-{spec.run_key}-{c.name}"): c
-                   for rank, c in enumerate(todo)}
+        groups = cell_groups(todo)
+        futures = {client.submit(run_group, spec_f, g, str(folder),
+                                 *dict.fromkeys(f for c in g for f in needs[c.name]),
+                                 pure=False, priority=len(groups) - rank,
+                                 key=f"{desc}-{spec.run_key}-{g[0].name}+{len(g)}"): g
+                   for rank, g in enumerate(groups)}
         for fut in as_completed(futures):
-            c = futures[fut]
-            docs[c.name] = fut.result()
-            bar.set_postfix_str(c.name)
-            bar.update(1)
+            for c, doc in zip(futures[fut], fut.result(), strict=True):
+                docs[c.name] = doc
+                bar.set_postfix_str(c.name)
+                bar.update(1)
     bar.close()
     return [docs[c.name] for c in cells]  # type: ignore[misc]
