@@ -326,7 +326,7 @@ def _jsonable(x):
 
 
 # -- compiling relight's kernels while the NeRF trains -----------------------------------------
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+def die_with_parent() -> None:  # pragma: no cover - runs in the child
     try:
         import ctypes
 
@@ -342,7 +342,7 @@ def start_warm_up(methods: tuple[str, ...]) -> subprocess.Popen | None:
         return subprocess.Popen([sys.executable, "-m", "validation.backend", *methods],
                                 cwd=REPO_ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=die_with_parent)
     except OSError:
         return None
 

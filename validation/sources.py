@@ -23,7 +23,7 @@ import multiprocessing
 import time
 
 from core.scene import Scene
-from validation.backend import Backend, RealBackend, _die_with_parent
+from validation.backend import Backend, RealBackend, die_with_parent
 from validation.config import MatrixConfig
 from validation.recovery import Fitted, get_fit
 from validation.training import TrainedNerf, get_dataset, get_nerf, is_cached
@@ -52,7 +52,7 @@ def build_source(cfg: MatrixConfig, base: Scene, backend: Backend, source: str,
 def _child(conn, cfg: MatrixConfig, base: Scene, source: str) -> None:
     """`build_source` in a child process (no progress bar: the parent draws its own); sends
     ("ok", result) or ("error", exception) down ``conn``."""
-    _die_with_parent()
+    die_with_parent()
     try:
         res = build_source(cfg, base, RealBackend(progress=False), source,
                            log=lambda msg: print(f"[{source}] {msg}", flush=True))
