@@ -148,7 +148,9 @@ def test_several_scenes_give_object_rows_a_by_object_table_and_an_index(tmp_path
         with open(out / name / "metrics.csv") as f:
             rows = list(csv.DictReader(f))
         regs = {r["region"] for r in rows}
-        assert regs == {"all", "sphere", "plane", "object_1", "object_2", "object_3"}
+        failure = {"contact"} | ({"hole"} if name == "torus" else set())
+        assert regs == {"all", "sphere", "plane", "object_1", "object_2", "object_3",
+                        *failure}
         assert {(r["method"], r["prior"]) for r in rows} == {("exact", "shapes"),
                                                              ("exact", "none")}
         def psnr(region, prior, rows=rows):

@@ -108,8 +108,9 @@ def evaluate(cell: Cell, ctx: Context,
            "visibility": 0.0}
     stages: dict[str, Any] = {"reference_s": ref_s, "relight_s": {}, "metrics_s": 0.0,
                               "visibility_s": 0.0, "cpu_s": cpu}
-    # all, sphere, plane, and object_<id> per object on a scene of more objects
-    cache: dict = {"regions": regions(cell.scene, truth["mask"])}
+    # all, sphere, plane, and on a scene of more objects object_<id> per object, contact, hole
+    cache: dict = {"regions": regions(cell.scene, truth["mask"], cell.camera,
+                                      truth.get("depth"))}
     ood = {m: bool(b.domain_warnings(cell.scene, m)) for m in {c.method for c in cell.cases}}
     warns = {m: "; ".join(b.domain_warnings(cell.scene, m)) for m in ood}
     rows, relit_all, geo_err = [], {}, {}

@@ -2,7 +2,8 @@
 
 ``by_object``: for each (method, geometry, prior), the composite PSNR per object region
 (``object_<id>``, `validation.objects`), pooled over the cells that see the object (the
-PSNR of the mean MSE), with the lowest cell beside it; empty for one sphere on the plane.
+PSNR of the mean MSE), with the lowest cell beside it, then the same for the failure regions
+(``contact``, ``hole``: `validation.failure_regions`); empty for one sphere on the plane.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from validation.outputs.summary import fmt, fmt_db
 def by_object(results: dict[str, Any], agg: dict, variants) -> dict[str, Any] | None:
     """{"objects": [{"id", "name", "kind"}], "rows": [{"method", "geometry", "prior",
     "cells": [text per object]}]} or None when the rows have no ``object_<id>`` region."""
-    objs = [o for o in results.get("objects") or [] if o["region"].startswith("object_")]
+    objs = [o for o in results.get("objects") or []
+            if o["region"].startswith("object_") or o["id"] == ""]
     if not objs:
         return None
     rows = []
