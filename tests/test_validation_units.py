@@ -226,7 +226,10 @@ def test_concurrent_builds_of_one_key_build_once(tmp_path):
 
 
 # -- SSIM -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("shape", [(64, 80, 3), (7, 9), (13, 8, 3), (31, 31)])
+# (203, 157, 3): odd sides, the serial path; (270, 250, 3): >= PARALLEL_MIN pixels, the
+# parallel path, its blocks of rows ending inside the image
+@pytest.mark.parametrize("shape", [(64, 80, 3), (7, 9), (13, 8, 3), (31, 31), (203, 157, 3),
+                                   (270, 250, 3)])
 def test_fused_ssim_equals_scikit_image(shape):
     from skimage.metrics import structural_similarity
 
@@ -244,6 +247,46 @@ def test_fused_ssim_equals_scikit_image(shape):
     moved = b.copy()
     moved.flat[len(moved.flat) // 2] += 0.01  # one value moved: the map sees it
     assert np.abs(ssim_map(TruthStats.of(a), moved) - ref).max() > 1e-6
+
+
+@pytest.mark.parametrize("shape", [(800, 600, 3), (40, 40, 3), (40, 40)])
+def test_ssim_of_an_image_equal_to_the_truth_is_exactly_one(shape):
+    from validation.ssim import PARALLEL_MIN, TruthStats, ssim_map
+
+    rng = np.random.default_rng(shape[1])
+    a = rng.uniform(0, 1, shape)
+    st = TruthStats.of(a)
+    assert (shape[0] * shape[1] >= PARALLEL_MIN) == (shape[0] == 800)  # both paths
+    assert np.all(ssim_map(st, a.copy()) == 1.0)
+    # the twin: the truth's means summed in another order (scipy's) are off by ulps, and
+    # the map is no longer exactly 1 (though within 1e-12 of it)
+    from scipy.ndimage import uniform_filter
+
+    size = (7, 7, 1)[:a.ndim]
+    other = TruthStats(st.x, uniform_filter(a, size, mode="reflect").reshape(st.ux.shape),
+                       uniform_filter(a * a, size, mode="reflect").reshape(st.ux.shape))
+    got = ssim_map(other, a.copy())
+    assert not np.all(got == 1.0) and np.abs(got - 1.0).max() < 1e-12
+
+
+def test_ssim_blocks_of_rows_do_not_change_a_bit():
+    """The kernels' result does not depend on how many output rows a work item takes
+    (1 row per block: every block sums its own 7 rows; the last block short)."""
+    from validation.ssim import TruthStats, _box_ser, _ssim_par, _ssim_ser
+
+    rng = np.random.default_rng(5)
+    a = rng.uniform(0, 1, (45, 38, 3))
+    b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1)
+    st = TruthStats.of(a)
+    whole = _ssim_ser(st.x, st.ux, st.uxx, b, 45)
+    box = _box_ser(a, 45)
+    for rows in (1, 2, 6, 7, 8, 16, 44):
+        assert np.array_equal(_ssim_ser(st.x, st.ux, st.uxx, b, rows), whole)
+        assert np.array_equal(_ssim_par(st.x, st.ux, st.uxx, b, rows), whole)
+        assert np.array_equal(_box_ser(a, rows), box)
+    # the twin: another test image changes the bits
+    assert not np.array_equal(_ssim_ser(st.x, st.ux, st.uxx, np.clip(b + 1e-9, 0, 1), 7),
+                              whole)
 
 
 def test_identical_images_are_measured_once_and_agree(monkeypatch):

@@ -1,0 +1,128 @@
+"""The per-image metric kernels, timed against a git revision: `validation.ssim` and
+`validation.prepass` at 800 x 800 x 3.
+
+    python -m benchmarks.metrics_kernels                   # against main, 20 repetitions
+    python -m benchmarks.metrics_kernels --against HEAD~1 --size 400 --reps 10
+
+The revision's ``validation/ssim.py`` and ``validation/prepass.py`` (``git show REV:...``)
+are loaded as modules of their own from a temporary folder (their numba caches there too);
+both sides are compiled before timing. Timed, per call: ``ssim_map`` of a test image
+against a `TruthStats`, ``TruthStats.of`` (the truth's window means, once per truth), and
+``prepass`` of a float32 image (sRGB and ``shadow``). Images: a random truth in [0, 1] and
+the truth plus N(0, 0.05) noise, clipped (the prepass image spans -0.1 to 1.1, so it clips
+both ways). A repetition is ``--batch`` calls (CPU time is counted, and a loaded machine
+schedules, in 4 ms ticks), old and new batches taking turns; the table gives the median over
+``--reps`` repetitions of wall time and of CPU time (``time.process_time``: every thread of
+the process) per call, the load average before and after, and whether both sides return
+the same bits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MODULES = ("validation/ssim.py", "validation/prepass.py")
+
+
+def load_revision(rev: str, folder: Path) -> dict:
+    """{module path: the module as it is at git revision ``rev``}, loaded from ``folder``."""
+    out = {}
+    for rel in MODULES:
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{rel}"], check=True,
+                             capture_output=True, text=True).stdout
+        name = f"rev_{Path(rel).stem}"
+        path = folder / f"{name}.py"
+        path.write_text(src)
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+        out[rel] = mod
+    return out
+
+
+def timed(fs, reps: int, batch: int) -> list[tuple[float, float]]:
+    """[(median wall ms, median CPU ms) per call] of each of ``fs`` over ``reps`` batches,
+    the functions' batches interleaved (so a change of load falls on both)."""
+    wall = [[] for _ in fs]
+    cpu = [[] for _ in fs]
+    for _ in range(reps):
+        for k, f in enumerate(fs):
+            w, c = time.perf_counter(), time.process_time()
+            for _ in range(batch):
+                f()
+            wall[k].append((time.perf_counter() - w) / batch)
+            cpu[k].append((time.process_time() - c) / batch)
+    return [(1e3 * float(np.median(w)), 1e3 * float(np.median(c)))
+            for w, c in zip(wall, cpu, strict=True)]
+
+
+def loadavg() -> str:
+    return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+
+
+def same(a, b) -> bool:
+    a = a if isinstance(a, tuple) else (a,)
+    b = b if isinstance(b, tuple) else (b,)
+    return all(np.array_equal(u, v) for u, v in zip(a, b, strict=True))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--against", default="main", help="git revision to compare (main)")
+    ap.add_argument("--size", type=int, default=800, help="image side (800)")
+    ap.add_argument("--reps", type=int, default=20, help="repetitions (20)")
+    ap.add_argument("--batch", type=int, default=5, help="calls per repetition (5)")
+    args = ap.parse_args(argv)
+    if args.size < 7 or args.reps < 1 or args.batch < 1:
+        ap.error("--size must be >= 7, --reps and --batch >= 1")
+    import numba
+
+    from validation import prepass as new_pre
+    from validation import ssim as new_ssim
+
+    with tempfile.TemporaryDirectory() as tmp:
+        old = load_revision(args.against, Path(tmp))
+        old_ssim, old_pre = old["validation/ssim.py"], old["validation/prepass.py"]
+        rng = np.random.default_rng(0)
+        shape = (args.size, args.size, 3)
+        truth = rng.uniform(0, 1, shape)
+        test = np.clip(truth + rng.normal(0, 0.05, shape), 0, 1)
+        raw = (truth * 1.2 - 0.1 + rng.normal(0, 0.01, shape)).astype(np.float32)
+        t_d = new_pre.encode(truth, False)
+        st_old, st_new = old_ssim.TruthStats.of(truth), new_ssim.TruthStats.of(truth)
+        cases = [
+            ("ssim_map", lambda m, st: m.ssim_map(st, test), (old_ssim, st_old),
+             (new_ssim, st_new)),
+            ("TruthStats.of", lambda m, st: (lambda s: (s.ux, s.uxx))(m.TruthStats.of(truth)),
+             (old_ssim, None), (new_ssim, None)),
+            ("prepass sRGB", lambda m, st: m.prepass(raw, truth, t_d, False), (old_pre, None),
+             (new_pre, None)),
+            ("prepass shadow", lambda m, st: m.prepass(raw, truth, truth, True),
+             (old_pre, None), (new_pre, None)),
+        ]
+        print(f"{args.size} x {args.size} x 3, {numba.get_num_threads()} numba threads, "
+              f"{args.reps} x {args.batch} calls, against {args.against}; load {loadavg()}")
+        print(f"{'kernel':<16}{'old wall':>10}{'old CPU':>9}{'new wall':>10}{'new CPU':>9}"
+              f"{'speed-up':>10}  same bits")
+        for name, call, (mo, so), (mn, sn) in cases:
+            eq = same(call(mo, so), call(mn, sn))  # also the warm-up (compiles)
+            pair = [lambda f=call, m=mo, s=so: f(m, s), lambda f=call, m=mn, s=sn: f(m, s)]
+            (ow, oc), (nw, nc) = timed(pair, args.reps, args.batch)
+            print(f"{name:<16}{ow:>8.1f}ms{oc:>7.1f}ms{nw:>8.1f}ms{nc:>7.1f}ms"
+                  f"{ow / nw:>9.2f}x  {eq}")
+        print(f"load after: {loadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
