@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
-"""The matrix's cost model, from a finished run: seconds per stage per case, and what a bigger
+"""The matrix's cost model, from a finished run: seconds per stage per cell, and what a bigger
 matrix would take.
 
-    python benchmarks/matrix.py out/full_subset [--cells 256 --views 8] [--workers 1 2 8 64]
+    python benchmarks/matrix.py out/full [--cells 256] [--workers 1 2 8 64]
 
-Reads ``DIR/metrics.json`` (cells, their stage times, the per-view geometry times) and
-prints, per stage, the median wall seconds and CPU seconds (this process, all threads)
-per cell or per view, then extrapolates: total = fixed + views x geometry + cells x cell,
-and on N workers the per-view and per-cell work divided by N (the fixed part -- dataset,
-NeRF training, Mitsuba's speed series, the outputs -- stays serial). The CPU seconds are
-the better guide on a shared machine: wall time there counts other people's work too.
+Reads ``DIR/metrics.json`` (cells, their stage times and start/end, the per-view geometry
+times) and prints, per stage, the mean wall seconds and CPU seconds (this process, all
+threads) a cell, the rest of a cell's start-to-end (``other``: its view's geometry where it
+built it, report images, saving), then extrapolates: total = fixed + cells x a cell's
+start-to-end, on N workers the cells divided by N (the fixed part -- dataset, NeRF training,
+Mitsuba's speed series, the sweeps, the outputs -- stays serial). With one worker it gives
+back the run's own total. The CPU seconds are the better guide on a shared machine: wall time
+there counts other people's work too.
 """
 
 from __future__ import annotations
@@ -21,29 +23,37 @@ import sys
 from pathlib import Path
 
 
-def _median(xs: list[float]) -> float:
-    return statistics.median(xs) if xs else 0.0
+def _mean(xs: list[float]) -> float:
+    return statistics.fmean(xs) if xs else 0.0
 
 
 def cost_model(doc: dict) -> dict[str, dict[str, float]]:
-    """{stage: {"wall": s, "cpu": s, "per": "cell" | "view" | "run"}}."""
+    """{stage: {"wall": s, "cpu": s, "per": "cell" | "run"}}: the mean over the cells of each
+    stage (means, not medians: a stage done once for several cells, as prior ``none``'s
+    shadow rays for a view's colours under one light, counts its share, and the means times
+    the cell count give the run's totals), then ``other``: the rest of a cell from its start
+    to its end (its view's geometry where it built it, loading it, report images, saving),
+    and the fixed part of the run."""
     cells = doc["cells"]
     st = [c.get("stages", {}) for c in cells]
-    out: dict[str, dict] = {}
-    out["truth render"] = {"wall": _median([s.get("reference_s", 0.0) for s in st]),
-                           "cpu": _median([s.get("cpu_s", {}).get("reference", 0.0)
-                                           for s in st]), "per": "cell"}
-    out["relight (all cases)"] = {"wall": _median([sum(s.get("relight_s", {}).values())
-                                                   for s in st]),
-                                  "cpu": _median([s.get("cpu_s", {}).get("relight", 0.0)
-                                                  for s in st]), "per": "cell"}
-    out["metrics (all cases)"] = {"wall": _median([s.get("metrics_s", 0.0) for s in st]),
-                                  "cpu": _median([s.get("cpu_s", {}).get("metrics", 0.0)
-                                                  for s in st]), "per": "cell"}
-    out["shadow rays"] = {"wall": _median([s.get("visibility_s", 0.0) for s in st]),
-                          "cpu": _median([s.get("cpu_s", {}).get("visibility", 0.0)
-                                          for s in st]), "per": "cell"}
-    n_cases = _median([len(s.get("relight_s", {})) for s in st])
+
+    def stage(wall, cpu):
+        return {"wall": _mean([wall(s) for s in st]),
+                "cpu": _mean([s.get("cpu_s", {}).get(cpu, 0.0) for s in st]), "per": "cell"}
+
+    out: dict[str, dict] = {
+        "truth render": stage(lambda s: s.get("reference_s", 0.0), "reference"),
+        "relight (all cases)": stage(lambda s: sum(s.get("relight_s", {}).values()),
+                                     "relight"),
+        "metrics (all cases)": stage(lambda s: s.get("metrics_s", 0.0), "metrics"),
+        "shadow rays (prior none)": stage(lambda s: s.get("visibility_s", 0.0), "visibility"),
+    }
+    spans = [c["process"]["end"] - c["process"]["start"] for c in cells if "process" in c]
+    measured = sum(v["wall"] for v in out.values())
+    out["other (view geometry, images, saving)"] = {
+        "wall": max(_mean(spans) - measured, 0.0) if spans else 0.0, "cpu": float("nan"),
+        "per": "cell"}
+    n_cases = statistics.median([len(s.get("relight_s", {})) for s in st]) if st else 0
     geo: dict[str, list[float]] = {}
     seen = set()
     for r in doc["rows"]:
@@ -51,34 +61,34 @@ def cost_model(doc: dict) -> dict[str, dict[str, float]]:
         if r["geometry"] != "analytic" and k not in seen:
             seen.add(k)
             geo.setdefault(r["geometry"], []).append(r["geometry_seconds"])
-    for g, v in geo.items():
-        out[f"geometry: {g}"] = {"wall": _median(v), "cpu": float("nan"), "per": "view"}
+    for g, v in geo.items():  # inside "other": shown, not counted again
+        out[f"  of which geometry: {g}, a view"] = {"wall": _mean(v), "cpu": float("nan"),
+                                                   "per": "view"}
     stages = doc.get("stages", {})
     fixed = sum(stages.get(k, 0.0) for k in ("reference_setup_s", "nerf_cache_s", "speed_s",
-                                             "nerf_budgets_s", "sweeps_s"))
-    out["fixed (setup, NeRFs, speed series, sweeps)"] = {"wall": fixed, "cpu": float("nan"),
-                                                          "per": "run"}
+                                             "nerf_budgets_s", "sweeps_s", "outputs_s"))
+    out["fixed (setup, NeRFs, speed series, sweeps, outputs)"] = {
+        "wall": fixed, "cpu": float("nan"), "per": "run"}
     out["_cases_per_cell"] = {"wall": n_cases, "cpu": n_cases, "per": "-"}
     return out
 
 
 def cpu_per_cell(model: dict) -> float:
-    """CPU seconds of one cell's work (truth, relight, metrics, shadow rays)."""
-    return sum(v["cpu"] for v in model.values() if v["per"] == "cell")
+    """CPU seconds of one cell's measured work (truth, relight, metrics, shadow rays)."""
+    return sum(v["cpu"] for v in model.values() if v["per"] == "cell" and v["cpu"] == v["cpu"])
 
 
-def estimate(model: dict, cells: int, views: int, workers: int, fixed: bool = True) -> float:
-    per_cell = sum(v["wall"] for k, v in model.items() if v["per"] == "cell")
-    per_view = sum(v["wall"] for k, v in model.items() if v["per"] == "view")
-    f = sum(v["wall"] for k, v in model.items() if v["per"] == "run") if fixed else 0.0
-    return f + (cells * per_cell + views * per_view) / workers
+def estimate(model: dict, cells: int, workers: int, fixed: bool = True) -> float:
+    """Seconds: the fixed part plus ``cells`` x a cell's start-to-end over ``workers``."""
+    per_cell = sum(v["wall"] for v in model.values() if v["per"] == "cell")
+    f = sum(v["wall"] for v in model.values() if v["per"] == "run") if fixed else 0.0
+    return f + cells * per_cell / workers
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="a finished run's output folder")
     p.add_argument("--cells", type=int, default=256)
-    p.add_argument("--views", type=int, default=8)
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2, 8, 64])
     a = p.parse_args(argv)
     try:
@@ -95,16 +105,19 @@ def main(argv=None) -> int:
     for k, v in model.items():
         if not k.startswith("_"):
             print(f"{k:44s} {v['per']:>5s} {v['wall']:9.2f} {v['cpu']:9.2f}")
-    print(f"\nextrapolated: {a.cells} cells over {a.views} views (fixed part included once)")
+    print(f"\nmeasured: matrix {doc.get('stages', {}).get('matrix_s', 0.0) / 60:.1f} min, "
+          f"run {doc.get('stages', {}).get('total_s', 0.0) / 60:.1f} min")
+    print(f"extrapolated: {a.cells} cells (fixed part included once)")
     for n in a.workers:
-        t = estimate(model, a.cells, a.views, n)
+        t = estimate(model, a.cells, n)
         print(f"  {n:4d} workers: {t / 60:8.1f} min")
     c = cpu_per_cell(model)
     print(f"per-cell work in CPU seconds: {c:.2f} (wall on an idle machine lies between this "
           f"over the cores and this)")
-    print("10,000 cells (100 views), the per-cell and per-view work only, wall as measured:")
+    print("10,000 cells, the per-cell work only (each view's geometry inside it), wall as "
+          "measured:")
     for n in a.workers:
-        print(f"  {n:4d} workers: {estimate(model, 10_000, 100, n, False) / 3600:8.2f} h")
+        print(f"  {n:4d} workers: {estimate(model, 10_000, n, False) / 3600:8.2f} h")
     return 0
 
 
