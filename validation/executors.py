@@ -15,10 +15,10 @@ in one of three ways with one progress bar:
 
 On Dask the cells of one view and light (the matrix's colours) are one task (`cell_groups`:
 what a colour does not change is then measured once, as serially). Each view's geometry per
-source (a NeRF render, the run's costliest step) is its own
-task, run before the cells and spread over the workers, so it is built once, by one worker,
-and the workers share that work evenly; a cell waits for its view's geometry and loads it
-from the work folder (only small dicts travel). Each worker process takes its host's share
+source (a NeRF render, the run's costliest step) is its own task, run before the cells and
+spread over the workers, so it is built once, by one worker, and the workers share that work
+evenly; a cell waits for its view's geometry and loads it from the work folder (only small
+dicts travel). Each worker process takes its host's share
 of the cores for numba, Dr.Jit and torch (`host_threads`): the nanny's OMP_NUM_THREADS=1
 alone would leave numba and Dr.Jit one thread per core in every worker.
 
