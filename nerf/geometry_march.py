@@ -73,6 +73,17 @@ def _cell(u, n):  # pragma: no cover - compiled
 
 
 @njit(inline="always", cache=True)
+def _relu_layer(bias, w, f, nc, out):  # pragma: no cover - compiled
+    """out[h] = max(0, bias[h] + sum_c w[h, c] f[c]) for every row h of ``w`` (the first
+    ``nc`` columns): the hidden layer of the label head and of the colour head."""
+    for hh in range(out.shape[0]):
+        acc = bias[hh]
+        for c in range(nc):
+            acc += w[hh, c] * f[c]
+        out[hh] = acc if acc > 0.0 else 0.0
+
+
+@njit(inline="always", cache=True)
 def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
     """Fill out[:(degree + 1)**2] with `nerf.sh.sh_encode` of the unit direction (x, y, z)."""
     out[0] = C0
@@ -194,11 +205,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                                                         + fz * feats[i0 + 1, j0 + 1, k0 + 1,
                                                                      c])))
                         if has_labels and w > heavy:
-                            for hh in range(nh):
-                                acc = b1[hh]
-                                for c in range(nc):
-                                    acc += w1[hh, c] * f[c]
-                                hid[hh] = acc if acc > 0.0 else 0.0
+                            _relu_layer(b1, w1, f, nc, hid[:nh])
                             top = -1e300
                             for q in range(nl):
                                 acc = b2[q]
@@ -213,11 +220,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                             for q in range(nl):
                                 lsum[q] += w * logit[q] / norm
                         if has_rgb and w > heavy:
-                            for hh in range(nhc):
-                                acc = base[hh]
-                                for c in range(nc):
-                                    acc += cw1[hh, c] * f[c]
-                                hidc[hh] = acc if acc > 0.0 else 0.0
+                            _relu_layer(base, cw1, f, nc, hidc[:nhc])
                             for a in range(3):
                                 acc = cb2[a]
                                 for hh in range(nhc):
