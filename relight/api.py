@@ -67,7 +67,8 @@ def _labels(a, want: tuple, n_labels: int) -> np.ndarray:
     if a.shape != want:
         raise ValueError(f"labels: expected shape {want} (rays_d's without the last axis), "
                          f"got {a.shape}")
-    if a.size and (not np.isfinite(a).all() or np.any(a != np.round(a))):
+    if a.size and a.dtype.kind not in "biu" and (not np.isfinite(a).all()
+                                                 or np.any(a != np.round(a))):
         raise ValueError("labels: expected integer object ids")
     if a.size and (a.min() < 0 or a.max() >= n_labels):
         raise ValueError(f"labels: object id {int(a.max() if a.max() >= n_labels else a.min())}"

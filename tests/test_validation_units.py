@@ -278,15 +278,19 @@ def test_ssim_blocks_of_rows_do_not_change_a_bit():
     a = rng.uniform(0, 1, (45, 38, 3))
     b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1)
     st = TruthStats.of(a)
-    whole = _ssim_ser(st.x, st.ux, st.uxx, b, 45)
+    def run(f, y, rows):
+        out = np.full(a.shape[:2], np.nan)
+        f(st.x, st.ux, st.uxx, y, rows, out)
+        return out
+
+    whole = run(_ssim_ser, b, 45)
     box = _box_ser(a, 45)
     for rows in (1, 2, 6, 7, 8, 16, 44):
-        assert np.array_equal(_ssim_ser(st.x, st.ux, st.uxx, b, rows), whole)
-        assert np.array_equal(_ssim_par(st.x, st.ux, st.uxx, b, rows), whole)
+        assert np.array_equal(run(_ssim_ser, b, rows), whole)
+        assert np.array_equal(run(_ssim_par, b, rows), whole)
         assert np.array_equal(_box_ser(a, rows), box)
     # the twin: another test image changes the bits
-    assert not np.array_equal(_ssim_ser(st.x, st.ux, st.uxx, np.clip(b + 1e-9, 0, 1), 7),
-                              whole)
+    assert not np.array_equal(run(_ssim_ser, np.clip(b + 1e-9, 0, 1), 7), whole)
 
 
 def test_identical_images_are_measured_once_and_agree(monkeypatch):

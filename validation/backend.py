@@ -364,8 +364,12 @@ def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str 
 
 
 def compile_kernels(methods: list[str]) -> None:
-    """Call every method once on 8x8 pixels at supersample 2, without and with depth, with
-    the argument types the matrix uses (float64 rays, depth and opacity)."""
+    """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
+    a few pixels with the argument types the matrix uses: every method on 8x8 pixels at
+    supersample 2, without and with depth (float64 rays, depth and opacity); the metrics'
+    kernels (`compile_metric_kernels`); and, where ``nerf`` imports, the fused NeRF march
+    with colour and labels and the shadow-ray march, on an untrained field. A fresh clone's
+    first cell spent 47 s compiling the last two while the NeRFs trained."""
     import relight
     from core.cameras import look_at
 
@@ -376,6 +380,35 @@ def compile_kernels(methods: list[str]) -> None:
         relight.relight(Scene(), o, d, method=m, supersample=2)
         relight.relight(Scene(), o, d, method=m, supersample=2, depth=depth,
                         opacity=np.ones_like(depth))
+    compile_metric_kernels()
+    try:
+        import nerf
+        from nerf.bounds import Box
+        from nerf.config import NerfConfig
+        from nerf.field import RadianceField
+        from nerf.visibility import density_grid, transmittance
+    except ImportError:
+        return
+    field = RadianceField(Box((-1.5, -1.5, -0.1), (1.5, 1.5, 1.5)), NerfConfig(), res=16,
+                          n_labels=3)
+    for k in (2, 1):  # the geometry at sub-samples, the colour at pixel centres
+        maps = nerf.render_camera(field, cam, k=k, outputs=("depth", "opacity", "normal",
+                                                            "labels") if k > 1 else ("rgb",))
+    pts = o + d * depth[..., None]
+    transmittance(density_grid(field), pts, np.array([0.0, 2.5, 1.5]),
+                  normals=maps.get("normal"))
+
+
+def compile_metric_kernels() -> None:
+    """`validation.metrics.measure` once at a size below and one above its kernels'
+    threshold for threads (each has a serial and a threaded variant)."""
+    from validation.metrics import measure
+
+    rng = np.random.default_rng(0)
+    for n in (16, 256):
+        truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
+        test = {c: v + 0.01 for c, v in truth.items()}
+        measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
 
 
 if __name__ == "__main__":

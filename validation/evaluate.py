@@ -114,6 +114,9 @@ def evaluate(cell: Cell, ctx: Context,
     ood = {m: bool(b.domain_warnings(cell.scene, m)) for m in {c.method for c in cell.cases}}
     warns = {m: "; ".join(b.domain_warnings(cell.scene, m)) for m in ood}
     rows, relit_all, geo_err = [], {}, {}
+    # the relit images are kept only where they are saved: 17 cases of 800x800 at float64
+    # are 1.1 GB, and memory kept is memory the next case must fault in anew (51 ms a case)
+    keep = cell.kind == "matrix" and save_images is not None and cell.grid
     for case in cell.cases:
         geo, geo_s = geometry_input(case, ctx)
         vis_s = 0.0
@@ -146,7 +149,9 @@ def evaluate(cell: Cell, ctx: Context,
         else:
             rows.append(_sweep_row(cell, case, meas, relit, ood[case.method],
                                    warns[case.method], timing))
-        relit_all[(case.method, case.geometry, case.prior)] = relit
+        if keep:
+            relit_all[(case.method, case.geometry, case.prior)] = relit
+        del relit
         if case.geometry in NERF_SOURCES and case.geometry not in geo_err:
             maps = ctx.geometry.maps(case.camera, case.k, case.geometry)
             geo_err[case.geometry] = {n[4:]: float(v) for n, v in maps.items()
@@ -155,7 +160,7 @@ def evaluate(cell: Cell, ctx: Context,
     if cell.kind == "matrix":
         doc["geometry_errors"] = geo_err
         doc["nerf_view"] = _nerf_view(cell, ctx, truth)
-        if save_images is not None and cell.grid:
+        if keep:
             nerf_rgb = {s: ctx.geometry.maps(cell.camera, cell.k, s)["rgb"]
                         for s in geo_err}
             save_images(cell, truth, relit_all, nerf_rgb)

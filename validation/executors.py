@@ -209,19 +209,13 @@ def warm_up(backend: Backend, methods: tuple[str, ...]) -> dict[str, Any]:
     """Import what cells need and load (or compile) their kernels in this process: the
     backend's (``backend.warm_up(methods)`` where it has one) and the metrics' own.
     {"pid", "seconds"}."""
-    import numpy as np
-
-    from validation.metrics import measure
+    from validation.backend import compile_metric_kernels
 
     t0 = time.perf_counter()
     hook = getattr(backend, "warm_up", None)
     if hook is not None:
         hook(methods)
-    rng = np.random.default_rng(0)
-    for n in (16, 256):  # the serial and the threaded kernels
-        truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
-        test = {c: v + 0.01 for c, v in truth.items()}
-        measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
+    compile_metric_kernels()
     return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
 
 

@@ -12,13 +12,16 @@ from __future__ import annotations
 
 import hashlib
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 
 from core.imageio import srgb_encode
-from validation.prepass import encode, prepass
+from validation.digest import digest
+from validation.prepass import encode, outputs, prepass
+from validation.region_stats import region_stats
 from validation.ssim import TruthStats
 from validation.ssim import ssim_map as fast_ssim_map
 
@@ -114,8 +117,8 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
     cases), so the truth's display values, SSIM window means and regions are computed once.
     One SSIM map and one squared error map per component; the region values are means over
     them. The measurements of a (truth, regions, image) met before, in this cell or an
-    earlier one, are taken from `_MEASURED` (keyed by the three's sha1: the same bytes give
-    the same numbers), so the components that do not change with the sphere's colour (the
+    earlier one, are taken from `_MEASURED` (keyed by the three's digests,
+    `validation.digest`: the same bytes give the same numbers), so the components that do not change with the sphere's colour (the
     specular and the shadow) are measured once per light and view.
     """
     cache = {} if cache is None else cache
@@ -157,7 +160,7 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
     return out
 
 
-# (component, truth sha1, regions sha1, dtype, shape, image sha1) -> its measurements; the
+# (component, truth digest, regions sha1, dtype, shape, image digest) -> its measurements; the
 # most recently used kept (a few cells' worth)
 _MEASURED: OrderedDict[tuple, list[Measurement]] = OrderedDict()
 MEASURED_MAX = 4096
@@ -170,7 +173,19 @@ def _remember(key: tuple, got: list[Measurement]) -> None:
 
 
 def _digest(a: np.ndarray) -> str:
-    return hashlib.sha1(np.ascontiguousarray(a).view(np.uint8)).hexdigest()
+    return digest(a)
+
+
+# per thread (a Dask worker may run tasks in several), the prepass's and SSIM's outputs of
+# the last image shape, reused: new memory costs its page faults on every call
+_WORK = threading.local()
+
+
+def _workspace(h: int, w: int, c: int) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    got = getattr(_WORK, "arrays", None)
+    if got is None or got[0][0].shape != (h, w, c):
+        got = _WORK.arrays = (outputs(h, w, c), np.empty((h, w)))
+    return got
 
 
 def _region_index(regions: dict[str, np.ndarray]
@@ -187,22 +202,18 @@ def _region_index(regions: dict[str, np.ndarray]
     return out, h.hexdigest()
 
 
-def _take(img: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
-    return img if idx is None else img.ravel().take(idx)
-
-
 def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats,
                  raw: np.ndarray, rix: list[tuple[str, np.ndarray | None, bool]]
                  ) -> list[Measurement]:
-    x_d, sq, err, bad_px = prepass(raw, t_lin, t_d, c == "shadow")
-    smap = fast_ssim_map(t_stats, x_d)
+    h, w = raw.shape[:2]
+    pre, smap = _workspace(h, w, 1 if raw.ndim == 2 else raw.shape[2])
+    x_d, sq, err, bad_px = prepass(raw, t_lin, t_d, c == "shadow", pre)
+    fast_ssim_map(t_stats, x_d, smap)
     out = []
     for r, idx, nonempty in rix:
         if nonempty:
-            e = float(_take(sq, idx).mean())
-            out.append(Measurement(c, r, _psnr(e), float(_take(smap, idx).mean()), e,
-                                   float(_take(err, idx).max()),
-                                   int(_take(bad_px, idx).sum())))
+            e, s, mx, nb = region_stats(sq, smap, err, bad_px, idx)
+            out.append(Measurement(c, r, _psnr(e), s, e, mx, nb))
         else:
             out.append(Measurement(c, r, math.nan, math.nan, math.nan, math.nan, 0))
     return out

@@ -55,12 +55,8 @@ def _encode_body(x, shadow):
     return out
 
 
-def _prepass_body(raw, t_lin, t_d, shadow):
+def _prepass_body(raw, t_lin, t_d, shadow, x_d, sq, err, bad):
     h, w, c = raw.shape
-    x_d = np.empty((h, w, c))
-    sq = np.empty((h, w))
-    err = np.empty((h, w))
-    bad = np.empty((h, w), np.bool_)
     for i in numba.prange(h):
         for j in range(w):
             b = False
@@ -106,16 +102,33 @@ def encode(lin: np.ndarray, shadow: bool) -> np.ndarray:
     return f(x, shadow).reshape(np.shape(lin))
 
 
-def prepass(raw: np.ndarray, t_lin: np.ndarray, t_d: np.ndarray, shadow: bool
+def outputs(h: int, w: int, c: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Uninitialised (x_d (h, w, c), sq, err (h, w) float64, bad (h, w) bool)."""
+    return (np.empty((h, w, c)), np.empty((h, w)), np.empty((h, w)),
+            np.empty((h, w), np.bool_))
+
+
+def prepass(raw: np.ndarray, t_lin: np.ndarray, t_d: np.ndarray, shadow: bool,
+            out: tuple[np.ndarray, ...] | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(x_d (h, w, c), sq, err, bad (h, w)) of ``raw`` (h, w[, c]) float against the
     truth's ``t_lin`` and ``t_d`` (the same shape, float64); see the module docstring.
-    ``x_d`` always has the channel axis (what `validation.ssim` takes)."""
+    ``x_d`` always has the channel axis (what `validation.ssim` takes). ``out``: arrays of
+    `outputs` for this shape to write into (a caller measuring many images reuses them:
+    fresh 25 MB a call at 800x800 costs the page faults of new memory, 10-15 ms), else
+    new ones."""
     raw = np.asarray(raw)
     if raw.dtype not in (np.float32, np.float64):
         raw = raw.astype(np.float64)
     r3 = np.ascontiguousarray(_hwc(raw))
     t3 = np.ascontiguousarray(_hwc(np.asarray(t_lin, np.float64)))
     d3 = np.ascontiguousarray(_hwc(np.asarray(t_d, np.float64)))
-    f = _prepass_par if r3.shape[0] * r3.shape[1] >= PARALLEL_MIN else _prepass_ser
-    return f(r3, t3, d3, shadow)
+    h, w, c = r3.shape
+    if out is None:
+        out = outputs(h, w, c)
+    elif (out[0].shape != (h, w, c) or any(a.shape != (h, w) for a in out[1:])
+          or out[3].dtype != np.bool_):
+        raise ValueError(f"out: expected prepass.outputs({h}, {w}, {c}) arrays")
+    f = _prepass_par if h * w >= PARALLEL_MIN else _prepass_ser
+    f(r3, t3, d3, shadow, *out)
+    return out

@@ -160,7 +160,7 @@ def _box_body(x, rows):
     return out.reshape(2, h, w, c)
 
 
-def _ssim_body(x, ux, uxx, y, rows):
+def _ssim_body(x, ux, uxx, y, rows, out):
     """SSIM map (h, w), mean over channels, of truth x (with its window means) and y.
 
     Blocks of ``rows`` consecutive output rows in parallel; a block keeps the horizontal
@@ -176,7 +176,6 @@ def _ssim_body(x, ux, uxx, y, rows):
     yf = y.reshape(h, wc)
     uxf = ux.reshape(h, wc)
     uxxf = uxx.reshape(h, wc)
-    out = np.empty((h, w))
     for b in numba.prange((h + rows - 1) // rows):
         i0 = b * rows
         i1 = min(h, i0 + rows)
@@ -221,9 +220,10 @@ def _rows(h: int, w: int) -> int:
     return max(16, -(-h // (4 * numba.get_num_threads())))
 
 
-def _ssim(x, ux, uxx, y):
+def _ssim(x, ux, uxx, y, out):
     f = _ssim_par if x.shape[0] * x.shape[1] >= PARALLEL_MIN else _ssim_ser
-    return f(x, ux, uxx, y, _rows(x.shape[0], x.shape[1]))
+    f(x, ux, uxx, y, _rows(x.shape[0], x.shape[1]), out)
+    return out
 
 
 def _box_mean(x):
@@ -255,10 +255,17 @@ class TruthStats:
         return cls(x, np.ascontiguousarray(m[0]), np.ascontiguousarray(m[1]))
 
 
-def ssim_map(truth: np.ndarray | TruthStats, test: np.ndarray) -> np.ndarray:
-    """The (h, w) SSIM map of ``test`` against ``truth`` (display values, data range 1)."""
+def ssim_map(truth: np.ndarray | TruthStats, test: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+    """The (h, w) SSIM map of ``test`` against ``truth`` (display values, data range 1);
+    written into ``out`` ((h, w) float64, C-contiguous) if given."""
     st = truth if isinstance(truth, TruthStats) else TruthStats.of(truth)
     y = _hwc(test)
     if y.shape != st.x.shape:
         raise ValueError(f"ssim: shape {y.shape} does not match the truth's {st.x.shape}")
-    return _ssim(st.x, st.ux, st.uxx, y)
+    h, w = y.shape[:2]
+    if out is None:
+        out = np.empty((h, w))
+    elif out.shape != (h, w) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out: expected a C-contiguous ({h}, {w}) float64 array")
+    return _ssim(st.x, st.ux, st.uxx, y, out)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from core.scene import Scene
 from relight.jit import SCALAR
@@ -83,9 +83,39 @@ def report_ellipse(scene: Scene) -> tuple[float, float, float, float, float, flo
     return float(e[0]), float(e[1]), float(ax), float(ay), major, r
 
 
+_AXIS_BLOCK = 65536  # rays a block of the sum: fixed, so the bits do not depend on threads
+
+
+@njit(parallel=True, cache=True)
+def _ray_sum(d):
+    """(3,) float64 sum of the rows of ``d`` (n, 3): blocks in parallel, then in order."""
+    n = d.shape[0]
+    nb = (n + _AXIS_BLOCK - 1) // _AXIS_BLOCK
+    part = np.zeros((nb, 3))
+    for b in prange(nb):
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        for i in range(b * _AXIS_BLOCK, min(n, (b + 1) * _AXIS_BLOCK)):
+            x += d[i, 0]
+            y += d[i, 1]
+            z += d[i, 2]
+        part[b, 0] = x
+        part[b, 1] = y
+        part[b, 2] = z
+    out = np.zeros(3)
+    for b in range(nb):
+        out += part[b]
+    return out
+
+
 def optical_axis(rays_d: np.ndarray) -> np.ndarray:
-    """(3,) normalised mean ray direction: the optical axis of a full pinhole image."""
-    m = np.asarray(rays_d, dtype=np.float64).reshape(-1, 3).mean(axis=0)
+    """(3,) normalised mean ray direction: the optical axis of a full pinhole image.
+    (numpy's ``mean(axis=0)`` of (5.76 M, 3) rays took 110 ms, most of a stylized call.)"""
+    d = np.ascontiguousarray(np.asarray(rays_d).reshape(-1, 3))
+    if d.dtype not in (np.float32, np.float64):
+        d = d.astype(np.float64)
+    m = _ray_sum(d)
     n = float(np.linalg.norm(m))
     return m / n if n > 0 else np.array([0.0, 0.0, -1.0])
 

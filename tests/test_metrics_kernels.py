@@ -1,0 +1,78 @@
+"""The metrics' helper kernels: the image digest and the per-region statistics."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numba
+import numpy as np
+import pytest
+
+from validation.digest import digest
+from validation.region_stats import BLOCK, region_stats
+
+
+def test_digest_is_the_bytes_and_only_the_bytes():
+    rng = np.random.default_rng(3)
+    x = rng.random((300, 260, 3))  # 234,000 words: the parallel path
+    d = digest(x)
+    assert digest(x.copy()) == d
+    assert digest(np.asfortranarray(x)) == d  # C order of the values, not the memory's
+    n = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        assert digest(x) == d  # the same on one thread as on all
+    finally:
+        numba.set_num_threads(n)
+    # the twins: one ulp in one value, two values swapped, one byte more, all told apart
+    y = x.copy()
+    y[150, 130, 1] = np.nextafter(y[150, 130, 1], 2.0)
+    z = x.copy().reshape(-1)
+    z[[10, 11]] = z[[11, 10]]
+    small = rng.random(7).astype(np.float32)  # 28 bytes: 3 words and a 4-byte tail
+    other = small.copy()
+    other[-1] = np.nextafter(other[-1], np.float32(2.0))
+    got = {d, digest(y), digest(z), digest(x.reshape(-1)[:-1]), digest(small),
+           digest(other), digest(np.zeros(0))}
+    assert len(got) == 7
+    # serial and parallel paths are one function of the words
+    w = rng.integers(0, 2 ** 63, 100, dtype=np.int64).view(np.uint64)
+    from validation.digest import _sums_par, _sums_ser
+    assert _sums_par(w) == _sums_ser(w)
+    assert hashlib.sha1(small.tobytes()[24:]).hexdigest()[:8] in digest(small)
+
+
+@pytest.mark.parametrize("n_pixels", [1, BLOCK - 1, BLOCK + 1, 300 * 260])
+def test_region_stats_are_the_numpy_reductions(n_pixels):
+    rng = np.random.default_rng(n_pixels)
+    h, w = 300, 260
+    sq, smap, err = rng.random((h, w)), rng.uniform(-1, 1, (h, w)), rng.random((h, w))
+    bad = rng.random((h, w)) < 0.01
+    idx = np.sort(rng.choice(h * w, n_pixels, replace=False))
+    for region in (idx, None):
+        ix = np.arange(h * w) if region is None else region
+        e, s, mx, nb = region_stats(sq, smap, err, bad, region)
+        assert e == pytest.approx(sq.ravel()[ix].mean(), rel=1e-13)
+        assert s == pytest.approx(smap.ravel()[ix].mean(), rel=1e-12, abs=1e-15)
+        assert mx == err.ravel()[ix].max() and nb == int(bad.ravel()[ix].sum())
+        n = numba.get_num_threads()
+        try:
+            numba.set_num_threads(1)
+            assert region_stats(sq, smap, err, bad, region) == (e, s, mx, nb)
+        finally:
+            numba.set_num_threads(n)
+    # the twin: a pixel of the region changes its statistics, a pixel outside does not
+    inside, outside = idx[0], np.setdiff1d(np.arange(h * w), idx)
+    base = region_stats(sq, smap, err, bad, idx)
+    for flat, changes in ((inside, True), (outside[0] if outside.size else None, False)):
+        if flat is None:
+            continue
+        e2 = err.copy()
+        e2.ravel()[flat] = 5.0
+        assert (region_stats(sq, smap, e2, bad, idx) != base) == changes
+
+
+def test_region_stats_refuse_an_empty_region():
+    a = np.zeros((8, 8))
+    with pytest.raises(ValueError, match="region"):
+        region_stats(a, a, a, a.astype(bool), np.zeros(0, np.int64))
