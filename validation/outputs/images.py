@@ -14,6 +14,7 @@ from core.atomic import atomic_write_bytes
 from core.cameras import box_downsample
 from core.imageio import to_png_bytes
 from validation.metrics import display, finite
+from validation.prepass import encode
 
 ERR_SCALE = 0.1  # display-value error shown as the top of the colour map
 
@@ -30,10 +31,10 @@ def write_preview(path: Path, img: np.ndarray, component: str = "composite") -> 
 
 
 def error_map(truth: np.ndarray, test: np.ndarray, component: str = "composite") -> np.ndarray:
-    """(h, w) display-value absolute error, max over channels."""
-    t, _ = finite(truth)
-    x, _ = finite(test)
-    e = np.abs(display(t, component) - display(x, component))
+    """(h, w) display-value absolute error, max over channels (the display values by
+    `validation.prepass.encode`, the same bits as `display` in one compiled pass)."""
+    shadow = component == "shadow"
+    e = np.abs(encode(finite(truth)[0], shadow) - encode(finite(test)[0], shadow))
     return e.max(axis=-1) if e.ndim == 3 else e
 
 
