@@ -76,3 +76,28 @@ def test_region_stats_refuse_an_empty_region():
     a = np.zeros((8, 8))
     with pytest.raises(ValueError, match="region"):
         region_stats(a, a, a, a.astype(bool), np.zeros(0, np.int64))
+
+
+def test_threaded_and_serial_builds_have_caches_of_their_own():
+    """numba names a disk cache after the function, not its ``parallel`` flag: one body
+    compiled both ways shared one cache file, and a serial build compiled first (a small
+    image) was loaded for big images too, on one thread. Each build has its own now."""
+    import validation.digest as dg
+    import validation.prepass as pp
+    import validation.region_stats as rs
+    import validation.ssim as ss
+
+    pairs = [(pp._prepass_par, pp._prepass_ser), (pp._encode_par, pp._encode_ser),
+             (ss._ssim_par, ss._ssim_ser), (ss._box_par, ss._box_ser),
+             (dg._sums_par, dg._sums_ser), (rs._stats_par, rs._stats_ser)]
+    names = [d._cache._cache_file._index_name for pair in pairs for d in pair]
+    assert len(set(names)) == len(names)
+    for par, ser in pairs:
+        assert par.targetoptions.get("parallel") and not ser.targetoptions.get("parallel")
+    # the twin: two builds of one function, as before, share their cache file
+    import numba
+
+    from validation.prepass import _prepass_body
+    a = numba.njit(cache=True, parallel=True)(_prepass_body)
+    b = numba.njit(cache=True)(_prepass_body)
+    assert a._cache._cache_file._index_name == b._cache._cache_file._index_name

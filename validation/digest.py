@@ -21,6 +21,8 @@ import hashlib
 import numba
 import numpy as np
 
+from validation.kernels import variants
+
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _K1 = np.uint64(0x9E3779B97F4A7C15)  # the golden-ratio increment of splitmix64
@@ -51,8 +53,7 @@ def _sums_body(words):
     return a, b
 
 
-_sums_par = numba.njit(cache=True, parallel=True)(_sums_body)
-_sums_ser = numba.njit(cache=True)(_sums_body)
+_sums_par, _sums_ser = variants(_sums_body)
 
 
 def digest(a: np.ndarray) -> str:

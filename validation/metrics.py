@@ -118,8 +118,9 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
     One SSIM map and one squared error map per component; the region values are means over
     them. The measurements of a (truth, regions, image) met before, in this cell or an
     earlier one, are taken from `_MEASURED` (keyed by the three's digests,
-    `validation.digest`: the same bytes give the same numbers), so the components that do not change with the sphere's colour (the
-    specular and the shadow) are measured once per light and view.
+    `validation.digest`: the same bytes give the same numbers), so the components that do
+    not change with the sphere's colour (the specular and the shadow) are measured once per
+    light and view.
     """
     cache = {} if cache is None else cache
     if "regions" not in cache:

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from validation.kernels import variants
+
 SRGB_EXP = 1.0 / 2.4
 PARALLEL_MIN = 256 * 256  # threads only pay off on big images
 
@@ -84,10 +86,8 @@ def _prepass_body(raw, t_lin, t_d, shadow, x_d, sq, err, bad):
     return x_d, sq, err, bad
 
 
-_encode_par = numba.njit(cache=True, parallel=True)(_encode_body)
-_encode_ser = numba.njit(cache=True)(_encode_body)
-_prepass_par = numba.njit(cache=True, parallel=True)(_prepass_body)
-_prepass_ser = numba.njit(cache=True)(_prepass_body)
+_encode_par, _encode_ser = variants(_encode_body)
+_prepass_par, _prepass_ser = variants(_prepass_body)
 
 
 def _hwc(img: np.ndarray) -> np.ndarray:

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from validation.kernels import variants
+
 BLOCK = 4096  # pixels a block
 PARALLEL_MIN = 1 << 16  # pixels: threads only pay off on big regions
 
@@ -59,8 +61,7 @@ def _stats_body(sq, smap, err, bad, idx, every):
     return a, s, e, n
 
 
-_stats_par = numba.njit(cache=True, parallel=True)(_stats_body)
-_stats_ser = numba.njit(cache=True)(_stats_body)
+_stats_par, _stats_ser = variants(_stats_body)
 _EVERY = np.zeros(0, np.int64)
 
 

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from validation.kernels import variants
+
 WIN = 7
 R = WIN // 2
 COV_NORM = WIN * WIN / (WIN * WIN - 1.0)
@@ -206,10 +208,8 @@ def _ssim_body(x, ux, uxx, y, rows, out):
 
 # threads only pay off on big images (a loaded machine makes small parallel calls wait)
 PARALLEL_MIN = 256 * 256
-_ssim_par = numba.njit(cache=True, parallel=True)(_ssim_body)
-_ssim_ser = numba.njit(cache=True)(_ssim_body)
-_box_par = numba.njit(cache=True, parallel=True)(_box_body)
-_box_ser = numba.njit(cache=True)(_box_body)
+_ssim_par, _ssim_ser = variants(_ssim_body)
+_box_par, _box_ser = variants(_box_body)
 
 
 def _rows(h: int, w: int) -> int:

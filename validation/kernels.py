@@ -1,0 +1,37 @@
+"""A kernel body compiled twice, threaded and serial, each cached on disk under its own name.
+
+The metrics' kernels (`validation.prepass`, `validation.ssim`, `validation.digest`,
+`validation.region_stats`) run threaded on big images and serially on small ones (threads
+cost more than they give there). numba names a function's disk cache after its module,
+qualified name and first line only, not its ``parallel`` flag, so two ``njit`` builds of one
+function share one cache file: whichever compiled first was loaded for both. Measured
+(2026-12-18): after a 16x16 image compiled the serial build first, every later process ran
+an 800x800 prepass on one thread (36.1 ms wall = 36.1 ms CPU, against 18.4 ms wall / 36.7 ms
+CPU threaded), and a full matrix spent 2.40 s a cell in metrics instead of about 1.5.
+`variants` gives each build a function object of its own over the same code, named
+``<body>_par`` and ``<body>_ser``, so each is cached and loaded apart (the way
+`relight.methods.base.bind` names each method's pixel loop).
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+
+import numba
+
+
+def _named(body: Callable, suffix: str) -> Callable:
+    fn = types.FunctionType(body.__code__, body.__globals__, f"{body.__name__}{suffix}",
+                            body.__defaults__, body.__closure__)
+    fn.__qualname__ = f"{body.__qualname__}{suffix}"
+    fn.__doc__ = body.__doc__
+    return fn
+
+
+def variants(body: Callable, **options) -> tuple[Callable, Callable]:
+    """(threaded, serial) ``numba.njit(cache=True, **options)`` builds of ``body``, cached
+    apart (module docstring)."""
+    par = numba.njit(cache=True, parallel=True, **options)(_named(body, "_par"))
+    ser = numba.njit(cache=True, **options)(_named(body, "_ser"))
+    return par, ser
