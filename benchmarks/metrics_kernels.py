@@ -14,7 +14,9 @@ both ways). A repetition is ``--batch`` calls (CPU time is counted, and a loaded
 schedules, in 4 ms ticks), old and new batches taking turns; the table gives the median over
 ``--reps`` repetitions of wall time and of CPU time (``time.process_time``: every thread of
 the process) per call, the load average before and after, and whether both sides return
-the same bits.
+the same bits. A second table times the measurement's helpers against the code they
+replaced: `validation.digest` against sha1, `validation.region_stats` against numpy's gathers
+and reductions.
 """
 
 from __future__ import annotations
@@ -120,8 +122,46 @@ def main(argv: list[str] | None = None) -> int:
             (ow, oc), (nw, nc) = timed(pair, args.reps, args.batch)
             print(f"{name:<16}{ow:>8.1f}ms{oc:>7.1f}ms{nw:>8.1f}ms{nc:>7.1f}ms"
                   f"{ow / nw:>9.2f}x  {eq}")
+        helpers(test, args.reps, args.batch)
         print(f"load after: {loadavg()}")
     return 0
+
+
+def helpers(img: np.ndarray, reps: int, batch: int) -> None:
+    """The measurement's helpers against the numpy and hashlib code they replaced: the
+    image digest against sha1, one region's statistics against four gathers and reductions
+    (a random fifth of the pixels, and every pixel)."""
+    import hashlib
+
+    from validation.digest import digest
+    from validation.region_stats import region_stats
+
+    rng = np.random.default_rng(1)
+    h, w = img.shape[:2]
+    sq, smap, err = rng.random((h, w)), rng.uniform(-1, 1, (h, w)), rng.random((h, w))
+    bad = rng.random((h, w)) < 0.001
+    idx = np.flatnonzero(rng.random((h, w)) < 0.2)
+
+    def numpy_stats(ix):
+        take = (lambda a: a) if ix is None else (lambda a: a.ravel().take(ix))
+        return (float(take(sq).mean()), float(take(smap).mean()), float(take(err).max()),
+                int(take(bad).sum()))
+
+    print(f"{'helper':<22}{'before':>10}{'CPU':>9}{'now':>10}{'CPU':>9}{'speed-up':>10}"
+          f"  max rel diff")
+    rows = [("digest (sha1 before)",
+             lambda: hashlib.sha1(np.ascontiguousarray(img).view(np.uint8)).hexdigest(),
+             lambda: digest(img), None)]
+    for label, ix in (("region stats, 1/5", idx), ("region stats, all", None)):
+        rows.append((label, lambda ix=ix: numpy_stats(ix),
+                     lambda ix=ix: region_stats(sq, smap, err, bad, ix), ix))
+    for name, before, now, _ in rows:
+        a, b = before(), now()  # also the warm-up (compiles)
+        diff = ("-" if isinstance(a, str) else
+                f"{max(abs(x - y) / max(abs(x), 1e-300) for x, y in zip(a, b, strict=True)):.1e}")
+        (ow, oc), (nw, nc) = timed([before, now], reps, batch)
+        print(f"{name:<22}{ow:>8.1f}ms{oc:>7.1f}ms{nw:>8.1f}ms{nc:>7.1f}ms{ow / nw:>9.2f}x"
+              f"  {diff}")
 
 
 if __name__ == "__main__":
