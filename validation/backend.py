@@ -391,12 +391,11 @@ def compile_kernels(methods: list[str]) -> None:
         return
     field = RadianceField(Box((-1.5, -1.5, -0.1), (1.5, 1.5, 1.5)), NerfConfig(), res=16,
                           n_labels=3)
-    for k in (2, 1):  # the geometry at sub-samples, the colour at pixel centres
-        maps = nerf.render_camera(field, cam, k=k, outputs=("depth", "opacity", "normal",
-                                                            "labels") if k > 1 else ("rgb",))
-    pts = o + d * depth[..., None]
-    transmittance(density_grid(field), pts, np.array([0.0, 2.5, 1.5]),
-                  normals=maps.get("normal"))
+    # as `render_nerf` calls it: the geometry at sub-samples, the colour at pixel centres
+    geo = nerf.render_camera(field, cam, k=2, outputs=("depth", "opacity", "normal", "labels"))
+    nerf.render_camera(field, cam, k=1, outputs=("rgb",))
+    transmittance(density_grid(field), o + d * depth[..., None], np.array([0.0, 2.5, 1.5]),
+                  normals=geo["normal"])
 
 
 def compile_metric_kernels() -> None:

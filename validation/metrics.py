@@ -142,12 +142,12 @@ def measure(truth: dict[str, np.ndarray], test: dict[str, np.ndarray], mask: np.
                                  f"truth's {t_raw.shape}")
             t_lin, _ = finite(t_raw)
             t_d = encode(t_lin, c == "shadow")
-            cache[c] = (t_lin, t_d, None, _digest(t_lin))
+            cache[c] = (t_lin, t_d, None, digest(t_lin))
         t_lin, t_d, t_stats, t_key = cache[c]
         if raw.shape != t_lin.shape:
             raise ValueError(f"component {c!r}: shape {raw.shape} does not match the "
                              f"truth's {t_lin.shape}")
-        key = (c, t_key, rdigest, raw.dtype.str, raw.shape, _digest(raw))
+        key = (c, t_key, rdigest, raw.dtype.str, raw.shape, digest(raw))
         got = _MEASURED.get(key)
         if got is None:
             if t_stats is None:  # the truth's SSIM window means, once per cell
@@ -171,10 +171,6 @@ def _remember(key: tuple, got: list[Measurement]) -> None:
     _MEASURED[key] = got
     while len(_MEASURED) > MEASURED_MAX:
         _MEASURED.popitem(last=False)
-
-
-def _digest(a: np.ndarray) -> str:
-    return digest(a)
 
 
 # per thread (a Dask worker may run tasks in several), the prepass's and SSIM's outputs of

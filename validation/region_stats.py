@@ -9,7 +9,8 @@ four reductions a region.
 
 The sums are taken over fixed blocks of `BLOCK` pixels, in parallel, and the block sums then
 added in order, so the result is the same bits on any number of threads (a Dask worker has
-one, a serial run two) and for any region its error is that of a blocked pairwise sum.
+one, a serial run two); the rounding error is that of a sum of `BLOCK` terms plus one of the
+block sums (against numpy's pairwise mean: within 1e-14 relative, tested to 1e-13).
 """
 
 from __future__ import annotations
