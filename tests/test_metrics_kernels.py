@@ -1,4 +1,4 @@
-"""The metrics' helper kernels: the image digest and the per-region statistics."""
+"""The metrics' helper kernels: the sRGB power, the image digest and the per-region statistics."""
 
 from __future__ import annotations
 
@@ -9,7 +9,47 @@ import numpy as np
 import pytest
 
 from validation.digest import digest
+from validation.prepass import encode
 from validation.region_stats import BLOCK, region_stats
+
+
+def _ulps(got: np.ndarray, want) -> np.ndarray:
+    """|got - want| in units of the last place of ``got`` (want in long double)."""
+    return np.abs(got.astype(np.longdouble) - want) / np.spacing(got).astype(np.longdouble)
+
+
+def test_srgb_power_is_within_two_ulps_of_the_true_value():
+    from validation.prepass import pow_5_12
+
+    @numba.njit
+    def powers(x):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = pow_5_12(x[i])
+        return out
+
+    # every value of the power's range (0.0031308, 1]: dense, log-spaced, the ends and the
+    # points where the range reduction switches scale
+    rng = np.random.default_rng(5)
+    edges = [np.nextafter(0.0031308, 1.0), 2.0 ** -8, 2.0 ** -4, 0.25, 0.5, 1.0]
+    x = np.concatenate([rng.uniform(0.0031308, 1.0, 400_000),
+                        np.geomspace(0.0031308, 1.0, 100_000), edges,
+                        np.nextafter(edges[1:], 0.0)])
+    x = x[x > 0.0031308]
+    want = x.astype(np.longdouble) ** (np.longdouble(5) / np.longdouble(12))
+    got = powers(x)
+    libm = x ** (1 / 2.4)
+    assert _ulps(got, want).max() <= 1.5  # the C library's pow: 1.33 by this count
+    assert (np.abs(got - libm) <= 2 * np.spacing(libm)).all()
+    assert powers(np.array([1.0]))[0] == 1.0
+    # the encode built on it: within 4e-16 of numpy's pow-based one, equal below the knee
+    from core.imageio import srgb_encode
+    ref = srgb_encode(x)
+    assert np.abs(encode(x.reshape(-1, 1, 1), False).ravel() - ref).max() <= 4e-16
+    low = np.linspace(-0.5, 0.0031308, 1001)
+    assert np.array_equal(encode(low.reshape(-1, 1, 1), False).ravel(), srgb_encode(low))
+    # the twin: a power two ulps off is told apart
+    assert _ulps(got + 2 * np.spacing(got), want).max() > 1.5
 
 
 def test_digest_is_the_bytes_and_only_the_bytes():

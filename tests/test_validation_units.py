@@ -321,8 +321,10 @@ def test_identical_images_are_measured_once_and_agree(monkeypatch):
 
 @pytest.mark.parametrize("shape", [(300, 260, 3), (9, 11, 3), (300, 260), (8, 7)])
 def test_prepass_equals_the_numpy_expressions(shape):
+    """The fused pass is numpy's arithmetic on the display values `encode` gives (whose
+    power `tests/test_metrics_kernels.py` holds within 2 ulp of the C library's)."""
     from core.imageio import srgb_encode
-    from validation.metrics import finite
+    from validation.metrics import display, finite
     from validation.prepass import encode, prepass
 
     rng = np.random.default_rng(shape[0])
@@ -332,9 +334,11 @@ def test_prepass_equals_the_numpy_expressions(shape):
     raw.flat[3], raw.flat[40], raw.flat[-5] = np.nan, np.inf, -np.inf
     for shadow in (False, True):
         t_d = t if shadow else srgb_encode(t)
-        assert np.array_equal(encode(t, shadow), t_d)
+        assert np.allclose(encode(t, shadow), t_d, rtol=0, atol=4e-16)
+        t_d = encode(t, shadow)
+        assert np.array_equal(display(t, "shadow" if shadow else "composite"), t_d)
         x_lin, _ = finite(raw)
-        x_d = x_lin if shadow else srgb_encode(x_lin)
+        x_d = encode(x_lin, shadow)
         sq, err = (t_d - x_d) ** 2, np.abs(t - x_lin)
         bad = ~np.isfinite(raw.astype(np.float64))
         if len(shape) == 3:

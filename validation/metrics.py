@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.imageio import srgb_encode
 from validation.digest import digest
 from validation.prepass import encode, outputs, prepass
 from validation.region_stats import region_stats
@@ -54,6 +53,8 @@ def finite(img: np.ndarray) -> tuple[np.ndarray, int]:
     """
     img = np.asarray(img, dtype=np.float64)
     bad = ~np.isfinite(img)
+    if not bad.any():  # the common case, without numpy's slow reduction over a 3-long axis
+        return img, 0
     if img.ndim == 3:
         bad = bad.any(axis=-1)
     n = int(bad.sum())
@@ -63,11 +64,14 @@ def finite(img: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def display(img: np.ndarray, component: str) -> np.ndarray:
-    """The values the metrics compare: sRGB-encoded clipped radiance; shadow as it is."""
+    """The values the metrics compare: sRGB-encoded clipped radiance; shadow as it is.
+
+    ``img``: finite values, any shape. The encode is `validation.prepass.encode`'s, the bits
+    the metrics measure (within 2 ulp of `core.imageio.srgb_encode`)."""
     img = np.asarray(img, dtype=np.float64)
     if component == "shadow":
         return img
-    return srgb_encode(img)
+    return encode(img.reshape(-1, 1, 1), False).reshape(img.shape)
 
 
 def psnr(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:

@@ -11,29 +11,92 @@ For an image under test ``raw`` (h, w, c) against its truth (linear ``t_lin`` an
 - ``err`` (h, w): the largest linear absolute error over channels;
 - ``bad`` (h, w) bool: a channel of ``raw`` is not finite.
 
-The same arithmetic as the numpy expressions it replaces, operation for operation (numba's
-``**`` is the C library's ``pow``, which numpy's ``power`` calls on this machine:
-``tests/test_validation_units.py`` holds the two equal), so the metrics do not change; it
-reads the image once instead of eight times.
+The same arithmetic as the numpy expressions it replaces, operation for operation, but for
+the sRGB power: `pow_5_12` (below) computes it within 2 ulp of the C library's ``pow``
+(which numpy's ``power`` calls), 4x faster. ``tests/test_validation_units.py`` holds the
+rest equal to numpy's bits; it reads the image once instead of eight times.
+`validation.metrics.display` takes its display values from `encode` too, so every metric
+and every error map sees the same bits.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
 
 from validation.kernels import variants
 
-SRGB_EXP = 1.0 / 2.4
 PARALLEL_MIN = 256 * 256  # threads only pay off on big images
 
 
+# -- the sRGB encode of one value, its power done without libm -------------------------------
+# The metrics compare display values, 1.055 x^(1/2.4) - 0.055 (above 0.0031308), and the C
+# library's ``pow`` was most of their cost: 14.8 ns a value, about 14 of the 18 ms this pass
+# spent on an 800x800 RGB image, some 45 images a cell of the full matrix. `pow_5_12`
+# computes x^(5/12) = sqrt(x) x^(-1/12) for x in (0.0031308, 1] instead:
+#
+# 1. x = m 2^-e with m in [0.5, 1), by four compares (no ``frexp``, which numba calls in libm);
+# 2. ``x^(-1/12) ~ p(m) 2^(e/12)``, p a degree-5 fit (relative error 2.2e-6 on [0.5, 1]);
+# 3. two Newton steps for ``z^-12 = x``, ``z += z (1 - x z^12) / 12`` (no division; the error
+#    goes 2.2e-6 -> 3e-11 -> below rounding);
+# 4. y = sqrt(x) z (sqrt is exact to half an ulp), then one correction of y itself,
+#    ``y -= y (y^12 / x^5 - 1) / 12``, which leaves only the rounding of its last add.
+#
+# Against ``x ** (5/12)`` in long double over 2 M values of (0.0031308, 1]
+# (`tests/test_metrics_kernels.py`): at most 1.2 ulp, as the C library's ``pow`` itself
+# (1.3 ulp by the same count); the two differ by at most 2 ulp, on about 20 % of values. A
+# display value of 0.5 is then off by at most 2e-16, which moves a PSNR of 150 dB by under
+# 1e-6 dB. Speed (2 threads, 1.92 M values): 5.1 ms against 22.3 ms for ``**``.
+
+SRGB_EXP = 1.0 / 2.4
+SRGB_KNEE = 0.0031308  # linear below, power above
+
+# x^(-1/12) on [0.5, 1], least squares on 20,001 points (numpy.polyfit, degree 5),
+# highest power first
+_P = (-0.09775498349840107, 0.45383206159763495, -0.887359204942316, 0.9592785827476453,
+      -0.666499023089598, 1.238500912253338)
+# 2^(e/12) for the scalings by 2^8, 2^4, 2^2, 2^1
+_S8, _S4, _S2, _S1 = 2.0 ** (8 / 12), 2.0 ** (4 / 12), 2.0 ** (2 / 12), 2.0 ** (1 / 12)
+
+
 @numba.njit(cache=True, inline="always")
-def _srgb1(v: float) -> float:
+def pow_5_12(x: float) -> float:
+    """``x ** (5 / 12)`` (= ``x ** (1 / 2.4)``) for x in (0.0031308, 1], within 1.2 ulp."""
+    m = x
+    s = 1.0
+    if m < 2.0 ** -8:
+        m *= 256.0
+        s *= _S8
+    if m < 2.0 ** -4:
+        m *= 16.0
+        s *= _S4
+    if m < 0.25:
+        m *= 4.0
+        s *= _S2
+    if m < 0.5:
+        m *= 2.0
+        s *= _S1
+    z = (((((_P[0] * m + _P[1]) * m + _P[2]) * m + _P[3]) * m + _P[4]) * m + _P[5]) * s
+    for _ in range(2):
+        z2 = z * z
+        z4 = z2 * z2
+        z = z + z * ((1.0 - x * (z4 * z4 * z4)) * (1.0 / 12.0))
+    y = math.sqrt(x) * z
+    x2 = x * x
+    y2 = y * y
+    y4 = y2 * y2
+    return y - y * ((y4 * y4 * y4 / (x2 * x2 * x) - 1.0) * (1.0 / 12.0))
+
+
+@numba.njit(cache=True, inline="always")
+def srgb1(v: float) -> float:
+    """One linear value -> its display value: clipped to [0, 1], then sRGB-encoded."""
     x = min(max(v, 0.0), 1.0)
-    if x <= 0.0031308:
+    if x <= SRGB_KNEE:
         return 12.92 * x
-    return 1.055 * x ** SRGB_EXP - 0.055
+    return 1.055 * pow_5_12(x) - 0.055
 
 
 @numba.njit(cache=True, inline="always")
@@ -46,20 +109,38 @@ def _clean(v: float) -> float:
 
 
 def _encode_body(x, shadow):
-    """(h, w, c) float64 linear -> display values (h, w, c) float64."""
+    """(h, w, c) float64 linear -> display values (h, w, c) float64.
+
+    Each row is one flat loop with no branch LLVM cannot turn into a select, so it runs on
+    SIMD lanes (the power is a few dozen flops a value; scalar, it would cost what ``pow``
+    did)."""
     h, w, c = x.shape
-    out = np.empty((h, w, c))
+    n = w * c
+    x2 = x.reshape((h, n))
+    out = np.empty((h, n))
     for i in numba.prange(h):
-        for j in range(w):
-            for ch in range(c):
-                v = x[i, j, ch]
-                out[i, j, ch] = v if shadow else _srgb1(v)
-    return out
+        if shadow:
+            for k in range(n):
+                out[i, k] = x2[i, k]
+        else:
+            for k in range(n):
+                out[i, k] = srgb1(x2[i, k])
+    return out.reshape((h, w, c))
 
 
 def _prepass_body(raw, t_lin, t_d, shadow, x_d, sq, err, bad):
     h, w, c = raw.shape
+    n = w * c
+    r2 = raw.reshape((h, n))
+    d2 = x_d.reshape((h, n))
     for i in numba.prange(h):
+        # the row's display values first, in one loop over SIMD lanes (see `_encode_body`)
+        if shadow:
+            for k in range(n):
+                d2[i, k] = _clean(np.float64(r2[i, k]))
+        else:
+            for k in range(n):
+                d2[i, k] = srgb1(_clean(np.float64(r2[i, k])))
         for j in range(w):
             b = False
             s = 0.0
@@ -69,8 +150,7 @@ def _prepass_body(raw, t_lin, t_d, shadow, x_d, sq, err, bad):
                 if not np.isfinite(v):
                     b = True
                     v = _clean(v)
-                d = v if shadow else _srgb1(v)
-                x_d[i, j, ch] = d
+                d = x_d[i, j, ch]
                 diff = t_d[i, j, ch] - d
                 q = diff * diff
                 a = abs(t_lin[i, j, ch] - v)

@@ -35,7 +35,12 @@ def error_map(truth: np.ndarray, test: np.ndarray, component: str = "composite")
     `validation.prepass.encode`, the same bits as `display` in one compiled pass)."""
     shadow = component == "shadow"
     e = np.abs(encode(finite(truth)[0], shadow) - encode(finite(test)[0], shadow))
-    return e.max(axis=-1) if e.ndim == 3 else e
+    if e.ndim == 3:  # the max over channels, pairwise (numpy's axis=-1 reduction is slow)
+        m = e[..., 0].copy()
+        for ch in range(1, e.shape[-1]):
+            np.maximum(m, e[..., ch], out=m)
+        return m
+    return e
 
 
 def write_heat(path: Path, err: np.ndarray, scale: float = ERR_SCALE) -> None:
