@@ -30,6 +30,7 @@ import numpy as np
 from core.scene import Scene
 from relight import methods
 from relight.arrays import Kind, to_numpy
+from relight.checks import finite_range
 from relight.params import ANALYTIC, PRIORS, n_labels
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
@@ -50,15 +51,18 @@ def _check_k(k: Any) -> int:
     return int(k)
 
 
-def _map(a, name: str, want: tuple, dtype) -> np.ndarray:
-    """A per-ray input as C-contiguous ``dtype``, checked for shape and finiteness."""
+def _map(a, name: str, want: tuple, dtype) -> tuple[np.ndarray, float, float]:
+    """(a per-ray input as C-contiguous ``dtype``, its min, its max), checked for shape and
+    finiteness (of the values the kernel gets, in one pass: `relight.checks`)."""
     a, _ = to_numpy(a, name)
     if a.shape != want:
         what = "rays_d's" if name == "normal" else "rays_d's without the last axis"
         raise ValueError(f"{name}: expected shape {want} ({what}), got {a.shape}")
-    if not np.isfinite(a).all():
+    a = np.ascontiguousarray(a, dtype=dtype)
+    ok, lo, hi = finite_range(a)
+    if not ok:
         raise ValueError(f"{name}: expected finite values, found NaN or inf")
-    return np.ascontiguousarray(a, dtype=dtype)
+    return a, lo, hi
 
 
 def _labels(a, want: tuple, n_labels: int) -> np.ndarray:
@@ -95,20 +99,19 @@ def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
         if d.ndim != 3 or d.shape[0] % k or d.shape[1] % k:
             raise ValueError(f"rays_d: with supersample={k} expected (h*{k}, w*{k}, 3) "
                              f"sub-sample rays, got {d.shape}")
-    out = {}
+    out, ranges = {}, {}
     for name, a in maps.items():
         if a is None:
             continue
         if name == "labels":
             out[name] = _labels(a, lead, labels)
-        elif name == "normal":
-            out[name] = _map(a, name, d.shape, dtype)
         else:
-            out[name] = _map(a, name, lead, dtype)
-    if "depth" in out and out["depth"].min(initial=0.0) < 0.0:
+            out[name], *ranges[name] = _map(a, name, d.shape if name == "normal" else lead,
+                                            dtype)
+    if "depth" in out and ranges["depth"][0] < 0.0:
         raise ValueError("depth: expected distances >= 0 (0 where nothing was hit)")
-    vis = out.get("visibility")
-    if vis is not None and vis.size and (vis.min() < 0.0 or vis.max() > 1.0):
+    if "visibility" in out and (ranges["visibility"][0] < 0.0
+                                or ranges["visibility"][1] > 1.0):
         raise ValueError("visibility: expected values in [0, 1] (a transmittance)")
     # one memory layout (C-contiguous) per dtype: one compiled kernel variant each
     o = np.ascontiguousarray(o, dtype=dtype)

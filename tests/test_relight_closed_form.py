@@ -223,6 +223,7 @@ def test_output_shapes_follow_the_input():
     ({"rays_o": np.zeros((5, 3))}, "rays_o: shape .* does not broadcast"),
     ({"depth": np.ones(3)}, r"depth: expected shape \(4,\)"),
     ({"depth": np.array([1.0, np.nan, 1.0, 1.0])}, "depth: expected finite values"),
+    ({"depth": np.array([1.0, 1.0, 1.0, -np.inf])}, "depth: expected finite values"),
     ({"depth": -np.ones(4)}, "depth: expected distances >= 0"),
     ({"opacity": np.ones(4)}, "opacity: given without depth"),
     ({"method": "magic"}, "method: unknown method 'magic'; expected one of approx, exact"),
@@ -238,6 +239,23 @@ def test_bad_input_is_refused(kw, match):
     scene, o, d = args.pop("scene"), args.pop("rays_o"), args.pop("rays_d")
     with pytest.raises(ValueError, match=match):
         relight.relight(scene, o, d, **args)
+
+
+def test_the_input_scan_is_numpys_checks_in_one_pass():
+    from relight.checks import finite_range
+
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(301, 257, 3))  # more values than blocks: every block has work
+    assert finite_range(x) == (True, x.min(), x.max())
+    assert finite_range(x.astype(np.float32)) == (True, x.astype(np.float32).min(),
+                                                   x.astype(np.float32).max())
+    assert finite_range(np.zeros(0)) == (True, np.inf, -np.inf)
+    # the twins: one bad value anywhere (here the last of the last block) is found
+    for bad in (np.nan, np.inf, -np.inf):
+        y = x.copy()
+        y[-1, -1, -1] = bad
+        fin = y[np.isfinite(y)]
+        assert finite_range(y) == (False, fin.min(), fin.max())
 
 
 def test_odd_shaped_grid_is_refused_for_supersampling():

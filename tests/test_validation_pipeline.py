@@ -48,7 +48,8 @@ class FakeBackend:
                 "composite": amb + diff + spec, "shadow": shadow, "mask": mask,
                 "depth": np.where(mask > 0, 4.0, 0.0)}
 
-    def reference_render(self, ref, scene: Scene, camera: Camera, k: int):
+    def reference_render(self, ref, scene: Scene, camera: Camera, k: int,
+                         reuse_geometry: bool = True):
         self.reference_renders += 1
         return self._paint(scene, camera)
 

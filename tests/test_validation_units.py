@@ -26,6 +26,8 @@ from validation.metrics import display, measure, pooled_psnr, region_masks
 from validation.store import JsonStore, load_npz, save_npz
 from validation.sweeps import light_cases, other_cases
 
+ROOT = Path(__file__).resolve().parent.parent
+
 
 # -- config ---------------------------------------------------------------------------------
 def test_presets_load_and_full_meets_its_size():
@@ -354,6 +356,35 @@ def test_prepass_equals_the_numpy_expressions(shape):
 
 
 # -- cases: views and geometry errors -------------------------------------------------------
+def test_reference_geometry_is_reused_within_a_view_only():
+    """The truth's geometry pass, rendered once per view: the same bits as a full render
+    for another light and colour; another view, or a moved sphere, renders it anew."""
+    from dataclasses import replace
+
+    from core.cameras import hemisphere_views
+    from core.scene import Light, load_scene
+    from validation.backend import RealBackend
+    from validation.cases import matrix_cameras
+
+    b = RealBackend(progress=False)
+    cams = matrix_cameras(config_from_dict({"matrix": {"views": 2, "resolution": 24}}),
+                          hemisphere_views(100, seed=0))
+    base = load_scene(ROOT / "scenes" / "default.toml")
+    ref = b.reference(base)
+    b.reference_render(ref, base, cams[0], 3)
+    moved_light = replace(base, light=Light(position=(1.0, -2.0, 3.0)))
+    for scene, cam in ((moved_light, cams[0]), (base, cams[1]),
+                       (replace(base, sphere=replace(base.sphere, radius=0.4)), cams[1])):
+        got = b.reference_render(ref, scene, cam, 3)
+        ref.set_scene(scene)
+        want = ref.render(cam, k=3)
+        assert list(got) == list(want)
+        assert all(np.array_equal(got[n], want[n]) for n in want)
+    # the twin: a cached pass from the other view is not this view's
+    assert not np.array_equal(b.reference_render(ref, base, cams[0], 3)["depth"],
+                              want["depth"])
+
+
 def test_matrix_views_keep_their_distance_from_training_views():
     from core.cameras import hemisphere_views
     from validation.cases import matrix_cameras, view_angles

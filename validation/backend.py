@@ -30,8 +30,8 @@ CONVERTED_MAX = 10  # float64 copies of geometry maps kept (a view's, for two Ne
 
 class Backend(Protocol):
     def reference(self, scene: Scene) -> Any: ...
-    def reference_render(self, ref: Any, scene: Scene, camera: Camera, k: int
-                         ) -> dict[str, np.ndarray]: ...
+    def reference_render(self, ref: Any, scene: Scene, camera: Camera, k: int,
+                         reuse_geometry: bool = True) -> dict[str, np.ndarray]: ...
     def oracle_depth(self, ref: Any, camera: Camera, k: int) -> np.ndarray: ...
     def oracle_normal(self, ref: Any, camera: Camera, k: int) -> np.ndarray: ...
     def training_views(self, views: int, seed: int) -> list[np.ndarray]: ...
@@ -76,6 +76,8 @@ class RealBackend:
         self._grids: dict[int, Any] = {}
         self._ray_val: tuple[np.ndarray, np.ndarray] | None = None
         self._conv: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._truth_geo_key: tuple | None = None  # the last view's reference geometry
+        self._truth_geo: dict[str, np.ndarray] = {}
 
     def __getstate__(self) -> dict[str, Any]:  # sent to Dask workers: settings only
         return {"progress": self.progress}
@@ -113,10 +115,24 @@ class RealBackend:
 
         compile_kernels(list(methods))
 
-    def reference_render(self, ref, scene: Scene, camera: Camera, k: int
-                         ) -> dict[str, np.ndarray]:
+    def reference_render(self, ref, scene: Scene, camera: Camera, k: int,
+                         reuse_geometry: bool = True) -> dict[str, np.ndarray]:
+        """Every component. For k > 1 the geometry pass (depth, normal, mask: the
+        pixel-centre ray, one sample a pixel) depends on neither the light nor the colours,
+        so with ``reuse_geometry`` it is rendered once per view and Mitsuba scene (45 ms at
+        800x800) and reused by the view's other cells; k = 1 renders all in one pass."""
+        from reference.renderer import GEOMETRY, SHADING
+
         ref.set_scene(scene)
-        return ref.render(camera, k=k)
+        if k == 1:
+            return ref.render(camera, k=k)
+        out = ref.render(camera, k=k, components=SHADING)
+        key = (id(ref), ref.builds, camera.name, camera.w, camera.h,
+               float(camera.camera_angle_x), camera.c2w.tobytes(), k)
+        if self._truth_geo_key != key or not reuse_geometry:
+            self._truth_geo_key = key
+            self._truth_geo = ref.render(camera, k=k, components=GEOMETRY)
+        return {**out, **self._truth_geo}
 
     def oracle_depth(self, ref, camera: Camera, k: int) -> np.ndarray:
         """(h*k, w*k) Euclidean depth at the sub-samples (a render k times larger)."""

@@ -118,10 +118,12 @@ class Geometry:
 
 
 def noisy(depth: np.ndarray, sigma: float) -> np.ndarray:
-    """Depth plus N(0, sigma^2) (seeded, 1234) where something was hit; (H, W) float64."""
-    depth = np.asarray(depth, np.float64)
+    """Depth plus N(0, sigma^2) (seeded, 1234) where something was hit, (H, W) float64;
+    ``depth`` itself, unconverted, for sigma 0 (the backend converts a view's map once for
+    all its cells, which a fresh float64 copy per case would defeat)."""
     if not sigma:
         return depth
+    depth = np.asarray(depth, np.float64)
     rng = np.random.default_rng(1234)
     return np.where(depth > 0, np.maximum(depth + rng.normal(0.0, sigma, depth.shape), 1e-6),
                     0.0)

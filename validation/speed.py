@@ -42,8 +42,8 @@ def mitsuba_series(cfg: MatrixConfig, cell: Cell, backend: Backend, ref: Any,
     for spp in cfg.speed.spp:
         s = math.isqrt(spp)
         backend.reference_render(ref, cell.scene, cam, s)  # warm-up: compile for this size
-        t0 = time.perf_counter()
-        img = backend.reference_render(ref, cell.scene, cam, s)
+        t0 = time.perf_counter()  # all a user waits for: the geometry pass too
+        img = backend.reference_render(ref, cell.scene, cam, s, reuse_geometry=False)
         ms = 1e3 * (time.perf_counter() - t0)
         m = {(x.component, x.region): x for x in measure(truth, img, truth["mask"],
                                                          ("composite",))}
