@@ -25,7 +25,12 @@ from core.cameras import Camera, box_downsample
 from core.scene import Scene
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-CONVERTED_MAX = 10  # float64 copies of geometry maps kept (a view's, for two NeRF sources)
+CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
+# The matrix relights in float32, the precision of the reference (Mitsuba's llvm_ad_rgb) and
+# of the NeRF's maps: 20 % faster than float64 at 800x800, k = 3 (exact 105 -> 85 ms, approx
+# 135 -> 109, stylized 140 -> 121, interleaved medians, 2026-12-18), and the maps pass without
+# a copy. What it moves in the metrics is in the README ("The matrix's cost").
+RELIGHT_DTYPE = np.dtype(np.float32)
 
 
 class Backend(Protocol):
@@ -74,7 +79,7 @@ class RealBackend:
         self.progress = progress  # the NeRF trainer's progress bar
         self._ray_key: tuple | None = None
         self._grids: dict[int, Any] = {}
-        self._ray_val: tuple[np.ndarray, np.ndarray] | None = None
+        self._ray_val: dict[np.dtype, tuple[np.ndarray, np.ndarray]] = {}
         self._conv: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._truth_geo_key: tuple | None = None  # the last view's reference geometry
         self._truth_geo: dict[str, np.ndarray] = {}
@@ -149,44 +154,52 @@ class RealBackend:
         return [c.c2w for cams in dataset_cameras(views, 8, seed).values() for c in cams]
 
     # -- relight ---------------------------------------------------------------------------
-    def _rays(self, camera: Camera, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """The camera's sub-sample rays, built once per camera (every case of a cell)."""
+    def _rays(self, camera: Camera, k: int, dtype=np.float64
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's sub-sample rays, built once per camera (every case of a cell), in
+        float64 (the shadow rays' points) or ``RELIGHT_DTYPE`` (a copy, made once too)."""
         key = (camera.name, camera.w, camera.h, camera.camera_angle_x, k,
                camera.c2w.tobytes())
         if self._ray_key != key:
-            self._ray_key, self._ray_val = key, camera.rays(k)
+            self._ray_key, self._ray_val = key, {np.dtype(np.float64): camera.rays(k)}
             self._conv.clear()  # another view: its maps are other arrays
-        return self._ray_val
+        dt = np.dtype(dtype)
+        if dt not in self._ray_val:
+            o, d = self._ray_val[np.dtype(np.float64)]
+            self._ray_val[dt] = (o.astype(dt), d.astype(dt))
+        return self._ray_val[dt]
 
-    def _f64(self, a: np.ndarray) -> np.ndarray:
-        """``a`` as C-contiguous float64, converted once per array object of this view (the
-        cases of a cell, and the cells of a view, pass the same geometry maps)."""
+    def _as(self, a: np.ndarray) -> np.ndarray:
+        """``a`` as C-contiguous ``RELIGHT_DTYPE``, converted once per array object of this
+        view (the cases of a cell, and the cells of a view, pass the same geometry maps; a
+        NeRF's maps are float32 already and pass as they are)."""
         a = np.asarray(a)
-        if a.dtype == np.float64 and a.flags.c_contiguous:
+        if a.dtype == RELIGHT_DTYPE and a.flags.c_contiguous:
             return a
         key = (id(a), a.shape)
         got = self._conv.get(key)
         if got is None or got[0] is not a:  # the source is kept, so its id is not reused
             while len(self._conv) >= CONVERTED_MAX:
                 self._conv.pop(next(iter(self._conv)))  # the oldest
-            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=np.float64))
+            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=RELIGHT_DTYPE))
         return got[1]
 
     def _ones(self, shape: tuple[int, ...]) -> np.ndarray:
-        """float64 ones of ``shape`` (the opacity of oracle depth), made once per view."""
+        """Ones of ``shape`` (the opacity of oracle depth), made once per view."""
         key = ("ones", shape)
         if key not in self._conv:
-            self._conv[key] = (np.empty(0), np.ones(shape))
+            self._conv[key] = (np.empty(0), np.ones(shape, RELIGHT_DTYPE))
         return self._conv[key][1]
 
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
                 geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
                 ) -> dict[str, np.ndarray]:
-        """The relit pixels (h, w[, 3]). ``geometry``: {"depth", "opacity", and for the
-        priors that use them "normal", "labels", "visibility"} at sub-samples."""
+        """The relit pixels (h, w[, 3]), computed in ``RELIGHT_DTYPE``. ``geometry``:
+        {"depth", "opacity", and for the priors that use them "normal", "labels",
+        "visibility"} at sub-samples."""
         import relight
 
-        o, d = self._rays(camera, k)
+        o, d = self._rays(camera, k, RELIGHT_DTYPE)
         kw: dict[str, Any] = {}
         if prior != "shapes":
             params = inspect.signature(relight.relight).parameters
@@ -198,15 +211,15 @@ class RealBackend:
                 for name in ("normal", "labels", "visibility"):
                     if geometry is not None and name in geometry:
                         kw[name] = (geometry[name] if name == "labels" else
-                                    self._f64(geometry[name]))
+                                    self._as(geometry[name]))
         if geometry is not None:
-            # float64 and C-contiguous like the rays, opacity always given (ones for oracle
+            # C-contiguous in the rays' dtype, opacity always given (ones for oracle
             # depth): every depth-based call then has one signature, so relight's compiled
             # kernels are compiled once for oracle and NeRF geometry alike.
-            kw["depth"] = self._f64(geometry["depth"])
+            kw["depth"] = self._as(geometry["depth"])
             opa = geometry.get("opacity")
             kw["opacity"] = (self._ones(kw["depth"].shape) if opa is None else
-                             self._f64(opa))
+                             self._as(opa))
         out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
         return {c: _to_pixels(np.asarray(v), camera, k) for c, v in out.items()}
 
@@ -382,8 +395,8 @@ def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str 
 def compile_kernels(methods: list[str]) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
     a few pixels with the argument types the matrix uses: every method on 8x8 pixels at
-    supersample 2, without and with depth (float64 rays, depth and opacity); the metrics'
-    kernels (`compile_metric_kernels`); and, where ``nerf`` imports, the fused NeRF march
+    supersample 2, without and with depth (``RELIGHT_DTYPE`` rays, depth and opacity); the
+    metrics' kernels (`compile_metric_kernels`); and, where ``nerf`` imports, the fused NeRF march
     with colour and labels and the shadow-ray march, on an untrained field. A fresh clone's
     first cell spent 47 s compiling the last two while the NeRFs trained."""
     import relight
@@ -392,10 +405,11 @@ def compile_kernels(methods: list[str]) -> None:
     cam = Camera(look_at((3.0, -2.0, 2.0)), 8, 8)
     o, d = cam.rays(2)
     depth = np.full(o.shape[:2], 4.0)
+    o32, d32, depth32 = (a.astype(RELIGHT_DTYPE) for a in (o, d, depth))
     for m in methods:
-        relight.relight(Scene(), o, d, method=m, supersample=2)
-        relight.relight(Scene(), o, d, method=m, supersample=2, depth=depth,
-                        opacity=np.ones_like(depth))
+        relight.relight(Scene(), o32, d32, method=m, supersample=2)
+        relight.relight(Scene(), o32, d32, method=m, supersample=2, depth=depth32,
+                        opacity=np.ones_like(depth32))
     compile_metric_kernels()
     try:
         import nerf
