@@ -69,9 +69,10 @@ def display(img: np.ndarray, component: str) -> np.ndarray:
     ``img``: finite values, any shape. The encode is `validation.prepass.encode`'s, the bits
     the metrics measure (within 2 ulp of `core.imageio.srgb_encode`)."""
     img = np.asarray(img, dtype=np.float64)
-    if component == "shadow":
+    if component == "shadow" or img.size == 0:
         return img
-    return encode(img.reshape(-1, 1, 1), False).reshape(img.shape)
+    rows = img.shape[0] if img.ndim >= 2 else 1  # rows in parallel, each one SIMD loop
+    return encode(img.reshape(rows, -1, 1), False).reshape(img.shape)
 
 
 def psnr(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
