@@ -26,11 +26,14 @@ from core.scene import Scene
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
-# The matrix relights in float32, the precision of the reference (Mitsuba's llvm_ad_rgb) and
-# of the NeRF's maps: 20 % faster than float64 at 800x800, k = 3 (exact 105 -> 85 ms, approx
-# 135 -> 109, stylized 140 -> 121, interleaved medians, 2026-12-18), and the maps pass without
-# a copy. What it moves in the metrics is in the README ("The matrix's cost").
-RELIGHT_DTYPE = np.dtype(np.float32)
+# A NeRF's geometry is relit in float32, the precision of its maps (and of the reference,
+# Mitsuba's llvm_ad_rgb): 20-30 % faster than float64 at 800x800, k = 3 (7 cases 1.26 -> 0.97 s,
+# interleaved, 2026-12-18), and the maps pass without a copy. On the full preset its pooled
+# composites are unchanged to 4 decimals, a component's region moves by at most 0.2 dB below
+# 60 dB. The controls (analytic geometry, oracle depth) stay float64, bit for bit: they agree
+# with the reference to 60-180 dB, where float32 shows (a shadow sub-sample flipped at the
+# terminator read 180.8 -> 67.0 dB on a sphere region; README, "The matrix's cost").
+NERF_DTYPE = np.dtype(np.float32)
 
 
 class Backend(Protocol):
@@ -157,7 +160,7 @@ class RealBackend:
     def _rays(self, camera: Camera, k: int, dtype=np.float64
               ) -> tuple[np.ndarray, np.ndarray]:
         """The camera's sub-sample rays, built once per camera (every case of a cell), in
-        float64 (the shadow rays' points) or ``RELIGHT_DTYPE`` (a copy, made once too)."""
+        float64 or another ``dtype`` (a copy, made once too)."""
         key = (camera.name, camera.w, camera.h, camera.camera_angle_x, k,
                camera.c2w.tobytes())
         if self._ray_key != key:
@@ -169,37 +172,40 @@ class RealBackend:
             self._ray_val[dt] = (o.astype(dt), d.astype(dt))
         return self._ray_val[dt]
 
-    def _as(self, a: np.ndarray) -> np.ndarray:
-        """``a`` as C-contiguous ``RELIGHT_DTYPE``, converted once per array object of this
-        view (the cases of a cell, and the cells of a view, pass the same geometry maps; a
-        NeRF's maps are float32 already and pass as they are)."""
+    def _as(self, a: np.ndarray, dtype: np.dtype) -> np.ndarray:
+        """``a`` as C-contiguous ``dtype``, converted once per array object of this view (the
+        cases of a cell, and the cells of a view, pass the same geometry maps; a NeRF's maps
+        are float32 already and pass as they are)."""
         a = np.asarray(a)
-        if a.dtype == RELIGHT_DTYPE and a.flags.c_contiguous:
+        if a.dtype == dtype and a.flags.c_contiguous:
             return a
-        key = (id(a), a.shape)
+        key = (id(a), a.shape, dtype.str)
         got = self._conv.get(key)
         if got is None or got[0] is not a:  # the source is kept, so its id is not reused
             while len(self._conv) >= CONVERTED_MAX:
                 self._conv.pop(next(iter(self._conv)))  # the oldest
-            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=RELIGHT_DTYPE))
+            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=dtype))
         return got[1]
 
-    def _ones(self, shape: tuple[int, ...]) -> np.ndarray:
+    def _ones(self, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
         """Ones of ``shape`` (the opacity of oracle depth), made once per view."""
-        key = ("ones", shape)
+        key = ("ones", shape, dtype.str)
         if key not in self._conv:
-            self._conv[key] = (np.empty(0), np.ones(shape, RELIGHT_DTYPE))
+            self._conv[key] = (np.empty(0), np.ones(shape, dtype))
         return self._conv[key][1]
 
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
                 geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
                 ) -> dict[str, np.ndarray]:
-        """The relit pixels (h, w[, 3]), computed in ``RELIGHT_DTYPE``. ``geometry``:
-        {"depth", "opacity", and for the priors that use them "normal", "labels",
-        "visibility"} at sub-samples."""
+        """The relit pixels (h, w[, 3]). ``geometry``: {"depth", "opacity", and for the
+        priors that use them "normal", "labels", "visibility"} at sub-samples; a NeRF's maps
+        (they come with an opacity) are relit in ``NERF_DTYPE``, analytic geometry and
+        oracle depth in float64."""
         import relight
 
-        o, d = self._rays(camera, k, RELIGHT_DTYPE)
+        dt = NERF_DTYPE if geometry is not None and "opacity" in geometry else \
+            np.dtype(np.float64)
+        o, d = self._rays(camera, k, dt)
         kw: dict[str, Any] = {}
         if prior != "shapes":
             params = inspect.signature(relight.relight).parameters
@@ -211,15 +217,15 @@ class RealBackend:
                 for name in ("normal", "labels", "visibility"):
                     if geometry is not None and name in geometry:
                         kw[name] = (geometry[name] if name == "labels" else
-                                    self._as(geometry[name]))
+                                    self._as(geometry[name], dt))
         if geometry is not None:
             # C-contiguous in the rays' dtype, opacity always given (ones for oracle
             # depth): every depth-based call then has one signature, so relight's compiled
             # kernels are compiled once for oracle and NeRF geometry alike.
-            kw["depth"] = self._as(geometry["depth"])
+            kw["depth"] = self._as(geometry["depth"], dt)
             opa = geometry.get("opacity")
-            kw["opacity"] = (self._ones(kw["depth"].shape) if opa is None else
-                             self._as(opa))
+            kw["opacity"] = (self._ones(kw["depth"].shape, dt) if opa is None else
+                             self._as(opa, dt))
         out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
         return {c: _to_pixels(np.asarray(v), camera, k) for c, v in out.items()}
 
@@ -395,9 +401,10 @@ def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str 
 def compile_kernels(methods: list[str]) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
     a few pixels with the argument types the matrix uses: every method on 8x8 pixels at
-    supersample 2, without and with depth (``RELIGHT_DTYPE`` rays, depth and opacity); the
-    metrics' kernels (`compile_metric_kernels`); and, where ``nerf`` imports, the fused NeRF march
-    with colour and labels and the shadow-ray march, on an untrained field. A fresh clone's
+    supersample 2, without and with depth (float64 rays, depth and opacity, and with depth
+    in ``NERF_DTYPE`` too: a NeRF's maps); the metrics' kernels (`compile_metric_kernels`);
+    and, where ``nerf`` imports, the fused NeRF march with colour and labels and the
+    shadow-ray march, on an untrained field. A fresh clone's
     first cell spent 47 s compiling the last two while the NeRFs trained."""
     import relight
     from core.cameras import look_at
@@ -405,11 +412,11 @@ def compile_kernels(methods: list[str]) -> None:
     cam = Camera(look_at((3.0, -2.0, 2.0)), 8, 8)
     o, d = cam.rays(2)
     depth = np.full(o.shape[:2], 4.0)
-    o32, d32, depth32 = (a.astype(RELIGHT_DTYPE) for a in (o, d, depth))
     for m in methods:
-        relight.relight(Scene(), o32, d32, method=m, supersample=2)
-        relight.relight(Scene(), o32, d32, method=m, supersample=2, depth=depth32,
-                        opacity=np.ones_like(depth32))
+        relight.relight(Scene(), o, d, method=m, supersample=2)
+        for dt in (np.float64, NERF_DTYPE):
+            relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
+                            depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
     compile_metric_kernels()
     try:
         import nerf
