@@ -50,7 +50,6 @@ PARALLEL_MIN = 256 * 256  # threads only pay off on big images
 # display value of 0.5 is then off by at most 2e-16, which moves a PSNR of 150 dB by under
 # 1e-6 dB. Speed (2 threads, 1.92 M values): 5.1 ms against 22.3 ms for ``**``.
 
-SRGB_EXP = 1.0 / 2.4
 SRGB_KNEE = 0.0031308  # linear below, power above
 
 # x^(-1/12) on [0.5, 1], least squares on 20,001 points (numpy.polyfit, degree 5),
@@ -108,39 +107,35 @@ def _clean(v: float) -> float:
     return v
 
 
-def _encode_body(x, shadow):
-    """(h, w, c) float64 linear -> display values (h, w, c) float64.
+@numba.njit(cache=True, inline="always")
+def _display_row(src, dst, shadow):
+    """dst[k] = the display value of src[k] (1-D rows; non-finite values as `_clean` sets
+    them): one flat loop with no branch LLVM cannot turn into a select, so it runs on SIMD
+    lanes (the power is a few dozen flops a value; scalar, it would cost what ``pow`` did)."""
+    if shadow:
+        for k in range(src.size):
+            dst[k] = _clean(np.float64(src[k]))
+    else:
+        for k in range(src.size):
+            dst[k] = srgb1(_clean(np.float64(src[k])))
 
-    Each row is one flat loop with no branch LLVM cannot turn into a select, so it runs on
-    SIMD lanes (the power is a few dozen flops a value; scalar, it would cost what ``pow``
-    did)."""
+
+def _encode_body(x, shadow):
+    """(h, w, c) float64 linear -> display values (h, w, c) float64, a row at a time."""
     h, w, c = x.shape
-    n = w * c
-    x2 = x.reshape((h, n))
-    out = np.empty((h, n))
+    x2 = x.reshape((h, w * c))
+    out = np.empty((h, w * c))
     for i in numba.prange(h):
-        if shadow:
-            for k in range(n):
-                out[i, k] = x2[i, k]
-        else:
-            for k in range(n):
-                out[i, k] = srgb1(x2[i, k])
+        _display_row(x2[i], out[i], shadow)
     return out.reshape((h, w, c))
 
 
 def _prepass_body(raw, t_lin, t_d, shadow, x_d, sq, err, bad):
     h, w, c = raw.shape
-    n = w * c
-    r2 = raw.reshape((h, n))
-    d2 = x_d.reshape((h, n))
+    r2 = raw.reshape((h, w * c))
+    d2 = x_d.reshape((h, w * c))
     for i in numba.prange(h):
-        # the row's display values first, in one loop over SIMD lanes (see `_encode_body`)
-        if shadow:
-            for k in range(n):
-                d2[i, k] = _clean(np.float64(r2[i, k]))
-        else:
-            for k in range(n):
-                d2[i, k] = srgb1(_clean(np.float64(r2[i, k])))
+        _display_row(r2[i], d2[i], shadow)  # the row's display values first
         for j in range(w):
             b = False
             s = 0.0
