@@ -70,6 +70,8 @@ class NerfConfig:
     occ_warmup: int = 200           # without coarse levels: no pruning before this step
                                     # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
+    train_t_stop: float = 0.0       # training: drop samples behind a transmittance this low
+                                    # (0: march whole rays)
     mask_weight: float = 0.1        # weight of the opacity-vs-PNG-alpha loss (the alpha a
                                     # capture gives: Blender's coverage)
     depth_weight: float = 0.0       # opt in: weight of the depth-supervision loss (DS-NeRF
@@ -84,6 +86,8 @@ class NerfConfig:
                                     # smoothness prior, off by default (module doc)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
+    view_weight: float = 0.0        # weight of the per-ray composited |colour - its view-
+                                    # independent part| (L1: view dependence only where needed)
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # camera box: half side = largest camera distance x (1 + margin)
     box: tuple[float, ...] = ()     # a configured box (lo x y z, hi x y z) instead of the cameras'
@@ -111,13 +115,16 @@ class NerfConfig:
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
-        for name in ("weight_threshold", "mask_weight", "depth_weight", "linear_weight",
-                     "sparsity_weight", "tv_density", "tv_features", "distortion_weight",
-                     "label_weight", "near_fraction"):
+        for name in ("weight_threshold", "train_t_stop", "mask_weight", "depth_weight",
+                     "linear_weight", "sparsity_weight", "view_weight", "tv_density",
+                     "tv_features", "distortion_weight", "label_weight", "near_fraction"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):
                 raise ConfigError(f"config.{name}: expected a finite number >= 0, got {v!r}")
+        if self.train_t_stop >= 1:
+            raise ConfigError(f"config.train_t_stop: expected a number in [0, 1), got "
+                              f"{self.train_t_stop!r}")
         if self.alpha_init >= 1:
             raise ConfigError(f"config.alpha_init: expected a number in (0, 1), got "
                               f"{self.alpha_init!r}")

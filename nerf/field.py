@@ -124,6 +124,15 @@ class RadianceField(nn.Module):
         raw = (corner * w).sum(-1)
         return activate(raw + self.shift) / self.voxel, cell_tv(corner) if tv else raw[:0]
 
+    def view_residual(self, idx: Tensor, w: Tensor, dirs: Tensor, rgb: Tensor) -> Tensor:
+        """|rgb - the colour with the view-dependent SH terms zeroed| summed over channels
+        [S]: how much of ``rgb`` [S, 3] depends on the view direction."""
+        f = (self.features[idx] * w[..., None]).sum(1)
+        sh = sh_encode(dirs, self.config.sh_degree)
+        sh = torch.cat([sh[:, :1], torch.zeros_like(sh[:, 1:])], -1)
+        rgb0 = F.softplus(self.head(torch.cat([f, sh], -1)))
+        return (rgb - rgb0).abs().sum(-1)
+
     def colour(self, idx: Tensor, w: Tensor, dirs: Tensor, tv: bool = True,
                labels: bool = False) -> tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor]:
         """Linear radiance [S, 3] from `corners` ``idx``, ``w`` [S, 8] along ``dirs``

@@ -40,7 +40,8 @@ from torch import Tensor
 from core.cameras import Camera
 from nerf.field import RadianceField
 from nerf.normals import DEFAULT_BLUR, DEFAULT_METHOD, normals_at, raw_gradient_normals
-from nerf.sampler import march
+from nerf.sampler import Samples, march
+from nerf.train_march import march_visible
 from nerf.volrend import accumulate, distortion, render_weights
 
 DEPTH_MIN_OPACITY = 0.01
@@ -57,14 +58,29 @@ RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine
 
 def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3], unit dirs
                 *, offset: Tensor | None = None, normals: bool = False,
-                distortion_loss: bool = False, labels: bool = False) -> dict[str, Tensor]:
+                distortion_loss: bool = False, labels: bool = False,
+                t_stop: float = 0.0, view_residual: bool = False) -> dict[str, Tensor]:
     """Render one batch (differentiable when grad is enabled). See the module docstring.
 
     With ``distortion_loss``, also ``distortion`` [N]: see `nerf.volrend.distortion`.
+    ``t_stop`` > 0: samples whose transmittance (before them, from the field as it is, no
+    gradient) is at most ``t_stop`` are dropped before the differentiable pass, as nerfacc's
+    ``early_stop_eps`` does: what they add to any output is below ``t_stop``.
     """
     n = rays_o.shape[0]
-    s = march(field, rays_o, rays_d, offset=offset)
-    cidx, cw = field.corners(s.u)
+    if t_stop > 0 and rays_o.device.type == "cpu":  # one compiled pass (nerf.train_march)
+        s = march_visible(field, rays_o, rays_d, offset=offset, t_stop=t_stop)
+        cidx, cw = field.corners(s.u)
+    else:
+        s = march(field, rays_o, rays_d, offset=offset)
+        cidx, cw = field.corners(s.u)
+        if t_stop > 0 and s.t.numel():  # the same cut in torch (other devices)
+            with torch.no_grad():
+                sig, _ = field.sigma(cidx, cw, tv=False)
+                _, trans = render_weights(sig * s.delta, s.ray_idx, n)
+                keep = trans > t_stop
+            s = Samples(s.ray_idx[keep], s.t[keep], s.u[keep], s.delta, s.n_seg_max)
+            cidx, cw = cidx[keep], cw[keep]
     sigma, tv_density = field.sigma(cidx, cw)
     tau = sigma * s.delta
     w, _ = render_weights(tau, s.ray_idx, n)
@@ -74,6 +90,9 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     colour, tv_features, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[ri],
                                                labels=labels)
     rgb = accumulate(colour, wh, ri, n)
+    if view_residual:
+        out_view = accumulate(field.view_residual(cidx[heavy], cw[heavy], rays_d[ri], colour),
+                              wh, ri, n)
     opacity = accumulate(None, w, s.ray_idx, n)
     dsum = accumulate(s.t, w, s.ray_idx, n)
     fg = opacity > DEPTH_MIN_OPACITY
@@ -85,6 +104,8 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     if labels:
         objects = accumulate(probs[0], wh, ri, n)
         out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], objects], -1)
+    if view_residual:
+        out["view_residual"] = out_view
     if distortion_loss:
         out["distortion"] = distortion(w, s.t, s.delta, s.ray_idx, n)
     if normals:

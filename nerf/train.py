@@ -256,7 +256,8 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         idx = torch.randint(0, n_pix, (n_rays,), generator=gen, device=device)
         offset = torch.rand(n_rays, generator=gen, device=device)
         out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
-                          distortion_loss=config.distortion_weight > 0, labels=use_labels)
+                          distortion_loss=config.distortion_weight > 0, labels=use_labels,
+                          t_stop=config.train_t_stop, view_residual=config.view_weight > 0)
         loss = torch.mean((srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
         if config.linear_weight:
             loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
@@ -276,6 +277,8 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
             loss = loss + config.tv_density * out["tv_density"]
         if config.tv_features:
             loss = loss + config.tv_features * out["tv_features"]
+        if config.view_weight:
+            loss = loss + config.view_weight * out["view_residual"].mean()
         if config.sparsity_weight:
             loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
         opt.zero_grad(set_to_none=True)
