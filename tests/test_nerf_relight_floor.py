@@ -2,15 +2,17 @@
 
 One module fixture renders a Mitsuba dataset of the default scene (64 x 64, 36 views),
 trains the default NeRF for a fixed step count (the value does not depend on the machine's
-load; about 60 s at load 4 on 2 cores), and renders two views 5-15 degrees from every
+load; see the measured line below), and renders two views 5-15 degrees from every
 training camera. The relit composite (a new light, exact, prior ``none``: the NeRF's depth
 points, normals, labels and transmittance, nothing from the scene's shapes) is held to a
 floor under the measured value; the negative twin scales the NeRF's depth by 1.05 (the
 transmittance recomputed from the moved points) and must fall below it.
 
-Measured (06:19 UTC, load average 10): 24.43 dB; depth x 1.05: 15.81 dB. Normals turned 10
-degrees gave 24.93 dB, above the unperturbed value (these normals are 8-10 degrees off
-already, so a fixed turn is not reliably worse): not a twin that bites, so not used.
+Measured 2026-12-19 20:03 UTC with the NeRF's default priors (`nerf.config`), load 2,
+beside the other slow NeRF test: 25.47 dB; depth x 1.05: 16.35 dB; training 161 s. Before
+those priors (2026-12-14, load 10): 24.43 and 15.81 dB. Normals turned 10 degrees gave
+24.93 dB then, above the unperturbed value (those normals were 8-10 degrees off already, so a
+fixed turn is not reliably worse): not a twin that bites, so not used.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from core.scene import Scene
 STEPS = 1500
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 24.43  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 22.5      # 1.93 dB under it
+MEASURED_DB = 25.47  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 23.5      # 1.97 dB under it
 
 
 @pytest.fixture(scope="module")

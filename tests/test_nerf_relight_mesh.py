@@ -10,8 +10,10 @@ nothing from the scene's shapes) is held to a floor under the measured value; th
 twin lengthens the NeRF's depth by 5% (the transmittance recomputed from the moved points)
 and must fall below it.
 
-Measured (19:10 UTC, load average 7-9, beside a matrix run): 23.90 dB; depth x 1.05:
-15.03 dB; again at 19:40 (load 13): the same two values, training 82 s, the module 125 s.
+Measured 2026-12-19 20:03 UTC with the NeRF's default priors (`nerf.config`: the training
+cut, the view-dependence penalty and the density TV), load 2, beside the other slow NeRF test:
+30.32 dB; depth x 1.05: 15.15 dB; training 161 s, the module 183 s. Before those priors
+(2026-12-16): 23.90 and 15.03 dB.
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ STEPS = 1500
 RES, K = 48, 2
 NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
 NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
-MEASURED_DB = 23.90  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 22.0      # 1.9 dB under it
+MEASURED_DB = 30.32  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 28.4      # 1.92 dB under it
 
 
 @pytest.fixture(scope="module")
