@@ -20,9 +20,10 @@ geometry: colour alone constrains a uniform plane weakly); label accuracy 0.997.
 error 0.011 and normal errors 3.0 (sphere) and 3.0 degrees (plane), against 5.8 and 24.5
 without.
 
-Three generic priors, on by default since 2026-12-19 (nothing in them is about the scene's
-shapes; measured with `benchmarks/nerf_relight.py`, prior ``none``, 5000 steps, RGBA + labels,
-60 views at 100 px, 4 unseen views, k = 2, tuned on ``benchmarks/nerf_scene.toml`` only):
+Three generic priors, opt in together as ``PRIORS`` (``--config nerf/priors.toml``; nothing in
+them is about the scene's shapes; measured with `benchmarks/nerf_relight.py`, prior ``none``,
+5000 steps, RGBA + labels, 60 views at 100 px, 4 unseen views, k = 2, tuned on
+``benchmarks/nerf_scene.toml`` only):
 
 - ``train_t_stop`` = 1e-4: training samples behind the point where a ray's transmittance
   falls below it are dropped before the differentiable pass (`nerf.train_march`, nerfacc's
@@ -48,7 +49,12 @@ gave 27.5-28.1. On the hidden scene (``benchmarks/hidden_scene.toml``, not tuned
 **32.71 dB** (worst view 24.77 -> 32.30, plane normal 8.65 -> 4.20 deg; the sphere's normal
 7.9 -> 9.2 deg: the smoothness and the view penalty cost the highlight's geometry). The
 three cost training time: 5000 steps took about 400 s with the cut alone and 560-600 s with
-all three (two runs side by side on the 2 cores).
+all three (two runs side by side on the 2 cores). They stay opt in because a step with the cut
+does about 3x the work (its sample budget buys about 3x the rays near the surfaces, where the
+heads run): at the presets' fixed step counts the matrix's NeRFs would take about 3x longer
+(quick preset at 2400 steps: 345 s against 120 s a NeRF), and at 1200 steps, the same time,
+the quick preset's short NeRFs gained nothing (prior ``none`` 20.4 against 20.7 dB). On the
+test suite's fit fixture the RGBA NeRF's albedo then missed its 0.02 target (0.026).
 """
 
 from __future__ import annotations
@@ -57,6 +63,10 @@ import math
 import numbers
 from dataclasses import asdict, dataclass, fields
 from typing import Any
+
+# The three priors of the module docstring, opt in: ``NerfConfig.from_dict(PRIORS)``, or
+# ``python -m nerf train --config nerf/priors.toml`` (the same values).
+PRIORS = {"train_t_stop": 1e-4, "view_weight": 0.03, "tv_density": 1e-4}
 
 
 class ConfigError(ValueError):
@@ -88,7 +98,7 @@ class NerfConfig:
     occ_warmup: int = 200           # without coarse levels: no pruning before this step
                                     # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
-    train_t_stop: float = 1e-4      # training: drop samples behind a transmittance this low
+    train_t_stop: float = 0.0       # training: drop samples behind a transmittance this low
                                     # (0: march whole rays; module doc)
     mask_weight: float = 0.1        # weight of the opacity-vs-PNG-alpha loss (the alpha a
                                     # capture gives: Blender's coverage)
@@ -100,11 +110,11 @@ class NerfConfig:
     label_hidden: int = 32          # width of the label head's hidden layer
     depth_huber: float = 0.02       # Huber transition (world units): L2 below, L1 above
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
-    tv_density: float = 1e-4        # weight of the raw density TV (sampled cells): a
+    tv_density: float = 0.0         # weight of the raw density TV (sampled cells): a
                                     # smoothness prior (module doc)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
-    view_weight: float = 0.03       # weight of the per-ray composited |colour - its view-
+    view_weight: float = 0.0        # weight of the per-ray composited |colour - its view-
                                     # independent part| (L1: view dependence only where needed)
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # camera box: half side = largest camera distance x (1 + margin)

@@ -27,8 +27,9 @@ get no colour and lighter than ``NORMAL_WEIGHT_THRESHOLD`` no normal, and
 this took an 800 x 800 view from 20.3 s to about 5 s at the same test PSNR; normals moved
 < 0.3 deg (99th percentile). `render_camera` with the default ``smoothed`` normals serves
 every map from `nerf.geometry_march` instead: one numba kernel that marches and composites
-exactly so (colour and labels included), in float64. Training renders whole rays
-(`render_rays`).
+exactly so (colour and labels included), in float64. Training renders each ray up to where
+its transmittance falls below ``config.train_t_stop`` (`render_rays`, `nerf.train_march`),
+whole rays when that is 0.
 """
 
 from __future__ import annotations

@@ -11,13 +11,19 @@ whether it stopped the run early); without a step count ``p = seconds / budget_s
 doubles its resolution when p passes each of ``config.upsample_at``, the learning rates
 decay exponentially from ``lr`` to ``lr * lr_decay`` over p, and training stops at p = 1.
 
+Samples: each ray's, up to where its transmittance falls below ``config.train_t_stop``
+(`nerf.train_march`); the batch's ray count adapts so that it holds about
+``config.batch_samples`` samples.
+
 Loss per batch: MSE of sRGB-encoded clipped colours against the PNG's ``rgb * alpha`` (the
 metric's own space) plus ``linear_weight`` x MSE of linear radiance (the same target
 decoded) plus ``mask_weight`` x MSE of opacity against the PNG alpha, plus
 ``label_weight`` x the cross-entropy of the per-ray id distribution (`nerf.render`) against
 the label PNG, plus ``depth_weight`` x the depth-supervision loss (`depth_loss`: DS-NeRF
 style Huber between the rendered expected depth and the dataset depth on foreground rays),
-plus ``sparsity_weight`` x the per-ray sum of sample opacities, plus ``distortion_weight`` x
+plus ``sparsity_weight`` x the per-ray sum of sample opacities, plus ``view_weight`` x the
+per-ray composited view-dependent part of the colour (`nerf.field.RadianceField.view_residual`),
+plus ``distortion_weight`` x
 the mip-NeRF 360 distortion loss (per ray, distances in world units), plus ``tv_density``
 and ``tv_features`` x the total variation of the grids over the cells the batch sampled.
 

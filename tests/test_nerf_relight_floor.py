@@ -1,18 +1,18 @@
 """A real NeRF, trained on RGBA (+ label PNGs) only, relit with prior ``none`` on unseen views.
 
-One module fixture renders a Mitsuba dataset of the default scene (64 x 64, 36 views),
-trains the default NeRF for a fixed step count (the value does not depend on the machine's
-load; see the measured line below), and renders two views 5-15 degrees from every
-training camera. The relit composite (a new light, exact, prior ``none``: the NeRF's depth
-points, normals, labels and transmittance, nothing from the scene's shapes) is held to a
-floor under the measured value; the negative twin scales the NeRF's depth by 1.05 (the
-transmittance recomputed from the moved points) and must fall below it.
+One module fixture renders a Mitsuba dataset of the default scene (64 x 64, 36 views), trains
+the NeRF with its priors (`nerf.config.PRIORS`, opt in) for a fixed step count (the value does
+not depend on the machine's load; see the measured line below), and renders two views 5-15
+degrees from every training camera. The relit composite (a new light, exact, prior ``none``:
+the NeRF's depth points, normals, labels and transmittance, nothing from the scene's shapes) is
+held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
+(the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 20:03 UTC with the NeRF's default priors (`nerf.config`), load 2,
-beside the other slow NeRF test: 25.47 dB; depth x 1.05: 16.35 dB; training 161 s. Before
-those priors (2026-12-14, load 10): 24.43 and 15.81 dB. Normals turned 10 degrees gave
-24.93 dB then, above the unperturbed value (those normals were 8-10 degrees off already, so a
-fixed turn is not reliably worse): not a twin that bites, so not used.
+Measured 2026-12-19 20:03 UTC with the NeRF's priors (`nerf.config.PRIORS`), load 2, beside the
+other slow NeRF test: 25.47 dB; depth x 1.05: 16.35 dB; training 161 s. Before those priors
+(2026-12-14, load 10): 24.43 and 15.81 dB. Normals turned 10 degrees gave 24.93 dB then, above
+the unperturbed value (those normals were 8-10 degrees off already, so a fixed turn is not
+reliably worse): not a twin that bites, so not used.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import pytest
 from benchmarks.nerf_relight import LIGHTS, pooled_psnr, unseen_cameras
 from core.cameras import load_cameras
 from core.scene import Scene
+from nerf.config import PRIORS
 
 STEPS = 1500
 RES, K = 48, 2
@@ -42,7 +43,7 @@ def relit(tmp_path_factory):
     scene = Scene()
     write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
     stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
-                       progress=False)
+                       config=PRIORS, progress=False)
     print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
     assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
     train = load_cameras(root / "data" / "transforms_train.json")

@@ -1,19 +1,19 @@
 """The NeRF-only path on a mesh scene: a real NeRF (RGBA + label PNGs), relit with ``exact`` and
 prior ``none`` on held-out views to a new light and a new mesh colour, against Mitsuba.
 
-One module fixture renders a Mitsuba dataset of ``tests/mesh_scene.toml`` (a torus and a
-sphere that no other test or benchmark tunes on; 64 x 64, 36 views), trains the default
-NeRF for a fixed step count (the NeRF does not depend on the machine's load), and takes two
-views 5-15 degrees from every training camera. The relit composite (the NeRF's depth points,
-normals, learned labels choosing the materials, and its transmittance for the shadows;
-nothing from the scene's shapes) is held to a floor under the measured value; the negative
-twin lengthens the NeRF's depth by 5% (the transmittance recomputed from the moved points)
-and must fall below it.
+One module fixture renders a Mitsuba dataset of ``tests/mesh_scene.toml`` (a torus and a sphere
+that no other test or benchmark tunes on; 64 x 64, 36 views), trains the NeRF with its priors
+(`nerf.config.PRIORS`, opt in) for a fixed step count (the NeRF does not depend on the
+machine's load), and takes two views 5-15 degrees from every training camera. The relit
+composite (the NeRF's depth points, normals, learned labels choosing the materials, and its
+transmittance for the shadows; nothing from the scene's shapes) is held to a floor under the
+measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
+recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 20:03 UTC with the NeRF's default priors (`nerf.config`: the training
-cut, the view-dependence penalty and the density TV), load 2, beside the other slow NeRF test:
-30.32 dB; depth x 1.05: 15.15 dB; training 161 s, the module 183 s. Before those priors
-(2026-12-16): 23.90 and 15.03 dB.
+Measured 2026-12-19 20:03 UTC with the NeRF's priors (`nerf.config.PRIORS`: the training cut,
+the view-dependence penalty and the density TV), load 2, beside the other slow NeRF test: 30.32
+dB; depth x 1.05: 15.15 dB; training 161 s, the module 183 s. Before those priors (2026-12-16):
+23.90 and 15.03 dB.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from test_nerf_relight_floor import relit_psnr
 from benchmarks.nerf_relight import unseen_cameras
 from core.cameras import load_cameras
 from core.scene import load_scene
+from nerf.config import PRIORS
 
 SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"
 STEPS = 1500
@@ -48,7 +49,7 @@ def relit(tmp_path_factory):
     scene = load_scene(SCENE)
     write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
     stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
-                       progress=False)
+                       config=PRIORS, progress=False)
     print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
     assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
     train = load_cameras(root / "data" / "transforms_train.json")
