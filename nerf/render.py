@@ -42,7 +42,6 @@ from core.cameras import Camera
 from nerf.field import RadianceField
 from nerf.normals import DEFAULT_BLUR, DEFAULT_METHOD, normals_at, raw_gradient_normals
 from nerf.sampler import Samples, march
-from nerf.train_march import march_visible
 from nerf.volrend import accumulate, distortion, render_weights
 
 DEPTH_MIN_OPACITY = 0.01
@@ -70,6 +69,8 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     """
     n = rays_o.shape[0]
     if t_stop > 0 and rays_o.device.type == "cpu":  # one compiled pass (nerf.train_march)
+        from nerf.train_march import march_visible  # numba, only when asked (as nerf.visibility)
+
         s = march_visible(field, rays_o, rays_d, offset=offset, t_stop=t_stop)
         cidx, cw = field.corners(s.u)
     else:
