@@ -23,7 +23,10 @@ kept samples only.
 
 The kernel runs in float64 from the float32 rays and grids; torch's ``march`` runs in
 float32, so a sample on an occupancy cell boundary can fall on the other side. One thread:
-training runs beside other work (two NeRFs train side by side in the matrix).
+training runs beside other work (two NeRFs train side by side in the matrix). The clamped
+floors and corners are written out here rather than inlined from `nerf.geometry_march`'s
+``_cell`` / ``_corner``: numba's disk cache keys a kernel on its own file only, so a change
+to another file's inlined helper would leave this kernel's cached build stale.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ from nerf.sampler import Samples
 
 @njit(cache=True)
 def _count_cap(o, d, near, ext, seg):  # pragma: no cover - compiled
-    """Upper bound of the samples of each ray: (N,) int64 segments per ray."""
+    """Each ray's box interval and segment count: (N,) int64 segments (at most ``m``
+    samples each), (N,) entry t0 (clamped to ``near``) and exit t1, world units."""
     n = o.shape[0]
     out = np.zeros(n, np.int64)
     t0s = np.zeros(n)
