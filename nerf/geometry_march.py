@@ -15,9 +15,10 @@ composites the same quantities:
 - ``opacity`` (...): sum_i w_i; ``depth`` (...): sum_i w_i t_i / opacity, 0 where the opacity
   is at most ``DEPTH_MIN_OPACITY``;
 - ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
-- ``normal`` (..., 3): `nerf.normals`' ``smoothed`` normal (-grad of the blurred one-step
-  opacity grid, trilinear) at ``point``, unit, 0 where the opacity is at most
-  ``DEPTH_MIN_OPACITY``;
+- ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred one-step
+  opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
+  no label, a field without a label head, or on request) at ``point``, unit, 0 where the
+  opacity is at most ``DEPTH_MIN_OPACITY``;
 - ``labels`` (...) uint8 (a field with a label head): argmax over ids 1.. of the label
   head's softmax composited over the samples heavier than the render weight threshold,
   0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel;
@@ -26,7 +27,7 @@ composites the same quantities:
   in the kernel too; the view direction is constant along a ray, so its SH encoding and its
   part of the first layer (plus the bias) are computed once per ray, and per heavy sample
   only the feature part. `nerf.render.render_camera` serves every map from here (one march)
-  with the default ``smoothed`` normals.
+  with the default normals.
 
 The only differences to the torch path are floating point: the kernel marches and runs the
 heads in float64 from the float32 rays and grids torch sees, torch in float32 (a sample on
@@ -42,7 +43,13 @@ import torch
 from numba import njit, prange
 
 from nerf.field import MAX_LOG, RadianceField
-from nerf.normals import DEFAULT_BLUR, smoothed_gradient_grid
+from nerf.normals import (
+    DEFAULT_BLUR,
+    DEFAULT_LABEL_BLUR,
+    DEFAULT_METHOD,
+    label_gradient_grids,
+    smoothed_gradient_grid,
+)
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
@@ -106,10 +113,12 @@ def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
 @njit(parallel=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
            feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
-           heavy, ggrid, has_normals, label_min, depth_min, rays_o, rays_d, depth, opacity,
-           point, normal, labels, rgb):  # pragma: no cover - compiled
+           heavy, ggrid, per_label, has_normals, label_min, depth_min, rays_o, rays_d, depth,
+           opacity, point, normal, labels, rgb):  # pragma: no cover - compiled
     """Fill depth, opacity (N,), point, normal, rgb (N, 3), labels (N,) uint8 for rays
-    (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2."""
+    (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2. ``ggrid``
+    (G, nx, ny, nz, 3): the gradient grids; a ray's normal is from grid 0, or with
+    ``per_label`` from the grid of its label (0: none, the plain grid)."""
     nx, ny, nz = raw.shape
     ox_n, oy_n, oz_n = occ.shape
     cx_n, cy_n, cz_n = occ_c.shape
@@ -238,31 +247,33 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
             for a in range(3):
                 point[r, a] = rays_o[r, a] + dep * rays_d[r, a]
                 normal[r, a] = 0.0
-            if fg and has_normals:
-                i0, fx = _corner((point[r, 0] - lo[0]) * inv_v, nx)
-                j0, fy = _corner((point[r, 1] - lo[1]) * inv_v, ny)
-                k0, fz = _corner((point[r, 2] - lo[2]) * inv_v, nz)
-                gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
-                s = 0.0
-                for a in range(3):
-                    g = (gx * (gy * (gz * ggrid[i0, j0, k0, a] + fz * ggrid[i0, j0, k0 + 1, a])
-                               + fy * (gz * ggrid[i0, j0 + 1, k0, a]
-                                       + fz * ggrid[i0, j0 + 1, k0 + 1, a]))
-                         + fx * (gy * (gz * ggrid[i0 + 1, j0, k0, a]
-                                       + fz * ggrid[i0 + 1, j0, k0 + 1, a])
-                                 + fy * (gz * ggrid[i0 + 1, j0 + 1, k0, a]
-                                         + fz * ggrid[i0 + 1, j0 + 1, k0 + 1, a])))
-                    normal[r, a] = -g
-                    s += g * g
-                s = max(math.sqrt(s), 1e-12)
-                for a in range(3):
-                    normal[r, a] /= s
             lab = 0
             if has_labels and op >= label_min:
                 best = -1.0
                 for q in range(nl):
                     if lsum[q] > best:
                         best, lab = lsum[q], q + 1
+            if fg and has_normals:
+                gi = lab if per_label else 0
+                i0, fx = _corner((point[r, 0] - lo[0]) * inv_v, nx)
+                j0, fy = _corner((point[r, 1] - lo[1]) * inv_v, ny)
+                k0, fz = _corner((point[r, 2] - lo[2]) * inv_v, nz)
+                gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+                s = 0.0
+                for a in range(3):
+                    g = (gx * (gy * (gz * ggrid[gi, i0, j0, k0, a]
+                                     + fz * ggrid[gi, i0, j0, k0 + 1, a])
+                               + fy * (gz * ggrid[gi, i0, j0 + 1, k0, a]
+                                       + fz * ggrid[gi, i0, j0 + 1, k0 + 1, a]))
+                         + fx * (gy * (gz * ggrid[gi, i0 + 1, j0, k0, a]
+                                       + fz * ggrid[gi, i0 + 1, j0, k0 + 1, a])
+                                 + fy * (gz * ggrid[gi, i0 + 1, j0 + 1, k0, a]
+                                         + fz * ggrid[gi, i0 + 1, j0 + 1, k0 + 1, a])))
+                    normal[r, a] = -g
+                    s += g * g
+                s = max(math.sqrt(s), 1e-12)
+                for a in range(3):
+                    normal[r, a] /= s
             labels[r] = lab
 
 
@@ -284,7 +295,8 @@ def _head(head) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 @torch.no_grad()
 def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True,
                    labels: bool = True, rgb: bool = False,
-                   normal_blur: float = DEFAULT_BLUR) -> dict:
+                   normal_method: str = DEFAULT_METHOD,
+                   normal_blur: float | None = None) -> dict:
     """Depth, opacity, point, normal, labels (and colour) of rays ``rays_o``, ``rays_d``
     (..., 3) (world, unit directions; numpy or torch) through ``field``, as
     `nerf.render.render_flat` composites them (see the module docstring).
@@ -292,6 +304,10 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     Returns numpy arrays: ``depth``, ``opacity`` (...) float32; ``point`` (..., 3) float32;
     ``normal`` (..., 3) float32 when ``normals``; ``labels`` (...) uint8 when ``labels`` and
     the field has a label head; ``rgb`` (..., 3) float32 when ``rgb``.
+
+    ``normal_method``: `nerf.normals`' ``labelled`` (each ray's object's own grid; a field
+    without a label head falls back to ``smoothed``) or ``smoothed``;
+    ``normal_blur`` (voxels): None is the method's default.
     """
     if not isinstance(field, RadianceField):
         raise ValueError(f"field: expected a RadianceField, got {type(field).__name__}")
@@ -304,9 +320,12 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
             raise ValueError(f"{name}: expected finite values")
     if o.shape != d.shape:
         raise ValueError(f"rays_d: expected the shape of rays_o {o.shape}, got {d.shape}")
-    if isinstance(normal_blur, bool) or not (isinstance(normal_blur, (int, float))
-                                             and math.isfinite(normal_blur)
-                                             and normal_blur >= 0):
+    if normal_method not in ("smoothed", "labelled"):
+        raise ValueError(f"normal_method: expected 'smoothed' or 'labelled' (the others are on "
+                         f"the torch path), got {normal_method!r}")
+    if normal_blur is not None and (isinstance(normal_blur, bool) or not (
+            isinstance(normal_blur, (int, float)) and math.isfinite(normal_blur)
+            and normal_blur >= 0)):
         raise ValueError(f"normal_blur: expected a finite number >= 0, got {normal_blur!r}")
     lead = o.shape[:-1]
     o, d = _f32(o.reshape(-1, 3)), _f32(d.reshape(-1, 3))
@@ -318,14 +337,23 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     occ_c = np.ascontiguousarray(occ_c.cpu().numpy().astype(np.uint8))
     step_ratio = field.config.step_ratio
     m = max(1, round(RENDER_OCC_BLOCK / step_ratio))
-    has_labels = bool(labels and field.has_labels)
+    per_label = bool(normals and field.has_labels and normal_method == "labelled")
+    has_labels = bool(labels and field.has_labels) or per_label  # the kernel runs the head
     rgb = bool(rgb)
     feats = (_f32(field.features.detach().cpu().reshape(*shape, -1)) if has_labels or rgb
              else np.zeros((1, 1, 1, 1), np.float32))
     w1, b1, w2, b2 = _head(field.label_head if has_labels else None)
     cw1, cb1, cw2, cb2 = _head(field.head if rgb else None)
-    ggrid = (_f32(smoothed_gradient_grid(field, normal_blur).cpu().reshape(*shape, 3))
-             if normals else np.zeros((1, 1, 1, 3), np.float32))
+    if not normals:
+        ggrid = np.zeros((1, 1, 1, 1, 3), np.float32)
+    elif per_label:
+        plain = smoothed_gradient_grid(field, DEFAULT_BLUR)[None]
+        objects = label_gradient_grids(field, DEFAULT_LABEL_BLUR if normal_blur is None
+                                       else normal_blur)
+        ggrid = _f32(torch.cat([plain, objects]).cpu().reshape(-1, *shape, 3))
+    else:
+        ggrid = _f32(smoothed_gradient_grid(field, DEFAULT_BLUR if normal_blur is None
+                                            else normal_blur).cpu().reshape(1, *shape, 3))
     heavy = max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
     n = o.shape[0]
     depth = np.empty(n, np.float32)
@@ -340,13 +368,13 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
                float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
                cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
-               bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY), o, d,
-               depth, opacity, point, normal, lab, colour)
+               per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
+               o, d, depth, opacity, point, normal, lab, colour)
     out = {"depth": depth.reshape(lead), "opacity": opacity.reshape(lead),
            "point": point.reshape(lead + (3,))}
     if normals:
         out["normal"] = normal.reshape(lead + (3,))
-    if has_labels:
+    if labels and field.has_labels:
         out["labels"] = lab.reshape(lead)
     if rgb:
         out["rgb"] = colour.reshape(lead + (3,))

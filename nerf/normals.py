@@ -9,7 +9,23 @@ normal EXR on held-out views, sphere and plane pixels apart):
 - ``smoothed``: -grad of the one-step opacity grid blurred by a Gaussian of ``blur`` voxels,
   at the expected-depth point: central differences of the blurred grid at the grid points,
   interpolated trilinearly (a smooth gradient field; the blur averages out the voxel-scale
-  wobble of a surface that is a density ramp about a voxel thick).
+  wobble of a surface that is a density ramp about a voxel thick);
+- ``labelled`` (the default; a field with a label head): the same, but of the opacity
+  weighted by the label head's probability of the ray's object, ``alpha * p_L``, blurred by
+  ``DEFAULT_LABEL_BLUR`` voxels. The blur of ``smoothed`` also averages in the other objects
+  near a surface (the plane under a sphere's base, a sphere beside a torus), so it is kept
+  small; with one object's opacity only, a wider blur averages out more of the surface's
+  wobble without that bleed (the blur of a ball or a slab is still a ball or a slab, so the
+  direction of its gradient is unchanged). Rays with no label (opacity below the label
+  threshold) and fields without a label head take ``smoothed``.
+
+  Measured with ``benchmarks/nerf_relight.py`` (prior ``none``, 5000 steps with the priors,
+  4 unseen views): chosen on ``benchmarks/nerf_scene.toml``, where ``smoothed`` at 1.5 gave
+  28.44 dB composite, sphere / plane normal error 7.2 / 8.3 degrees, and ``labelled`` at
+  blur 1.5, 2, 2.5, 3 and 4: 28.47, 29.11, 29.49, 29.70 and 29.91 dB (worst view 25.2,
+  26.7, 27.9, 28.8, 28.7; at 3: 5.9 / 6.6 degrees). 3 is the blur with the best worst view.
+  On the hidden scene (`benchmarks/hidden_scene.toml`, not tuned on) 3 gave 32.71 ->
+  33.93 dB, sphere normal 9.2 -> 5.9 degrees, plane 4.2 -> 4.2.
 
 All gradients are taken in voxel units (the grid is isotropic). Points are world space.
 """
@@ -25,9 +41,10 @@ from torch import Tensor
 from nerf.field import RadianceField, activate
 from nerf.grid import trilinear
 
-METHODS = ("samples", "depth", "smoothed")
-DEFAULT_METHOD = "smoothed"
+METHODS = ("samples", "depth", "smoothed", "labelled")
+DEFAULT_METHOD = "labelled"
 DEFAULT_BLUR = 1.5  # voxels (Gaussian sigma) for ``smoothed``: the best of 0.5-3 measured
+DEFAULT_LABEL_BLUR = 3.0  # voxels for ``labelled`` (module docstring)
 
 
 def unit(v: Tensor) -> Tensor:
@@ -61,6 +78,23 @@ def _gaussian_blur(vol: Tensor, sigma: float) -> Tensor:
     return v[0, 0]
 
 
+def _gradient(vol: Tensor, blur: float) -> Tensor:
+    """[V, 3] flat central-difference gradient (voxel units) of ``vol`` (nx, ny, nz) blurred
+    by ``blur`` voxels, at the grid points (edges replicated)."""
+    a = F.pad(_gaussian_blur(vol, blur)[None, None], (1, 1, 1, 1, 1, 1),
+              mode="replicate")[0, 0]
+    g = torch.stack([(a[2:, 1:-1, 1:-1] - a[:-2, 1:-1, 1:-1]),
+                     (a[1:-1, 2:, 1:-1] - a[1:-1, :-2, 1:-1]),
+                     (a[1:-1, 1:-1, 2:] - a[1:-1, 1:-1, :-2])], -1) * 0.5
+    return g.reshape(-1, 3).contiguous()
+
+
+def _one_step_alpha(field: RadianceField) -> Tensor:
+    """(nx, ny, nz) opacity of one march step at the grid points."""
+    raw = field.density.detach().view(*field.shape)
+    return -torch.expm1(-activate(raw + field.shift) * field.config.step_ratio)
+
+
 @torch.no_grad()
 def smoothed_gradient_grid(field: RadianceField, blur: float = DEFAULT_BLUR) -> Tensor:
     """[V, 3] flat gradient of the blurred one-step opacity grid (voxel units), at the
@@ -69,25 +103,52 @@ def smoothed_gradient_grid(field: RadianceField, blur: float = DEFAULT_BLUR) -> 
     cache = getattr(field, "_normal_grid", None)
     if cache is not None and cache[0] == key:
         return cache[1]
-    raw = field.density.detach().view(*field.shape)
-    alpha = -torch.expm1(-activate(raw + field.shift) * field.config.step_ratio)
-    a = F.pad(_gaussian_blur(alpha, blur)[None, None], (1, 1, 1, 1, 1, 1),
-              mode="replicate")[0, 0]
-    g = torch.stack([(a[2:, 1:-1, 1:-1] - a[:-2, 1:-1, 1:-1]),
-                     (a[1:-1, 2:, 1:-1] - a[1:-1, :-2, 1:-1]),
-                     (a[1:-1, 1:-1, 2:] - a[1:-1, 1:-1, :-2])], -1) * 0.5
-    grid = g.reshape(-1, 3).contiguous()
+    grid = _gradient(_one_step_alpha(field), blur)
     field._normal_grid = (key, grid)
     return grid
 
 
+@torch.no_grad()
+def label_gradient_grids(field: RadianceField, blur: float = DEFAULT_LABEL_BLUR) -> Tensor:
+    """[n_labels - 1, V, 3]: per object id L = 1 .., the flat gradient (voxel units) of the
+    one-step opacity times the label head's probability of L at the grid points, blurred by
+    ``blur`` voxels (``labelled`` in the module docstring); cached on the field until its
+    density, features or label head change. Needs a field with a label head."""
+    if not field.has_labels:
+        raise ValueError("normals: 'labelled' needs a field with a label head")
+    params = [field.density, field.features, *field.label_head.parameters()]
+    key = (tuple((p.data_ptr(), p._version) for p in params), field.shape, float(blur))
+    cache = getattr(field, "_label_normal_grids", None)
+    if cache is not None and cache[0] == key:
+        return cache[1]
+    alpha = _one_step_alpha(field)
+    probs = torch.softmax(field.label_head(field.features.detach()), -1)
+    grids = torch.stack([_gradient(alpha * probs[:, q].view(*field.shape), blur)
+                         for q in range(probs.shape[1])])
+    field._label_normal_grids = (key, grids)
+    return grids
+
+
 def normals_at(field: RadianceField, points: Tensor, method: str = DEFAULT_METHOD,
-               blur: float = DEFAULT_BLUR) -> Tensor:
-    """[N, 3] unit world normals at world ``points`` [N, 3] (``depth`` or ``smoothed``)."""
+               blur: float | None = None, labels: Tensor | None = None) -> Tensor:
+    """[N, 3] unit world normals at world ``points`` [N, 3] (``depth``, ``smoothed`` or
+    ``labelled``); ``blur`` None is the method's default. ``labelled`` takes each point's
+    object id in ``labels`` [N] (0: none, then ``smoothed`` at `DEFAULT_BLUR`); a field
+    without a label head, or ``labels`` None, gives ``smoothed``."""
     u = field.to_voxel(points)
     if method == "depth":
         return raw_gradient_normals(field, u)
-    if method == "smoothed":
-        return unit(-trilinear(smoothed_gradient_grid(field, blur), field.shape, u))
+    if method == "labelled" and field.has_labels and labels is not None:
+        grids = label_gradient_grids(field, DEFAULT_LABEL_BLUR if blur is None else blur)
+        g = trilinear(smoothed_gradient_grid(field, DEFAULT_BLUR), field.shape, u)
+        labels = torch.as_tensor(labels, device=g.device).reshape(-1).long()
+        for q in range(grids.shape[0]):
+            sel = labels == q + 1
+            if sel.any():
+                g[sel] = trilinear(grids[q], field.shape, u[sel])
+        return unit(-g)
+    if method in ("smoothed", "labelled"):
+        b = DEFAULT_BLUR if blur is None or method == "labelled" else blur
+        return unit(-trilinear(smoothed_gradient_grid(field, b), field.shape, u))
     raise ValueError(f"normals: expected one of {', '.join(METHODS[1:])} at points, "
                      f"got {method!r}")

@@ -40,7 +40,7 @@ from torch import Tensor
 
 from core.cameras import Camera
 from nerf.field import RadianceField
-from nerf.normals import DEFAULT_BLUR, DEFAULT_METHOD, normals_at, raw_gradient_normals
+from nerf.normals import DEFAULT_METHOD, normals_at, raw_gradient_normals
 from nerf.sampler import Samples, march
 from nerf.volrend import accumulate, distortion, render_weights
 
@@ -190,15 +190,25 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     return out
 
 
+def label_ids(label_probs: Tensor, opacity: Tensor) -> Tensor:
+    """[N] object ids of rays from their composited ``label_probs`` [N, n_labels] (column 0
+    the background): the argmax over ids 1 .., 0 where ``opacity`` [N] is below
+    ``LABEL_MIN_OPACITY``."""
+    ids = label_probs[:, 1:].argmax(-1) + 1
+    return torch.where(opacity >= LABEL_MIN_OPACITY, ids, torch.zeros_like(ids))
+
+
 @torch.no_grad()
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 rays_d: np.ndarray | Tensor, *, normals: bool = True, labels: bool = True,
-                normal_method: str = DEFAULT_METHOD, normal_blur: float = DEFAULT_BLUR,
+                normal_method: str = DEFAULT_METHOD, normal_blur: float | None = None,
                 chunk: int = CHUNK) -> dict[str, Tensor]:
     """Render [N, 3] rays in chunks (no gradients); tensors on the field's device.
 
     ``normal_method``: see `nerf.normals` (``samples``: averaged over the samples as the
-    march goes; ``depth``, ``smoothed``: at the expected-depth point)."""
+    march goes; ``depth``, ``smoothed``, ``labelled``: at the expected-depth point;
+    ``labelled`` takes each ray's label as `render_camera` gives it); ``normal_blur`` None
+    is the method's default."""
     dev = field.lo.device
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
@@ -211,13 +221,19 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
         for i in range(0, o.shape[0], chunk):
             r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
                                         normals=normals and normal_method == "samples",
-                                        labels=labels)
+                                        labels=labels or (normals
+                                                          and normal_method == "labelled"))
             if normals and normal_method != "samples":
                 fg = r["opacity"] > DEPTH_MIN_OPACITY
                 nrm = torch.zeros_like(o[i:i + chunk])
                 pts = o[i:i + chunk][fg] + r["depth"][fg, None] * d[i:i + chunk][fg]
-                nrm[fg] = normals_at(field, pts, normal_method, normal_blur)
+                ids = None
+                if normal_method == "labelled" and "label_probs" in r:
+                    ids = label_ids(r["label_probs"], r["opacity"])[fg]
+                nrm[fg] = normals_at(field, pts, normal_method, normal_blur, labels=ids)
                 r["normal"] = nrm
+            if not labels:
+                r.pop("label_probs", None)
             for k, v in r.items():
                 if isinstance(v, Tensor) and v.ndim > 0:
                     parts.setdefault(k, []).append(v)
@@ -231,14 +247,14 @@ OUTPUTS = ("rgb", "depth", "opacity", "normal", "labels")
 
 def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
                   normal_method: str = DEFAULT_METHOD,
-                  normal_blur: float = DEFAULT_BLUR,
+                  normal_blur: float | None = None,
                   outputs=None) -> dict[str, np.ndarray]:
     """Render a camera at k x k sub-samples per pixel.
 
-    ``outputs``: None (every map) or some of `OUTPUTS`. With the default ``smoothed``
-    normals every requested map comes from one march of `nerf.geometry_march` (one numba
-    kernel that also runs the colour and label heads; `render_camera_torch`'s maps to float
-    rounding); any other ``normal_method`` goes through `render_camera_torch`.
+    ``outputs``: None (every map) or some of `OUTPUTS`. With the ``labelled`` (default) or
+    ``smoothed`` normals every requested map comes from one march of `nerf.geometry_march`
+    (one numba kernel that also runs the colour and label heads; `render_camera_torch`'s
+    maps to float rounding); any other ``normal_method`` goes through `render_camera_torch`.
 
     Returns float32 numpy maps at sub-sample resolution, i.e. what
     ``render_camera(field, camera.scaled(k))`` gives: ``rgb`` (h*k, w*k, 3), ``depth``
@@ -255,13 +271,13 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
         if bad or not wanted:
             raise ValueError(f"outputs: expected some of {', '.join(OUTPUTS)}, got "
                              f"{outputs!r}")
-    if normal_method == "smoothed":
+    if normal_method in ("smoothed", "labelled"):
         from nerf.geometry_march import march_geometry
 
         rays_o, rays_d = camera.rays(k)
         maps = march_geometry(field, rays_o, rays_d, normals="normal" in wanted,
                               labels="labels" in wanted, rgb="rgb" in wanted,
-                              normal_blur=normal_blur)
+                              normal_method=normal_method, normal_blur=normal_blur)
     else:
         maps = render_camera_torch(field, camera, k, normal_method=normal_method,
                                    normal_blur=normal_blur)
@@ -270,7 +286,7 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
 
 def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
                         normal_method: str = DEFAULT_METHOD,
-                        normal_blur: float = DEFAULT_BLUR) -> dict[str, np.ndarray]:
+                        normal_blur: float | None = None) -> dict[str, np.ndarray]:
     """Every map of `render_camera` through the torch path (`render_flat`, with
     ``RENDER_THREADS`` torch threads): the reference the numba kernel is tested against,
     and the path of the normal methods other than ``smoothed``."""
@@ -288,7 +304,6 @@ def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
     maps = {key: out[key].reshape(shp).cpu().numpy().astype(np.float32)
             for key, shp in shapes.items()}
     if "label_probs" in out:
-        ids = out["label_probs"][:, 1:].argmax(-1) + 1
-        ids = torch.where(out["opacity"] >= LABEL_MIN_OPACITY, ids, torch.zeros_like(ids))
+        ids = label_ids(out["label_probs"], out["opacity"])
         maps["labels"] = ids.reshape(hk, wk).cpu().numpy().astype(np.uint8)
     return maps

@@ -156,6 +156,57 @@ def test_agrees_with_the_torch_renderer_on_a_labelled_field():
     assert np.max(np.abs(moved["opacity"] - ref["opacity"])) > 0.5
 
 
+def _two_balls(res: int = 49):
+    """Balls of radius 0.35 at x = -0.36 (object 1) and x = +0.36 (object 2), 0.02 apart,
+    with a label head that reads the object from feature 0 (+1 left, -1 right)."""
+    field = _field(res, n_labels=3)
+    ax = [torch.arange(n, dtype=torch.float32) * field.voxel - 1.0 for n in field.shape]
+    pts = torch.stack(torch.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    sdf = torch.minimum((pts - torch.tensor([-0.36, 0.0, 0.0])).norm(dim=-1),
+                        (pts - torch.tensor([0.36, 0.0, 0.0])).norm(dim=-1)) - 0.35
+    with torch.no_grad():
+        field.density.copy_((-sdf / field.voxel * 4.0).clamp(-20, 20)[:, None] + 10.0)
+        field.features.zero_()
+        field.features[:, 0] = torch.where(pts[:, 0] < 0, 1.0, -1.0)
+        for p in field.label_head.parameters():
+            p.zero_()
+        first, _, second = field.label_head
+        first.weight[0, 0], first.weight[1, 0] = 1.0, -1.0
+        second.weight[0, 0], second.weight[1, 1] = 20.0, 20.0
+    field.update_occupancy()
+    return field
+
+
+def test_labelled_normals_keep_each_object_apart():
+    """Near where two objects meet, each ray's normal comes from its own object's opacity:
+    radial to its own ball. The twin: ``smoothed`` at the labelled blur bleeds the other
+    ball in (and the default ``smoothed`` blur is worse than ``labelled`` there too)."""
+    field = _two_balls()
+    cam = Camera(look_at([0.0, -2.6, 0.9], [0.0, 0.0, 0.0]), 48, 48, 0.5, "t")
+    o, d = cam.rays(1)
+    errs = {}
+    for method, blur in (("labelled", None), ("smoothed", 3.0), ("smoothed", None)):
+        out = march_geometry(field, o, d, normal_method=method, normal_blur=blur)
+        hit = (out["opacity"] > 0.5) & (out["labels"] > 0)
+        p = out["point"][hit]
+        centre = np.where(out["labels"][hit, None] == 1, [-0.36, 0.0, 0.0], [0.36, 0.0, 0.0])
+        radial = (p - centre) / np.linalg.norm(p - centre, axis=-1, keepdims=True)
+        near = np.abs(p[:, 0]) < 0.2  # within 0.2 of the gap
+        assert near.sum() > 50 and set(np.unique(out["labels"][hit])) == {1, 2}
+        cos = np.clip((out["normal"][hit] * radial).sum(-1), -1, 1)
+        errs[(method, blur)] = float(np.degrees(np.arccos(cos))[near].mean())
+    # measured: labelled 0.14, smoothed at 3 voxels 10.7, smoothed at 1.5 1.84 degrees
+    assert errs[("labelled", None)] < 0.5, errs
+    assert errs[("smoothed", 3.0)] > 5.0, errs
+    assert errs[("smoothed", None)] > 1.0, errs
+    # the torch path gives the same labelled normals
+    ref = render_camera_torch(field, cam, 1)
+    fast = render_camera(field, cam, 1)
+    fg = ref["opacity"] > 0.01
+    cos = np.clip((fast["normal"][fg] * ref["normal"][fg]).sum(-1), -1, 1)
+    assert np.degrees(np.arccos(cos)).max() < 0.1
+
+
 def _paint(field, seed: int, bias=(21.0, 0.0, -3.0)):
     """Colour head weights ~ N(0, 0.25) and output bias ``bias``: channel 0 reaches the
     linear branch of softplus (pre-activation > 20), channel 2 its exponential tail."""
@@ -262,15 +313,17 @@ def test_shapes_and_requested_outputs():
     ({"rays_o": np.full((4, 3), np.nan)}, "rays_o"),
     ({"rays_d": np.array([["a", "b", "c"]] * 4)}, "rays_d"),
     ({"normal_blur": -1.0}, "normal_blur"),
+    ({"normal_method": "samples"}, "normal_method"),
     ({"field": "nerf.pt"}, "field"),
 ])
 def test_bad_input_names_the_field(kwargs, field_name):
     args = {"field": _ball(res=17), "rays_o": np.zeros((4, 3)),
             "rays_d": np.tile([0.0, 0.0, 1.0], (4, 1))}
-    blur = kwargs.pop("normal_blur", 1.5)
+    opts = {"normal_blur": kwargs.pop("normal_blur", 1.5),
+            "normal_method": kwargs.pop("normal_method", "labelled")}
     args.update(kwargs)
     with pytest.raises(ValueError, match=f"^{field_name}:"):
-        march_geometry(args["field"], args["rays_o"], args["rays_d"], normal_blur=blur)
+        march_geometry(args["field"], args["rays_o"], args["rays_d"], **opts)
 
 
 def test_render_camera_rejects_unknown_outputs():
