@@ -45,7 +45,6 @@ from numba import njit, prange
 from nerf.field import MAX_LOG, RadianceField
 from nerf.normals import (
     DEFAULT_BLUR,
-    DEFAULT_LABEL_BLUR,
     DEFAULT_METHOD,
     label_gradient_grids,
     smoothed_gradient_grid,
@@ -348,8 +347,7 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
         ggrid = np.zeros((1, 1, 1, 1, 3), np.float32)
     elif per_label:
         plain = smoothed_gradient_grid(field, DEFAULT_BLUR)[None]
-        objects = label_gradient_grids(field, DEFAULT_LABEL_BLUR if normal_blur is None
-                                       else normal_blur)
+        objects = label_gradient_grids(field, normal_blur)
         ggrid = _f32(torch.cat([plain, objects]).cpu().reshape(-1, *shape, 3))
     else:
         ggrid = _f32(smoothed_gradient_grid(field, DEFAULT_BLUR if normal_blur is None
