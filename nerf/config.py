@@ -116,9 +116,6 @@ class NerfConfig:
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
     view_weight: float = 0.0        # weight of the per-ray composited |colour - its view-
                                     # independent part| (L1: view dependence only where needed)
-    view_cap: float = 0.0           # with view_weight: a ray's view residual is penalised only
-                                    # up to this (truncated L1: a bright highlight keeps its view
-                                    # dependence at no cost); 0: no cap
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # camera box: half side = largest camera distance x (1 + margin)
     box: tuple[float, ...] = ()     # a configured box (lo x y z, hi x y z) instead of the cameras'
@@ -147,9 +144,8 @@ class NerfConfig:
                     math.isfinite(v) and v > 0):
                 raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
         for name in ("weight_threshold", "train_t_stop", "mask_weight", "depth_weight",
-                     "linear_weight", "sparsity_weight", "view_weight", "view_cap",
-                     "tv_density", "tv_features", "distortion_weight", "label_weight",
-                     "near_fraction"):
+                     "linear_weight", "sparsity_weight", "view_weight", "tv_density",
+                     "tv_features", "distortion_weight", "label_weight", "near_fraction"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
                     math.isfinite(v) and v >= 0):

@@ -284,10 +284,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         if config.tv_features:
             loss = loss + config.tv_features * out["tv_features"]
         if config.view_weight:
-            view = out["view_residual"]
-            if config.view_cap:
-                view = view.clamp(max=config.view_cap)
-            loss = loss + config.view_weight * view.mean()
+            loss = loss + config.view_weight * out["view_residual"].mean()
         if config.sparsity_weight:
             loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
         opt.zero_grad(set_to_none=True)
