@@ -9,7 +9,10 @@ cameras lie on the training cameras' radius, each at least ``--min-angle`` (5) a
 degrees from the nearest training camera (printed per view): unseen, between training views.
 Relit to 3 new lights and, under the first of them, one new sphere colour (4 conditions, none
 of them the training light). The truth is `reference.renderer` (Mitsuba) at the same k; the
-relight is ``exact`` from ``nerf:CKPT`` with prior ``shapes``, ``centre`` and ``none``.
+relight is ``exact`` from ``nerf:CKPT`` with prior ``shapes``, ``centre`` and ``none``, and
+``none + capture shading``: prior ``none`` with the field's normals refined by its colour under
+the capture's light (`relight.refine`; given besides: the true scene's light, ambient and
+materials as they were at capture, which the training images were rendered under).
 
 Columns: composite, diffuse and shadow PSNR pooled over views x conditions (display values:
 sRGB-encoded, clipped to [0, 1], skimage, data_range 1; shadow as it is), the worst view's
@@ -182,7 +185,8 @@ class Views:
 
         ren = ReferenceRenderer(scene)
         self.k, self.cams, self.conds, self.src = k, cams, conds, src
-        self.geo, self.truth, self.maps, self.render_s = [], [], [], {"none": [], "depth": []}
+        self.geo, self.truth, self.maps, self.refined = [], [], [], []
+        self.render_s = {"none": [], "depth": [], "refined": []}
         for cam in cams:
             self.geo.append(ren.render(cam.scaled(k), k=1, components=("depth", "normal", "mask")))
         for _, sc in conds:
@@ -193,6 +197,7 @@ class Views:
         src.model()
         src.maps(cams[0], k, "none")  # warm-up (kernels, normal grid), not timed
         src.maps(cams[0], k, "shapes")
+        src.maps(cams[0], k, "none", capture=scene)
         self._warm(scene, cams[0], k)
         for cam in cams:  # the source's maps for prior none, and depth + opacity for the others
             t = time.perf_counter()
@@ -201,6 +206,9 @@ class Views:
             t = time.perf_counter()
             src.maps(cam, k, "shapes")
             self.render_s["depth"].append(time.perf_counter() - t)
+            t = time.perf_counter()  # the capture scene (the one trained on) refines them
+            self.refined.append(src.maps(cam, k, "none", capture=scene))
+            self.render_s["refined"].append(time.perf_counter() - t)
 
 
     def _warm(self, scene: Scene, cam: Camera, k: int) -> None:
@@ -216,9 +224,10 @@ class Views:
             relight.relight(scene, o, d, method="exact", prior=prior, supersample=k, **kw)
 
 
-def relight_views(v: Views, prior: str, variant=None) -> dict:
+def relight_views(v: Views, prior: str, variant=None, refined: bool = False) -> dict:
     """Relight every view x condition; ``variant(i, cam, o, d, maps, geo, scene) -> kwargs``
-    replaces prior ``none``'s inputs. Returns the table row's numbers."""
+    replaces prior ``none``'s inputs; ``refined``: prior ``none`` with the normals refined by
+    the capture's shading (`relight.refine`). Returns the table row's numbers."""
     import relight
 
     pairs = {c: [] for c in ("composite", "diffuse", "shadow")}
@@ -228,7 +237,7 @@ def relight_views(v: Views, prior: str, variant=None) -> dict:
     derr = []
     for i, cam in enumerate(v.cams):
         o, d = cam.rays(v.k, dtype=np.float32)
-        maps, geo = v.maps[i], v.geo[i]
+        maps, geo = (v.refined if refined else v.maps)[i], v.geo[i]
         fg = geo["mask"] > 0
         for j, (_, sc) in enumerate(v.conds):
             t = time.perf_counter()
@@ -244,7 +253,8 @@ def relight_views(v: Views, prior: str, variant=None) -> dict:
                                   **{n: kw[n] for n in ("depth", "opacity", "normal",
                                                         "labels", "visibility") if n in kw})
             dt = time.perf_counter() - t
-            render = v.render_s["none" if prior == "none" else "depth"][i]
+            render = v.render_s["refined" if refined else
+                                "none" if prior == "none" else "depth"][i]
             (t_first if j == 0 else t_next).append(dt + (render if j == 0 else 0.0))
             truth = v.truth[j][i]
             for c in pairs:
@@ -379,6 +389,7 @@ def main(argv: list[str] | None = None) -> int:
     print(HEAD)
     for prior in PRIORS:
         print(row(prior, relight_views(v, prior)), flush=True)
+    print(row("none + capture shading", relight_views(v, "none", refined=True)), flush=True)
     if args.diagnose:
         print("# prior none, one input from the truth (the rest the NeRF's)")
         for what in ("depth", "normal", "labels", "visibility", "depth+visibility",

@@ -124,28 +124,31 @@ class RadianceField(nn.Module):
         raw = (corner * w).sum(-1)
         return activate(raw + self.shift) / self.voxel, cell_tv(corner) if tv else raw[:0]
 
-    def view_residual(self, idx: Tensor, w: Tensor, dirs: Tensor, rgb: Tensor) -> Tensor:
+    def view_residual(self, f: Tensor, sh: Tensor, rgb: Tensor) -> Tensor:
         """|rgb - the colour with the view-dependent SH terms zeroed| summed over channels
-        [S]: how much of ``rgb`` [S, 3] depends on the view direction."""
-        f = (self.features[idx] * w[..., None]).sum(1)
-        sh = sh_encode(dirs, self.config.sh_degree)
-        sh = torch.cat([sh[:, :1], torch.zeros_like(sh[:, 1:])], -1)
-        rgb0 = F.softplus(self.head(torch.cat([f, sh], -1)))
+        [S]: how much of ``rgb`` [S, 3] (from features ``f`` [S, F] and the SH encoding
+        ``sh`` [S, (deg + 1)^2] of the view) depends on the view direction."""
+        sh0 = torch.cat([sh[:, :1], torch.zeros_like(sh[:, 1:])], -1)
+        rgb0 = F.softplus(self.head(torch.cat([f, sh0], -1)))
         return (rgb - rgb0).abs().sum(-1)
 
     def colour(self, idx: Tensor, w: Tensor, dirs: Tensor, tv: bool = True,
-               labels: bool = False) -> tuple[Tensor, Tensor] | tuple[Tensor, Tensor, Tensor]:
+               labels: bool = False, view: bool = False) -> tuple[Tensor, ...]:
         """Linear radiance [S, 3] from `corners` ``idx``, ``w`` [S, 8] along ``dirs``
         [S, 3], and the local total variation of the features [S] (empty when not ``tv``);
         with ``labels`` (a field with a label head) also the object probabilities
-        [S, n_labels - 1] (ids 1 ..)."""
+        [S, n_labels - 1] (ids 1 ..); with ``view`` last the `view_residual` [S] (the same
+        interpolated features: one gather serves both)."""
         corner = self.features[idx]
         f = (corner * w[..., None]).sum(1)
-        x = torch.cat([f, sh_encode(dirs, self.config.sh_degree)], -1)
-        rgb, t = F.softplus(self.head(x)), cell_tv(corner) if tv else f[:0, 0]
+        sh = sh_encode(dirs, self.config.sh_degree)
+        rgb = F.softplus(self.head(torch.cat([f, sh], -1)))
+        out = [rgb, cell_tv(corner) if tv else f[:0, 0]]
         if labels:
-            return rgb, t, torch.softmax(self.label_head(f), -1)
-        return rgb, t
+            out.append(torch.softmax(self.label_head(f), -1))
+        if view:
+            out.append(self.view_residual(f, sh, rgb))
+        return tuple(out)
 
     # -- occupancy and coarse-to-fine ------------------------------------------------------
     @torch.no_grad()

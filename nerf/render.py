@@ -89,12 +89,12 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
     heavy = w.detach() > field.config.weight_threshold
     ri, wh, uh = s.ray_idx[heavy], w[heavy], s.u[heavy]
     labels = labels and field.has_labels
-    colour, tv_features, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[ri],
-                                               labels=labels)
+    colour, tv_features, *rest = field.colour(cidx[heavy], cw[heavy], rays_d[ri],
+                                              labels=labels, view=view_residual)
+    probs = rest[:1] if labels else []
     rgb = accumulate(colour, wh, ri, n)
     if view_residual:
-        out_view = accumulate(field.view_residual(cidx[heavy], cw[heavy], rays_d[ri], colour),
-                              wh, ri, n)
+        out_view = accumulate(rest[-1], wh, ri, n)
     opacity = accumulate(None, w, s.ray_idx, n)
     dsum = accumulate(s.t, w, s.ray_idx, n)
     fg = opacity > DEPTH_MIN_OPACITY

@@ -47,6 +47,10 @@ def parser() -> ArgumentParser:
                         "shapes, a control), centre (depth point, normal from the known "
                         "centre) or none (the field's own normals, labels and "
                         "transmittance; nerf:CKPT only)")
+    p.add_argument("--capture", default=None, metavar="SCENE",
+                   help="with --prior none and nerf:CKPT: the scene TOML the NeRF's images "
+                        "were taken under (its light, ambient and materials); the field's "
+                        "normals are then refined by its colour under that light")
     return p
 
 
@@ -85,13 +89,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                          f"own tricks)")
     method.check_scene(scene, prior, args.geometry != "analytic")
     source.check(prior)
+    capture = None
+    if args.capture is not None:
+        if prior != "none" or not args.geometry.startswith("nerf:"):
+            raise ValueError("capture: --capture refines a NeRF's own normals; it needs "
+                             "--prior none and --geometry nerf:CKPT")
+        capture = load_scene(args.capture)
     for w in method.domain_warnings(scene):
         print(f"{PROG}: warning: {w}", file=sys.stderr)
     k = args.supersample
     with staged_dir(out) as stage:
         for cam in cameras:
             o, d = cam.rays(k, dtype=np.float32)
-            maps = source.maps(cam, k, prior)
+            maps = (source.maps(cam, k, prior) if capture is None
+                    else source.maps(cam, k, prior, capture=capture))
             if prior == "none":
                 maps["visibility"] = source.visibility(cam, k, maps, scene.light.position)
             res = relight(scene, o, d, method=args.method, supersample=k, prior=prior,

@@ -4,7 +4,9 @@
 - ``check(prior)``: raises ValueError (one line, naming the field) if the source cannot serve
   ``prior`` (``shapes``, ``centre``, ``none``); call it before writing anything;
 - ``maps(camera, k, prior="shapes")``: the per-camera keyword arguments for
-  `relight.relight` at the camera's (h*k, w*k) sub-samples, computed once per camera;
+  `relight.relight` at the camera's (h*k, w*k) sub-samples, computed once per camera
+  (``nerf:CKPT`` with prior ``none`` also takes ``capture=``, the scene of the capture, to
+  refine its normals by its colour: `relight.refine`);
 - ``visibility(camera, k, maps, light_position)``: (h*k, w*k) float32 in [0, 1], the
   source's own transmittance from each surface point to the light, per light (prior
   ``none`` only).
@@ -127,12 +129,20 @@ class Nerf:
                 f"(<frame>_label.png, which python -m reference dataset writes) and labels = "
                 f"true in the NeRF config (the default)")
 
-    def maps(self, camera: Camera, k: int, prior: str = "shapes") -> dict[str, np.ndarray]:
+    def maps(self, camera: Camera, k: int, prior: str = "shapes",
+             capture=None) -> dict[str, np.ndarray]:
+        """With prior ``none`` and ``capture`` (the `core.scene.Scene` the images were taken
+        under: its light, ambient term and materials), the normals are refined by the
+        field's colour under that light (`relight.refine`)."""
         import nerf
 
-        # geometry only: the fused density march, no colour (nerf/geometry_march.py)
+        # geometry only: the fused density march, no colour (nerf/geometry_march.py); the
+        # colour too (the same march) when the normals are refined by it
         want = ("depth", "opacity", "normal", "labels") if prior == "none" else ("depth",
                                                                                  "opacity")
+        if capture is not None:
+            _check_capture(prior, capture)
+            want += ("rgb",)
         if prior == "none":
             self.check(prior)
         out = nerf.render_camera(self.model(), camera, k=k, outputs=want)
@@ -140,6 +150,14 @@ class Nerf:
         if prior == "none":
             maps["normal"] = _numpy(out["normal"])
             maps["labels"] = np.asarray(_numpy(out["labels"]), dtype=np.uint8)
+        if capture is not None:
+            from relight.refine import refine_normals
+
+            o, d = camera.rays(k)
+            vis = self.visibility(camera, k, maps, capture.light.position)
+            maps["normal"] = refine_normals(maps["normal"], o + maps["depth"][..., None] * d,
+                                            -d, maps["labels"], _numpy(out["rgb"]), vis,
+                                            capture)
         return maps
 
     def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:
@@ -159,6 +177,17 @@ class Nerf:
             self._grid, pts, np.asarray(light_position, np.float64),
             normals=None if normals is None else normals[hit])
         return vis
+
+
+def _check_capture(prior: str, capture) -> None:
+    from core.scene import Scene
+
+    if prior != "none":
+        raise ValueError(f"capture: refines the field's own normals, so it applies to prior "
+                         f"'none' only, got prior {prior!r}")
+    if not isinstance(capture, Scene):
+        raise ValueError(f"capture: expected the capture's core.scene.Scene, got "
+                         f"{type(capture).__name__}")
 
 
 def _numpy(v) -> np.ndarray:

@@ -8,11 +8,14 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 20:03 UTC with the NeRF's priors (`nerf.config.PRIORS`), load 2, beside the
-other slow NeRF test: 25.47 dB; depth x 1.05: 16.35 dB; training 161 s. Before those priors
-(2026-12-14, load 10): 24.43 and 15.81 dB. Normals turned 10 degrees gave 24.93 dB then, above
-the unperturbed value (those normals were 8-10 degrees off already, so a fixed turn is not
-reliably worse): not a twin that bites, so not used.
+Measured 2026-12-19 23:13 UTC (load 1, alone), with the NeRF's priors and the ``labelled``
+normals: 23.83 dB; depth x 1.05: 16.31 dB; training 900 steps in 82.1 s (the issue's limit is
+90 s). At 1500 steps (139.6 s) the same gave 25.90 and 16.44 dB, at 800 steps (74.5 s) 22.95
+and 16.25. Before the labelled normals (``smoothed``, 1500 steps, beside the other slow
+NeRF test): 25.47 and 16.35 dB; before the priors (2026-12-14, load 10): 24.43 and 15.81 dB.
+Normals turned 10 degrees gave 24.93 dB then, above the unperturbed value (those normals were
+8-10 degrees off already, so a fixed turn is not reliably worse): not a twin that bites, so
+not used.
 """
 
 from __future__ import annotations
@@ -25,11 +28,11 @@ from core.cameras import load_cameras
 from core.scene import Scene
 from nerf.config import PRIORS
 
-STEPS = 1500
+STEPS = 900  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 25.47  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 23.5      # 1.97 dB under it
+MEASURED_DB = 23.83  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.9      # 1.93 dB under it
 
 
 @pytest.fixture(scope="module")
