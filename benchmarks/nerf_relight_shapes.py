@@ -13,7 +13,10 @@ values), per object region of the reference's mask (pixel-centre ids; ``labels w
 pixels whose learned label differs), the plane seen through the mesh's hole (plane points
 within the mesh's smallest vertex distance from its axis; for a torus, its hole), the plane in
 the reference's shadow (contact shadows)
-and analytic ``exact`` on the same views as a control, with the load average.
+and analytic ``exact`` on the same views as a control, with the load average. ``+ capture
+shading``: the composite with the NeRF's normals refined by its colour under the capture light
+(`relight.refine`; given besides: the scene file as it was at capture, its light, ambient and
+materials).
 """
 
 from __future__ import annotations
@@ -80,7 +83,7 @@ def main() -> int:
     from relight.geometry import parse_geometry
 
     t0 = time.perf_counter()
-    scene = load_scene(a.scene)
+    capture = scene = load_scene(a.scene)
     scene = dataclasses.replace(
         scene, light=Light(position=tuple(a.light), intensity=scene.light.intensity),
         meshes=tuple(dataclasses.replace(m, albedo=tuple(a.albedo)) for m in scene.meshes))
@@ -91,7 +94,8 @@ def main() -> int:
     cams = held_out(a.data, a.views, a.res)
     print(f"load average {os.getloadavg()[0]:.2f}; {len(cams)} views {a.res}x{a.res}, "
           f"k = {a.k}, light {a.light}, mesh albedo {a.albedo}")
-    cols = ["composite", "analytic exact", *names.values(), "labels wrong", "hole", "plane shadow"]
+    cols = ["composite", "+ capture shading", "analytic exact", *names.values(), "labels wrong",
+            "hole", "plane shadow"]
     print("| view | " + " | ".join(cols) + " | label agree |")
     print("|---|" + "---|" * (len(cols) + 1))
     for cam in cams:
@@ -101,10 +105,15 @@ def main() -> int:
         maps["visibility"] = src.visibility(cam, a.k, maps, scene.light.position)
         ours = relight.relight(scene, o, d, method="exact", prior="none", supersample=a.k,
                                **maps)
+        refined = src.maps(cam, a.k, "none", capture=capture)
+        refined["visibility"] = src.visibility(cam, a.k, refined, scene.light.position)
+        shaded = relight.relight(scene, o, d, method="exact", prior="none", supersample=a.k,
+                                 **refined)
         exact = relight.relight(scene, o, d, method="exact", supersample=a.k)
         m = ref["mask"]
         everything = np.ones(m.shape, bool)
         row = [psnr_on(ref["composite"], ours["composite"], everything),
+               psnr_on(ref["composite"], shaded["composite"], everything),
                psnr_on(ref["composite"], exact["composite"], everything)]
         row += [psnr_on(ref["composite"], ours["composite"], m == i) for i in names]
         row.append(psnr_on(ref["composite"], ours["composite"], ours["mask"] != m))

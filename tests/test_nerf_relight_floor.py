@@ -8,14 +8,14 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 23:13 UTC (load 1, alone), with the NeRF's priors and the ``labelled``
-normals: 23.83 dB; depth x 1.05: 16.31 dB; training 900 steps in 82.1 s (the issue's limit is
-90 s). At 1500 steps (139.6 s) the same gave 25.90 and 16.44 dB, at 800 steps (74.5 s) 22.95
-and 16.25. Before the labelled normals (``smoothed``, 1500 steps, beside the other slow
-NeRF test): 25.47 and 16.35 dB; before the priors (2026-12-14, load 10): 24.43 and 15.81 dB.
-Normals turned 10 degrees gave 24.93 dB then, above the unperturbed value (those normals were
-8-10 degrees off already, so a fixed turn is not reliably worse): not a twin that bites, so
-not used.
+Measured 2026-12-19 23:15 UTC (load 1, alone), with the NeRF's priors and the ``labelled``
+normals: 22.95 dB; depth x 1.05: 16.25 dB; training 800 steps in 74.5 s (the issue's limit is
+90 s; 900 steps took 82.1-83.3 s, too close to it, for 23.83 and 16.31 dB; 1500 steps 139.6 s
+for 25.90 and 16.44 dB). Before the labelled normals (``smoothed``, 1500 steps, beside the
+other slow NeRF test): 25.47 and 16.35 dB; before the priors (2026-12-14, load 10): 24.43 and
+15.81 dB. Normals turned 10 degrees gave 24.93 dB then, above the unperturbed value (those
+normals were 8-10 degrees off already, so a fixed turn is not reliably worse): not a twin
+that bites, so not used.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from core.cameras import load_cameras
 from core.scene import Scene
 from nerf.config import PRIORS
 
-STEPS = 900  # training in at most 90 s here (module docstring)
+STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 23.83  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.9      # 1.93 dB under it
+MEASURED_DB = 22.95  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.0      # 1.95 dB under it
 
 
 @pytest.fixture(scope="module")
@@ -68,13 +68,16 @@ def _turn(n: np.ndarray, deg: float) -> np.ndarray:
     return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
 
 
-def relit_psnr(relit, perturb: str | None = None, k: int = K) -> float:
+def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None) -> float:
     """Pooled composite PSNR of ``relit`` (scene, cameras, truths, source, maps) relit with
     ``exact`` + prior ``none`` at supersampling ``k``, the maps perturbed as ``perturb`` says
-    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed."""
+    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed; with
+    ``capture`` (a scene) the normals refined by the capture's shading (`relight.refine`)."""
     import relight
 
     scene, cams, truths, src, maps = relit
+    if capture is not None:
+        maps = [src.maps(c, k, "none", capture=capture) for c in cams]
     pairs = []
     for cam, truth, m in zip(cams, truths, maps, strict=True):
         m = dict(m)
@@ -101,3 +104,18 @@ def test_depth_five_percent_long_falls_below_floor(relit):
     got = relit_psnr(relit, "depth")
     print(f"depth x 1.05 composite {got:.2f} dB")
     assert got < FLOOR_DB
+
+
+@pytest.mark.slow
+def test_capture_shading_refines_the_normals(relit):
+    """The normals refined by the field's colour under the capture light (given besides: the
+    capture scene's light, ambient and materials) do no harm on this short NeRF (its gain is
+    measured on 5000-step NeRFs by `benchmarks/nerf_relight.py`: +0.9 to +1.9 dB); twin: the
+    same refinement against a capture light that was not the one used costs over 0.3 dB, so
+    the fit does follow the light."""
+    plain = relit_psnr(relit)
+    got = relit_psnr(relit, capture=Scene())
+    wrong = relit_psnr(relit, capture=Scene().replace(light_position=(-2.0, 1.5, 2.5)))
+    print(f"prior none {plain:.2f}, refined {got:.2f}, refined to a wrong light {wrong:.2f} dB")
+    assert got >= plain - 0.1  # no harm on this short NeRF: +0.05 dB (+0.06 at 900 steps)
+    assert wrong < plain - 0.3  # -0.74 dB (-0.97 at 900 steps)

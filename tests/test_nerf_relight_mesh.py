@@ -10,11 +10,11 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 23:18 UTC (load 1, alone), with the NeRF's priors (`nerf.config.PRIORS`:
+Measured 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors (`nerf.config.PRIORS`:
 the training cut, the view-dependence penalty and the density TV) and the ``labelled``
-normals: 24.02 dB; depth x 1.05: 15.62 dB; training 900 steps in 85.2 s (the issue's limit is
-90 s). At 1500 steps the same gave 29.89 and 15.21 dB, at 800 steps (72.7 s) 22.88 and 15.96.
-With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15 dB; before the priors
+normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the issue's limit is
+90 s; 900 steps took 85.2-88.6 s, too close to it, for 24.02 and 15.62 dB; 1500 steps 29.89
+and 15.21 dB). With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15 dB; before the priors
 (2026-12-16): 23.90 and 15.03 dB.
 """
 
@@ -32,12 +32,12 @@ from core.scene import load_scene
 from nerf.config import PRIORS
 
 SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"
-STEPS = 900  # training in at most 90 s here (module docstring)
+STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
 NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
-MEASURED_DB = 24.02  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 22.1      # 1.92 dB under it
+MEASURED_DB = 22.88  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 20.9      # 1.98 dB under it
 
 
 @pytest.fixture(scope="module")

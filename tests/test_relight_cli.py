@@ -107,12 +107,15 @@ def test_cli_bad_geometry(cams, geometry, message):
     (["--geometry", "oracle:{oracle}", "--prior", "centre", "--method", "approx"],
      "prior: method approx implements --prior shapes only"),
     (["--geometry", "oracle:{oracle}", "--prior", "sphere"], "argument --prior: invalid choice"),
+    (["--geometry", "oracle:{oracle}", "--prior", "centre", "--capture", "{scene}"],
+     "capture: --capture refines a NeRF's own normals; it needs --prior none and --geometry "
+     "nerf:CKPT"),
 ])
 def test_cli_bad_prior(cams, args, message):
     """Each exits 2 with one line naming the field, and writes nothing."""
     tmp, _ = cams
     (tmp / "oracle_any").mkdir(exist_ok=True)
-    args = [a.format(oracle=tmp / "oracle_any") for a in args]
+    args = [a.format(oracle=tmp / "oracle_any", scene=SCENE) for a in args]
     if "--method" not in args:
         args += ["--method", "exact"]
     r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--out",
