@@ -289,7 +289,7 @@ def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
                         normal_blur: float | None = None) -> dict[str, np.ndarray]:
     """Every map of `render_camera` through the torch path (`render_flat`, with
     ``RENDER_THREADS`` torch threads): the reference the numba kernel is tested against,
-    and the path of the normal methods other than ``smoothed``."""
+    and the path of the normal methods other than ``smoothed`` and ``labelled``."""
     rays_o, rays_d = camera.rays(k)
     hk, wk = rays_o.shape[:2]
     threads = torch.get_num_threads()

@@ -138,7 +138,8 @@ def refine_normals(normal, point, view, labels, rgb, visibility, capture: Scene,
 
     ``normal``, ``point`` (world), ``view`` (unit, from the point towards the camera) and
     ``rgb`` (the field's linear colour under the capture) are (..., 3); ``labels`` (...)
-    object ids (0: nothing, left as it is; DESIGN.md's ids, materials from ``capture``);
+    object ids (DESIGN.md's, materials from ``capture``; 0, and ids ``capture`` has no
+    object for, are left as they are);
     ``visibility`` (...) the field's transmittance towards ``capture``'s light.
     """
     if not isinstance(capture, Scene):
