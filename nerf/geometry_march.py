@@ -43,12 +43,7 @@ import torch
 from numba import njit, prange
 
 from nerf.field import MAX_LOG, RadianceField
-from nerf.normals import (
-    DEFAULT_BLUR,
-    DEFAULT_METHOD,
-    label_gradient_grids,
-    smoothed_gradient_grid,
-)
+from nerf.normals import DEFAULT_METHOD, gradient_grids
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
@@ -343,15 +338,8 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
              else np.zeros((1, 1, 1, 1), np.float32))
     w1, b1, w2, b2 = _head(field.label_head if has_labels else None)
     cw1, cb1, cw2, cb2 = _head(field.head if rgb else None)
-    if not normals:
-        ggrid = np.zeros((1, 1, 1, 1, 3), np.float32)
-    elif per_label:
-        plain = smoothed_gradient_grid(field, DEFAULT_BLUR)[None]
-        objects = label_gradient_grids(field, normal_blur)
-        ggrid = _f32(torch.cat([plain, objects]).cpu().reshape(-1, *shape, 3))
-    else:
-        ggrid = _f32(smoothed_gradient_grid(field, DEFAULT_BLUR if normal_blur is None
-                                            else normal_blur).cpu().reshape(1, *shape, 3))
+    ggrid = (_f32(gradient_grids(field, normal_method, normal_blur).cpu().reshape(
+        -1, *shape, 3)) if normals else np.zeros((1, 1, 1, 1, 3), np.float32))
     heavy = max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
     n = o.shape[0]
     depth = np.empty(n, np.float32)

@@ -160,6 +160,19 @@ def label_gradient_grids(field: RadianceField, blur: float | None = None) -> Ten
     return grids
 
 
+def gradient_grids(field: RadianceField, method: str = DEFAULT_METHOD,
+                   blur: float | None = None) -> Tensor:
+    """[G, V, 3]: the gradient grids a ``smoothed`` or ``labelled`` normal reads. Grid 0 is
+    `smoothed_gradient_grid` (at ``blur``, None: `DEFAULT_BLUR`; for ``labelled`` always at
+    `DEFAULT_BLUR`, the grid of rays with no label); ``labelled`` on a field with a label
+    head adds `label_gradient_grids` (``blur``) as grids 1 .., one per object id."""
+    if method == "labelled" and field.has_labels:
+        return torch.cat([smoothed_gradient_grid(field, DEFAULT_BLUR)[None],
+                          label_gradient_grids(field, blur)])
+    b = DEFAULT_BLUR if blur is None or method == "labelled" else blur
+    return smoothed_gradient_grid(field, b)[None]
+
+
 def normals_at(field: RadianceField, points: Tensor, method: str = DEFAULT_METHOD,
                blur: float | None = None, labels: Tensor | None = None) -> Tensor:
     """[N, 3] unit world normals at world ``points`` [N, 3] (``depth``, ``smoothed`` or
@@ -169,17 +182,15 @@ def normals_at(field: RadianceField, points: Tensor, method: str = DEFAULT_METHO
     u = field.to_voxel(points)
     if method == "depth":
         return raw_gradient_normals(field, u)
-    if method == "labelled" and field.has_labels and labels is not None:
-        grids = label_gradient_grids(field, blur)
-        g = trilinear(smoothed_gradient_grid(field, DEFAULT_BLUR), field.shape, u)
+    if method not in ("smoothed", "labelled"):
+        raise ValueError(f"normals: expected one of {', '.join(METHODS[1:])} at points, "
+                         f"got {method!r}")
+    grids = gradient_grids(field, method, blur)
+    g = trilinear(grids[0], field.shape, u)
+    if grids.shape[0] > 1 and labels is not None:
         labels = torch.as_tensor(labels, device=g.device).reshape(-1).long()
-        for q in range(grids.shape[0]):
-            sel = labels == q + 1
+        for q in range(1, grids.shape[0]):
+            sel = labels == q
             if sel.any():
                 g[sel] = trilinear(grids[q], field.shape, u[sel])
-        return unit(-g)
-    if method in ("smoothed", "labelled"):
-        b = DEFAULT_BLUR if blur is None or method == "labelled" else blur
-        return unit(-trilinear(smoothed_gradient_grid(field, b), field.shape, u))
-    raise ValueError(f"normals: expected one of {', '.join(METHODS[1:])} at points, "
-                     f"got {method!r}")
+    return unit(-g)

@@ -32,6 +32,8 @@ from numba import njit, prange
 
 from core.scene import Scene
 from relight import params
+from relight.arrays import to_numpy
+from relight.checks import finite_range
 from relight.jit import KERNEL, SCALAR
 from relight.shading import shade, to_light
 
@@ -123,13 +125,16 @@ def _refine(normal, point, view, labels, rgb, vis, prm, n_labels, weight, iters,
 
 
 def _array(name: str, x, shape: tuple, dtype) -> np.ndarray:
-    a = np.asarray(x)
+    """``x`` (numpy, torch or nested sequences) as a contiguous ``dtype`` array whose last
+    axis is ``shape`` (when given), every value finite; else ValueError naming ``name``."""
+    a, _ = to_numpy(x, name)
     if shape and (a.ndim < 1 or a.shape[-1:] != shape):
         raise ValueError(f"{name}: expected shape (..., {', '.join(map(str, shape))}), "
                          f"got {a.shape}")
-    if not np.issubdtype(a.dtype, np.number) or not np.all(np.isfinite(a)):
+    a = np.ascontiguousarray(a, dtype=dtype)
+    if not finite_range(a)[0]:
         raise ValueError(f"{name}: expected finite numbers")
-    return np.ascontiguousarray(a, dtype=dtype)
+    return a
 
 
 def refine_normals(normal, point, view, labels, rgb, visibility, capture: Scene, *,
