@@ -12,8 +12,10 @@ the fine occupancy at the render threshold, raw density interpolated then activa
 windows of ``WINDOW_SEGMENTS`` segments with early termination below ``TERMINATE_T``), and
 composites the same quantities:
 
-- ``opacity`` (...): sum_i w_i; ``depth`` (...): sum_i w_i t_i / opacity, 0 where the opacity
-  is at most ``DEPTH_MIN_OPACITY``;
+- ``opacity`` (...): sum_i w_i; ``depth`` (...): where the ray's optical depth reaches
+  -ln(1 - ``SURFACE_OPACITY``) (its opacity ``SURFACE_OPACITY``; exact within a sample, whose
+  density is constant), sum_i w_i t_i / opacity on a ray whose opacity never does, 0 where
+  the opacity is at most ``DEPTH_MIN_OPACITY``;
 - ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
 - ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred one-step
   opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
@@ -50,8 +52,10 @@ from nerf.render import (
     RENDER_OCC_BLOCK,
     RENDER_OCC_THRESHOLD,
     RENDER_WEIGHT_THRESHOLD,
+    SURFACE_OPACITY,
     TERMINATE_T,
     WINDOW_SEGMENTS,
+    surface_tau,
 )
 from nerf.sh import C0, C1, C2, C3
 
@@ -107,12 +111,13 @@ def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
 @njit(parallel=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
            feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
-           heavy, ggrid, per_label, has_normals, label_min, depth_min, rays_o, rays_d, depth,
-           opacity, point, normal, labels, rgb):  # pragma: no cover - compiled
+           heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, rays_o, rays_d,
+           depth, opacity, point, normal, labels, rgb):  # pragma: no cover - compiled
     """Fill depth, opacity (N,), point, normal, rgb (N, 3), labels (N,) uint8 for rays
     (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2. ``ggrid``
     (G, nx, ny, nz, 3): the gradient grids; a ray's normal is from grid 0, or with
-    ``per_label`` from the grid of its label (0: none, the plain grid)."""
+    ``per_label`` from the grid of its label (0: none, the plain grid). ``tau_q`` > 0: the
+    depth is where the optical depth reaches it (0: the expected distance)."""
     nx, ny, nz = raw.shape
     ox_n, oy_n, oz_n = occ.shape
     cx_n, cy_n, cz_n = occ_c.shape
@@ -156,6 +161,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
             tau = 0.0
             op = 0.0
             dsum = 0.0
+            t_surf = -1.0
             for q in range(nl):
                 lsum[q] = 0.0
             for a in range(3):
@@ -193,6 +199,8 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                                              + fz * raw[i0 + 1, j0 + 1, k0 + 1])))
                         ti = math.exp(min(v + shift, MAX_LOG)) * inv_v * step
                         w = math.exp(-tau) * -math.expm1(-ti)
+                        if tau < tau_q <= tau + ti:  # the surface is in this sample
+                            t_surf = t + ((tau_q - tau) / ti - 0.5) * step
                         op += w
                         dsum += w * t
                         tau += ti
@@ -234,6 +242,8 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                     break
             fg = op > depth_min
             dep = dsum / max(op, depth_min) if fg else 0.0
+            if fg and t_surf >= 0.0:
+                dep = t_surf
             opacity[r] = op
             depth[r] = dep
             for a in range(3):
@@ -290,7 +300,8 @@ def _head(head) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True,
                    labels: bool = True, rgb: bool = False,
                    normal_method: str = DEFAULT_METHOD,
-                   normal_blur: float | None = None) -> dict:
+                   normal_blur: float | None = None,
+                   surface_opacity: float = SURFACE_OPACITY) -> dict:
     """Depth, opacity, point, normal, labels (and colour) of rays ``rays_o``, ``rays_d``
     (..., 3) (world, unit directions; numpy or torch) through ``field``, as
     `nerf.render.render_flat` composites them (see the module docstring).
@@ -301,7 +312,9 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
 
     ``normal_method``: `nerf.normals`' ``labelled`` (each ray's object's own grid; a field
     without a label head falls back to ``smoothed``) or ``smoothed``;
-    ``normal_blur`` (voxels): None is the method's default.
+    ``normal_blur`` (voxels): None is the method's default;
+    ``surface_opacity`` in [0, 1): the depth is where the opacity reaches it (0: the expected
+    distance on every ray).
     """
     if not isinstance(field, RadianceField):
         raise ValueError(f"field: expected a RadianceField, got {type(field).__name__}")
@@ -321,6 +334,7 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
             isinstance(normal_blur, (int, float)) and math.isfinite(normal_blur)
             and normal_blur >= 0)):
         raise ValueError(f"normal_blur: expected a finite number >= 0, got {normal_blur!r}")
+    tau_q = surface_tau(surface_opacity)
     lead = o.shape[:-1]
     o, d = _f32(o.reshape(-1, 3)), _f32(d.reshape(-1, 3))
     shape = tuple(int(s) for s in field.shape)
@@ -355,7 +369,7 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
                cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
                per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
-               o, d, depth, opacity, point, normal, lab, colour)
+               tau_q, o, d, depth, opacity, point, normal, lab, colour)
     out = {"depth": depth.reshape(lead), "opacity": opacity.reshape(lead),
            "point": point.reshape(lead + (3,))}
     if normals:

@@ -5,9 +5,9 @@ normal EXR on held-out views, sphere and plane pixels apart):
 
 - ``samples``: the weight-averaged unit -grad(raw density) of the samples along the ray
   (the trilinear grid's gradient is constant along one axis within a cell, so it is noisy);
-- ``depth``: -grad(raw density) at the expected-depth point ``o + depth * d`` only;
+- ``depth``: -grad(raw density) at the depth point ``o + depth * d`` only;
 - ``smoothed``: -grad of the one-step opacity grid blurred by a Gaussian of ``blur`` voxels,
-  at the expected-depth point: central differences of the blurred grid at the grid points,
+  at the depth point: central differences of the blurred grid at the grid points,
   interpolated trilinearly (a smooth gradient field; the blur averages out the voxel-scale
   wobble of a surface that is a density ramp about a voxel thick);
 - ``labelled`` (the default; a field with a label head): the same, but of the opacity

@@ -4,12 +4,25 @@ Outputs per ray:
 - ``rgb`` [N, 3]: linear radiance sum_i w_i c_i over a black background (comparable with the
   reference composite);
 - ``opacity`` [N]: accumulated alpha sum_i w_i;
-- ``depth`` [N]: expected termination distance along the unit ray normalised by opacity,
-  sum_i w_i t_i / opacity, and 0 where opacity < ``DEPTH_MIN_OPACITY`` (background);
+- ``depth`` [N]: 0 where opacity < ``DEPTH_MIN_OPACITY`` (background); otherwise
+  - `render_rays` (training, where the depth loss needs a gradient): the expected
+    termination distance along the unit ray normalised by opacity, sum_i w_i t_i / opacity;
+  - inference (`render_rays_terminating`, `render_flat`, `render_camera`,
+    `nerf.geometry_march`): the surface, the distance at which the ray's opacity reaches
+    ``SURFACE_OPACITY`` (`nerf.volrend.surface_distance`, exact within a sample), and the
+    expected distance on rays whose opacity never does. The expected distance puts the
+    point of a ray that grazes an object and then meets the ground between the two, in
+    the air; the first 30 % of the opacity finds the first surface. Measured with prior
+    ``none`` on unseen views (`python -m benchmarks.nerf_relight`): chosen on the tuning
+    scene (benchmarks/nerf_scene.toml, 5000 steps; opacity 0.5 / 0.3 / 0.2 / 0.1 against the
+    expected distance) and then read on the others, composite dB and sphere normal
+    error, expected -> surface: tuning scene 29.65 -> 30.03 dB (5.9 -> 4.1 deg), hidden
+    scene 33.67 -> 34.59 (6.6 -> 4.9 deg), the quick preset's NeRFs 20.88 -> 21.01
+    (photometric) and 28.96 -> 29.55 (depth-supervised);
 - ``normal`` [N, 3] (on request): unit world normals, 0 where opacity <
   ``DEPTH_MIN_OPACITY``; `render_rays` and ``normal_method="samples"`` average the unit
   -grad(sigma) of the samples by weight, `render_flat` / `render_camera` by default take
-  `nerf.normals`' ``smoothed`` normal at the expected-depth point (the measured best).
+  `nerf.normals`' ``labelled`` normal at the depth point ``o + depth * d``.
 - ``label_probs`` [N, n_labels] (fields with a label head, on request): per-ray
   distribution over object ids, id 0 = 1 - opacity, ids 1.. the composited softmax of the
   label head; `render_camera` gives ``labels``, its argmax as uint8, 0 where the opacity is
@@ -34,6 +47,8 @@ whole rays when that is 0.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -42,9 +57,10 @@ from core.cameras import Camera
 from nerf.field import RadianceField
 from nerf.normals import DEFAULT_METHOD, normals_at, raw_gradient_normals
 from nerf.sampler import Samples, march
-from nerf.volrend import accumulate, distortion, render_weights
+from nerf.volrend import accumulate, distortion, render_weights, surface_distance
 
 DEPTH_MIN_OPACITY = 0.01
+SURFACE_OPACITY = 0.3  # inference: depth is where a ray's opacity reaches this (see above)
 CHUNK = 1 << 16
 RENDER_WEIGHT_THRESHOLD = 1e-3  # inference: lighter samples get no colour
 RENDER_OCC_THRESHOLD = 3e-2     # inference: occupied above this one-step opacity
@@ -132,15 +148,18 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                             normals: bool = True, t_stop: float = TERMINATE_T,
                             window: int = WINDOW_SEGMENTS,
                             weight_threshold: float | None = None,
-                            labels: bool = True) -> dict[str, Tensor]:
+                            labels: bool = True,
+                            surface_opacity: float = SURFACE_OPACITY) -> dict[str, Tensor]:
     """`render_rays` without gradients, front to back with early ray termination.
 
     Same samples and weights as `render_rays` (midpoints); a ray stops after the window in
     which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
     (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
-    normal. Returns rgb, opacity, depth (and normal; and ``label_probs`` for a field with
-    a label head when ``labels``).
+    normal. ``depth`` is where the opacity reaches ``surface_opacity`` (0: the expected
+    distance on every ray; see the module docstring). Returns rgb, opacity, depth (and
+    normal; and ``label_probs`` for a field with a label head when ``labels``).
     """
+    tau_q = surface_tau(surface_opacity)
     labels = labels and field.has_labels
     n, dev = rays_o.shape[0], rays_o.device
     rgb = torch.zeros(n, 3, device=dev)
@@ -149,6 +168,7 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     nsum = torch.zeros(n, 3, device=dev)
     lsum = torch.zeros(n, max(field.n_labels - 1, 0), device=dev)
     tau_sum = torch.zeros(n, dtype=torch.float64, device=dev)
+    t_surf = torch.full((n,), -1.0, dtype=torch.float64, device=dev)
     alive = torch.arange(n, device=dev)
     lo, n_seg = 0, None
     thr = (max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
@@ -165,6 +185,10 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
             w_local, _ = render_weights(tau, s.ray_idx, m)
             w = w_local * torch.exp(-tau_sum[alive][s.ray_idx]).to(w_local.dtype)
             gi = alive[s.ray_idx]  # global ray index of each sample
+            if tau_q > 0.0:
+                tq = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive], tau_q)
+                got = tq >= 0.0
+                t_surf[alive[got]] = tq[got]
             heavy = w > thr
             if bool(heavy.any()):
                 colour, _, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]],
@@ -181,6 +205,7 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
         alive = alive[torch.exp(-tau_sum[alive]) >= t_stop]
     fg = opacity > DEPTH_MIN_OPACITY
     depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
+    depth = torch.where(fg & (t_surf >= 0.0), t_surf.to(depth.dtype), depth)
     out = {"rgb": rgb, "opacity": opacity, "depth": depth}
     if labels:
         out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], lsum], -1)
@@ -188,6 +213,15 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
         nrm = nsum / nsum.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         out["normal"] = torch.where(fg[:, None], nrm, torch.zeros_like(nrm))
     return out
+
+
+def surface_tau(surface_opacity) -> float:
+    """The optical depth -ln(1 - q) at which a ray's opacity reaches ``surface_opacity`` q
+    in [0, 1) (0: none, the expected distance). Raises ValueError naming it."""
+    q = surface_opacity
+    if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 <= q < 1.0:
+        raise ValueError(f"surface_opacity: expected a number in [0, 1), got {q!r}")
+    return -math.log1p(-float(q))
 
 
 def label_ids(label_probs: Tensor, opacity: Tensor) -> Tensor:
@@ -202,13 +236,14 @@ def label_ids(label_probs: Tensor, opacity: Tensor) -> Tensor:
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 rays_d: np.ndarray | Tensor, *, normals: bool = True, labels: bool = True,
                 normal_method: str = DEFAULT_METHOD, normal_blur: float | None = None,
-                chunk: int = CHUNK) -> dict[str, Tensor]:
+                chunk: int = CHUNK,
+                surface_opacity: float = SURFACE_OPACITY) -> dict[str, Tensor]:
     """Render [N, 3] rays in chunks (no gradients); tensors on the field's device.
 
     ``normal_method``: see `nerf.normals` (``samples``: averaged over the samples as the
-    march goes; ``depth``, ``smoothed``, ``labelled``: at the expected-depth point;
-    ``labelled`` takes each ray's label as `render_camera` gives it); ``normal_blur`` None
-    is the method's default."""
+    march goes; ``depth``, ``smoothed``, ``labelled``: at the depth point; ``labelled``
+    takes each ray's label as `render_camera` gives it); ``normal_blur`` None is the
+    method's default; ``surface_opacity``: see `render_rays_terminating`."""
     dev = field.lo.device
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
@@ -222,7 +257,8 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
             r = render_rays_terminating(field, o[i:i + chunk], d[i:i + chunk],
                                         normals=normals and normal_method == "samples",
                                         labels=labels or (normals
-                                                          and normal_method == "labelled"))
+                                                          and normal_method == "labelled"),
+                                        surface_opacity=surface_opacity)
             if normals and normal_method != "samples":
                 fg = r["opacity"] > DEPTH_MIN_OPACITY
                 nrm = torch.zeros_like(o[i:i + chunk])
@@ -248,7 +284,8 @@ OUTPUTS = ("rgb", "depth", "opacity", "normal", "labels")
 def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
                   normal_method: str = DEFAULT_METHOD,
                   normal_blur: float | None = None,
-                  outputs=None) -> dict[str, np.ndarray]:
+                  outputs=None,
+                  surface_opacity: float = SURFACE_OPACITY) -> dict[str, np.ndarray]:
     """Render a camera at k x k sub-samples per pixel.
 
     ``outputs``: None (every map) or some of `OUTPUTS`. With the ``labelled`` (default) or
@@ -261,7 +298,8 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
     (h*k, w*k), ``opacity`` (h*k, w*k), ``normal`` (h*k, w*k, 3) unit, world space (0 where
     the opacity is below ``DEPTH_MIN_OPACITY``), and for a field with a label head
     ``labels`` (h*k, w*k) uint8 object ids (0 where the opacity is below
-    ``LABEL_MIN_OPACITY``).
+    ``LABEL_MIN_OPACITY``). ``depth`` is where the opacity reaches ``surface_opacity`` (0:
+    the expected distance; see the module docstring).
     Box-average with `core.cameras.box_downsample` for pixel values.
     """
     wanted = OUTPUTS
@@ -277,16 +315,18 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
         rays_o, rays_d = camera.rays(k)
         maps = march_geometry(field, rays_o, rays_d, normals="normal" in wanted,
                               labels="labels" in wanted, rgb="rgb" in wanted,
-                              normal_method=normal_method, normal_blur=normal_blur)
+                              normal_method=normal_method, normal_blur=normal_blur,
+                              surface_opacity=surface_opacity)
     else:
         maps = render_camera_torch(field, camera, k, normal_method=normal_method,
-                                   normal_blur=normal_blur)
+                                   normal_blur=normal_blur, surface_opacity=surface_opacity)
     return {key: maps[key] for key in wanted if key in maps}
 
 
 def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
                         normal_method: str = DEFAULT_METHOD,
-                        normal_blur: float | None = None) -> dict[str, np.ndarray]:
+                        normal_blur: float | None = None,
+                        surface_opacity: float = SURFACE_OPACITY) -> dict[str, np.ndarray]:
     """Every map of `render_camera` through the torch path (`render_flat`, with
     ``RENDER_THREADS`` torch threads): the reference the numba kernel is tested against,
     and the path of the normal methods other than ``smoothed`` and ``labelled``."""
@@ -296,7 +336,7 @@ def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
     torch.set_num_threads(RENDER_THREADS)
     try:
         out = render_flat(field, rays_o, rays_d, normals=True, normal_method=normal_method,
-                          normal_blur=normal_blur)
+                          normal_blur=normal_blur, surface_opacity=surface_opacity)
     finally:
         torch.set_num_threads(threads)
     shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "opacity": (hk, wk),

@@ -69,6 +69,31 @@ def _exclusive_segment_cumsum(x: Tensor, ray_idx: Tensor, n_rays: int) -> Tensor
     return excl - offset[ray_idx]
 
 
+def surface_distance(tau: Tensor,  # [S] optical thickness sigma * delta >= 0
+                     t: Tensor,  # [S] sample distances (interval midpoints), sorted per ray
+                     delta: Tensor | float,  # [S] or one interval length
+                     ray_idx: Tensor,  # [S] long, sorted, in [0, n_rays)
+                     n_rays: int,
+                     tau_before: Tensor,  # [n_rays] float64 optical depth before these samples
+                     tau_q: float) -> Tensor:
+    """[n_rays] float64: the distance at which each ray's optical depth reaches ``tau_q``
+    (its opacity 1 - exp(-tau_q)), -1 where it does not within these samples.
+
+    A sample's density is constant over its interval [t - delta / 2, t + delta / 2], so the
+    optical depth grows linearly across it and the crossing is exact: t + ((tau_q - before)
+    / tau - 1/2) delta in the one sample with before < tau_q <= before + tau."""
+    t64 = tau.to(torch.float64)
+    before = tau_before.to(torch.float64)[ray_idx] + _exclusive_segment_cumsum(tau, ray_idx,
+                                                                              n_rays)
+    hit = (before < tau_q) & (before + t64 >= tau_q)
+    out = torch.full((n_rays,), -1.0, dtype=torch.float64, device=tau.device)
+    if bool(hit.any()):
+        dl = delta[hit] if isinstance(delta, Tensor) else delta
+        frac = (tau_q - before[hit]) / t64[hit]
+        out[ray_idx[hit]] = t[hit].to(torch.float64) + (frac - 0.5) * dl
+    return out
+
+
 def distortion(weights: Tensor,  # [S]
                t: Tensor,  # [S] sample distances (interval midpoints), sorted per ray
                delta: float,  # interval length

@@ -13,7 +13,14 @@ from core.cameras import Camera, look_at
 from nerf.bounds import Box
 from nerf.config import NerfConfig
 from nerf.geometry_march import march_geometry
-from nerf.render import LABEL_MIN_OPACITY, render_camera, render_camera_torch, render_flat
+from nerf.render import (
+    DEPTH_MIN_OPACITY,
+    LABEL_MIN_OPACITY,
+    SURFACE_OPACITY,
+    render_camera,
+    render_camera_torch,
+    render_flat,
+)
 
 
 def _field(res: int = 33, n_labels: int = 0):
@@ -47,25 +54,31 @@ def _down_rays(n: int = 50, seed: int = 0):
     return o, d
 
 
-def _slab_answer(field, alpha: float, ka: int, kb: int, oz: float = 3.0):
-    """Depth and opacity worked out by hand: the ray enters the box at z = 1 (t0 = oz - 1,
-    near is 0), its samples sit at t0 + (i + 0.5) step; those in cells ka..kb-1 (2 per cell)
-    have opacity alpha each, every other sample 0."""
+def _slab_answer(field, alpha: float, ka: int, kb: int, oz: float = 3.0,
+                 surface_opacity: float = SURFACE_OPACITY):
+    """Expected depth, opacity, sample count and surface depth worked out by hand: the ray
+    enters the box at z = 1 (t0 = oz - 1, near is 0), its samples sit at t0 + (i + 0.5) step;
+    those in cells ka..kb-1 (2 per cell) have opacity alpha each, every other sample 0. The
+    surface: in the first sample i whose end has opacity 1 - (1 - alpha)^(i + 1) >= the
+    surface opacity q, at the fraction (ln(1 - q) / ln(1 - alpha) - i) of it."""
     v, step = field.voxel, field.step
     t0 = oz - 1.0
     ts = [t0 + (i + 0.5) * step for i in range(int(round(2.0 / step)))]
     ts = [t for t in ts if ka * v < (oz - t) + 1.0 < kb * v]  # z + 1 = voxel units * v
     w = [alpha * (1 - alpha) ** i for i in range(len(ts))]
     op = sum(w)
-    return sum(wi * t for wi, t in zip(w, ts, strict=True)) / op, op, len(ts)
+    k = math.log1p(-surface_opacity) / math.log1p(-alpha)  # samples to reach q, fractional
+    i = math.ceil(k) - 1
+    surface = ts[i] + (k - i - 0.5) * step
+    return sum(wi * t for wi, t in zip(w, ts, strict=True)) / op, op, len(ts), surface
 
 
 def test_slab_depth_and_opacity_are_the_hand_worked_series():
     alpha, ka, kb = 0.3, 12, 16
     field = _slab(alpha, ka, kb)
     o, d = _down_rays()
-    out = march_geometry(field, o, d)
-    depth, op, n = _slab_answer(field, alpha, ka, kb)
+    out = march_geometry(field, o, d, surface_opacity=0.0)  # the expected distance
+    depth, op, n, _ = _slab_answer(field, alpha, ka, kb)
     assert n == 8  # 4 cells, 2 samples each
     assert np.max(np.abs(out["opacity"] - op)) < 1e-5
     assert np.max(np.abs(out["depth"] - depth)) < 1e-5
@@ -73,9 +86,50 @@ def test_slab_depth_and_opacity_are_the_hand_worked_series():
     assert np.max(np.abs(out["normal"] - [0.0, 0.0, 1.0])) < 1e-5
     assert np.max(np.abs(out["point"] - (o + depth * d))) < 1e-5
     # twin: the slab one voxel lower gives a depth one voxel further, far outside 1e-5
-    low = march_geometry(_slab(alpha, ka - 1, kb - 1), o, d)
+    low = march_geometry(_slab(alpha, ka - 1, kb - 1), o, d, surface_opacity=0.0)
     assert np.min(np.abs(low["depth"] - depth)) > 0.5 * field.voxel
     assert abs(_slab_answer(field, alpha, ka - 1, kb - 1)[0] - low["depth"][0]) < 1e-5
+
+
+@pytest.mark.parametrize("q", [SURFACE_OPACITY, 0.5, 0.9])
+def test_slab_surface_is_where_the_opacity_reaches_the_surface_opacity(q):
+    # the default depth: inside the first, second and sixth of the slab's samples, the
+    # same in the kernel and the torch renderer
+    alpha, ka, kb = 0.35, 12, 16
+    field = _slab(alpha, ka, kb)
+    o, d = _down_rays()
+    expected, op, _, surface = _slab_answer(field, alpha, ka, kb, surface_opacity=q)
+    out = march_geometry(field, o, d, surface_opacity=q)
+    ref = render_flat(field, o, d, labels=False, surface_opacity=q)
+    assert np.max(np.abs(out["depth"] - surface)) < 1e-5
+    assert np.max(np.abs(ref["depth"].numpy() - surface)) < 1e-5
+    assert np.max(np.abs(out["point"] - (o + surface * d))) < 1e-5
+    # twin: the expected distance is elsewhere, a thousand times outside 1e-5
+    assert abs(expected - surface) > 1e-2
+    if q == SURFACE_OPACITY:
+        assert np.all(march_geometry(field, o, d)["depth"] == out["depth"])
+
+
+def test_a_ray_below_the_surface_opacity_keeps_its_expected_distance():
+    alpha, ka, kb = 0.02, 12, 13   # 2 samples: opacity 0.0396, under 0.3
+    field = _slab(alpha, ka, kb)
+    o, d = _down_rays()
+    expected, op, n, _ = _slab_answer(field, alpha, ka, kb, surface_opacity=0.01)
+    assert n == 2 and DEPTH_MIN_OPACITY < op < SURFACE_OPACITY
+    out = march_geometry(field, o, d)
+    assert np.max(np.abs(out["depth"] - expected)) < 1e-5
+    ref = render_flat(field, o, d, labels=False)
+    assert np.max(np.abs(ref["depth"].numpy() - expected)) < 1e-5
+
+
+@pytest.mark.parametrize("q", [-0.1, 1.0, float("nan"), True, "0.3"])
+def test_surface_opacity_out_of_range_is_refused_naming_it(q):
+    field = _slab(0.3, 12, 16)
+    o, d = _down_rays(4)
+    with pytest.raises(ValueError, match="surface_opacity"):
+        march_geometry(field, o, d, surface_opacity=q)
+    with pytest.raises(ValueError, match="surface_opacity"):
+        render_flat(field, o, d, surface_opacity=q)
 
 
 def test_opaque_slab_terminates_after_its_window_like_the_renderer():

@@ -170,9 +170,14 @@ def test_terminating_render_matches_the_full_render(monkeypatch):
     with torch.no_grad():
         full = render_rays(field, o, d, normals=True)
     exact = render_rays_terminating(field, o, d, normals=True, t_stop=0.0,
-                                    weight_threshold=field.config.weight_threshold)
+                                    weight_threshold=field.config.weight_threshold,
+                                    surface_opacity=0.0)  # render_rays' expected distance
     for k in ("rgb", "opacity", "depth", "normal"):
         assert torch.allclose(exact[k], full[k], atol=1e-4), k
+    # twin: inference's default depth, the surface, is not the expected distance
+    surf = render_rays_terminating(field, o, d, normals=True, t_stop=0.0,
+                                   weight_threshold=field.config.weight_threshold)
+    assert not torch.allclose(surf["depth"], full["depth"], atol=1e-4)
     assert float(full["opacity"].max()) > 0.99  # some rays do terminate early
     early = render_rays_terminating(field, o, d, normals=True)
     assert torch.allclose(early["opacity"], full["opacity"], atol=2e-3)
