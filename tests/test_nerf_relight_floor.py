@@ -8,8 +8,11 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 23:15 UTC (load 1, alone), with the NeRF's priors and the ``labelled``
-normals: 22.95 dB; depth x 1.05: 16.25 dB; training 800 steps in 74.5 s (the issue's limit is
+Measured 2026-12-20 02:25 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
+the same checkpoint, re-scored): 23.05 dB; depth x 1.05: 17.26 dB; capture shading 23.09,
+against a wrong light 22.27 dB. Before, with the expected distance as the depth, 2026-12-19
+23:15 UTC (load 1, alone), with the NeRF's priors and the ``labelled`` normals: 22.95 dB;
+depth x 1.05: 16.25 dB; training 800 steps in 74.5 s (the issue's limit is
 90 s; 900 steps took 82.1-83.3 s, too close to it, for 23.83 and 16.31 dB; 1500 steps 139.6 s
 for 25.90 and 16.44 dB). Before the labelled normals (``smoothed``, 1500 steps, beside the
 other slow NeRF test): 25.47 and 16.35 dB; before the priors (2026-12-14, load 10): 24.43 and
@@ -31,8 +34,8 @@ from nerf.config import PRIORS
 STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 22.95  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.0      # 1.95 dB under it
+MEASURED_DB = 23.05  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.1      # 1.95 dB under it
 
 
 @pytest.fixture(scope="module")
@@ -117,5 +120,5 @@ def test_capture_shading_refines_the_normals(relit):
     got = relit_psnr(relit, capture=Scene())
     wrong = relit_psnr(relit, capture=Scene().replace(light_position=(-2.0, 1.5, 2.5)))
     print(f"prior none {plain:.2f}, refined {got:.2f}, refined to a wrong light {wrong:.2f} dB")
-    assert got >= plain - 0.1  # no harm on this short NeRF: +0.05 dB (+0.06 at 900 steps)
-    assert wrong < plain - 0.3  # -0.74 dB (-0.97 at 900 steps)
+    assert got >= plain - 0.1  # no harm on this short NeRF: +0.04 dB (+0.06 at 900 steps)
+    assert wrong < plain - 0.3  # -0.78 dB (-0.97 at 900 steps)

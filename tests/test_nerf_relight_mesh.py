@@ -10,9 +10,11 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors (`nerf.config.PRIORS`:
-the training cut, the view-dependence penalty and the density TV) and the ``labelled``
-normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the issue's limit is
+Measured 2026-12-20 02:25 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
+the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
+distance as the depth, 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors
+(`nerf.config.PRIORS`: the training cut, the view-dependence penalty and the density TV) and
+the ``labelled`` normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the issue's limit is
 90 s; 900 steps took 85.2-88.6 s, too close to it, for 24.02 and 15.62 dB; 1500 steps 29.89
 and 15.21 dB). With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15 dB; before the priors
 (2026-12-16): 23.90 and 15.03 dB.
@@ -36,8 +38,8 @@ STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
 NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
-MEASURED_DB = 22.88  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 20.9      # 1.98 dB under it
+MEASURED_DB = 23.04  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.1      # 1.94 dB under it
 
 
 @pytest.fixture(scope="module")
