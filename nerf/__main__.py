@@ -6,7 +6,8 @@
 
 ``train`` reads the transforms and the RGBA PNGs (and the label PNGs when present); the
 depth EXRs only with ``--depth-weight`` > 0. ``render`` writes ``DIR/<frame>/rgb.exr``
-(linear), ``depth.exr`` (Euclidean distance along the unit ray, 0 on background),
+(linear), ``depth.exr`` (Euclidean distance along the unit ray to where the ray's opacity
+reaches `nerf.render.SURFACE_OPACITY`, 0 on background),
 ``opacity.exr``, ``normal.exr`` (unit, world space), ``labels.png`` (8-bit object ids, for a
 model with a label head) and an ``rgb.png`` preview, all built in a staging folder and
 moved in at the end.

@@ -15,7 +15,8 @@ composites the same quantities:
 - ``opacity`` (...): sum_i w_i; ``depth`` (...): where the ray's optical depth reaches
   -ln(1 - ``SURFACE_OPACITY``) (its opacity ``SURFACE_OPACITY``; exact within a sample, whose
   density is constant), sum_i w_i t_i / opacity on a ray whose opacity never does, 0 where
-  the opacity is at most ``DEPTH_MIN_OPACITY``;
+  the opacity is at most ``DEPTH_MIN_OPACITY``; ``median_depth`` (...): the same at opacity
+  ``MEDIAN_OPACITY`` (1/2: what the ray mostly hits);
 - ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
 - ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred one-step
   opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
@@ -49,6 +50,7 @@ from nerf.normals import DEFAULT_METHOD, gradient_grids
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
+    MEDIAN_OPACITY,
     RENDER_OCC_BLOCK,
     RENDER_OCC_THRESHOLD,
     RENDER_WEIGHT_THRESHOLD,
@@ -111,13 +113,15 @@ def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
 @njit(parallel=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
            feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
-           heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, rays_o, rays_d,
-           depth, opacity, point, normal, labels, rgb):  # pragma: no cover - compiled
+           heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, tau_m, rays_o,
+           rays_d, depth, median, opacity, point, normal, labels,
+           rgb):  # pragma: no cover - compiled
     """Fill depth, opacity (N,), point, normal, rgb (N, 3), labels (N,) uint8 for rays
     (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2. ``ggrid``
     (G, nx, ny, nz, 3): the gradient grids; a ray's normal is from grid 0, or with
     ``per_label`` from the grid of its label (0: none, the plain grid). ``tau_q`` > 0: the
-    depth is where the optical depth reaches it (0: the expected distance)."""
+    depth is where the optical depth reaches it (0: the expected distance); ``median`` (N,)
+    the same at ``tau_m``."""
     nx, ny, nz = raw.shape
     ox_n, oy_n, oz_n = occ.shape
     cx_n, cy_n, cz_n = occ_c.shape
@@ -162,6 +166,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
             op = 0.0
             dsum = 0.0
             t_surf = -1.0
+            t_med = -1.0
             for q in range(nl):
                 lsum[q] = 0.0
             for a in range(3):
@@ -201,6 +206,8 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                         w = math.exp(-tau) * -math.expm1(-ti)
                         if tau < tau_q <= tau + ti:  # the surface is in this sample
                             t_surf = t + ((tau_q - tau) / ti - 0.5) * step
+                        if tau < tau_m <= tau + ti:
+                            t_med = t + ((tau_m - tau) / ti - 0.5) * step
                         op += w
                         dsum += w * t
                         tau += ti
@@ -242,6 +249,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                     break
             fg = op > depth_min
             dep = dsum / max(op, depth_min) if fg else 0.0
+            median[r] = t_med if fg and t_med >= 0.0 else dep
             if fg and t_surf >= 0.0:
                 dep = t_surf
             opacity[r] = op
@@ -306,9 +314,9 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     (..., 3) (world, unit directions; numpy or torch) through ``field``, as
     `nerf.render.render_flat` composites them (see the module docstring).
 
-    Returns numpy arrays: ``depth``, ``opacity`` (...) float32; ``point`` (..., 3) float32;
-    ``normal`` (..., 3) float32 when ``normals``; ``labels`` (...) uint8 when ``labels`` and
-    the field has a label head; ``rgb`` (..., 3) float32 when ``rgb``.
+    Returns numpy arrays: ``depth``, ``median_depth``, ``opacity`` (...) float32; ``point``
+    (..., 3) float32; ``normal`` (..., 3) float32 when ``normals``; ``labels`` (...) uint8
+    when ``labels`` and the field has a label head; ``rgb`` (..., 3) float32 when ``rgb``.
 
     ``normal_method``: `nerf.normals`' ``labelled`` (each ray's object's own grid; a field
     without a label head falls back to ``smoothed``) or ``smoothed``;
@@ -357,6 +365,7 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     heavy = max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
     n = o.shape[0]
     depth = np.empty(n, np.float32)
+    median = np.empty(n, np.float32)
     opacity = np.empty(n, np.float32)
     point = np.empty((n, 3), np.float32)
     normal = np.empty((n, 3), np.float32)
@@ -369,9 +378,10 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
                cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
                per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
-               tau_q, o, d, depth, opacity, point, normal, lab, colour)
-    out = {"depth": depth.reshape(lead), "opacity": opacity.reshape(lead),
-           "point": point.reshape(lead + (3,))}
+               tau_q, surface_tau(MEDIAN_OPACITY), o, d, depth, median, opacity, point,
+               normal, lab, colour)
+    out = {"depth": depth.reshape(lead), "median_depth": median.reshape(lead),
+           "opacity": opacity.reshape(lead), "point": point.reshape(lead + (3,))}
     if normals:
         out["normal"] = normal.reshape(lead + (3,))
     if labels and field.has_labels:

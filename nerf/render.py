@@ -19,6 +19,11 @@ Outputs per ray:
     error, expected -> surface: tuning scene 29.65 -> 30.03 dB (5.9 -> 4.1 deg), hidden
     scene 33.67 -> 34.59 (6.6 -> 4.9 deg), the quick preset's NeRFs 20.88 -> 21.01
     (photometric) and 28.96 -> 29.55 (depth-supervised);
+- ``median_depth`` [N] (inference): the same at opacity ``MEDIAN_OPACITY``, 1/2 (nerfstudio's
+  median depth, exact within a sample): the unbiased edge between what a ray mostly hits
+  and what lies behind it. Prior ``shapes`` decides from it which shape was hit: on the tuning
+  scene 38.63 dB (the expected distance), 37.88 (the surface, which grows every object by
+  its skin) and 39.64 (the median);
 - ``normal`` [N, 3] (on request): unit world normals, 0 where opacity <
   ``DEPTH_MIN_OPACITY``; `render_rays` and ``normal_method="samples"`` average the unit
   -grad(sigma) of the samples by weight, `render_flat` / `render_camera` by default take
@@ -61,6 +66,7 @@ from nerf.volrend import accumulate, distortion, render_weights, surface_distanc
 
 DEPTH_MIN_OPACITY = 0.01
 SURFACE_OPACITY = 0.3  # inference: depth is where a ray's opacity reaches this (see above)
+MEDIAN_OPACITY = 0.5   # inference: median_depth is where it reaches this (see above)
 CHUNK = 1 << 16
 RENDER_WEIGHT_THRESHOLD = 1e-3  # inference: lighter samples get no colour
 RENDER_OCC_THRESHOLD = 3e-2     # inference: occupied above this one-step opacity
@@ -156,10 +162,12 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
     (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
     normal. ``depth`` is where the opacity reaches ``surface_opacity`` (0: the expected
-    distance on every ray; see the module docstring). Returns rgb, opacity, depth (and
-    normal; and ``label_probs`` for a field with a label head when ``labels``).
+    distance on every ray; see the module docstring), ``median_depth`` where it reaches
+    ``MEDIAN_OPACITY``. Returns rgb, opacity, depth, median_depth (and normal; and
+    ``label_probs`` for a field with a label head when ``labels``).
     """
     tau_q = surface_tau(surface_opacity)
+    tau_m = surface_tau(MEDIAN_OPACITY)
     labels = labels and field.has_labels
     n, dev = rays_o.shape[0], rays_o.device
     rgb = torch.zeros(n, 3, device=dev)
@@ -169,6 +177,7 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     lsum = torch.zeros(n, max(field.n_labels - 1, 0), device=dev)
     tau_sum = torch.zeros(n, dtype=torch.float64, device=dev)
     t_surf = torch.full((n,), -1.0, dtype=torch.float64, device=dev)
+    t_med = torch.full((n,), -1.0, dtype=torch.float64, device=dev)
     alive = torch.arange(n, device=dev)
     lo, n_seg = 0, None
     thr = (max(field.config.weight_threshold, RENDER_WEIGHT_THRESHOLD)
@@ -189,6 +198,9 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                 tq = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive], tau_q)
                 got = tq >= 0.0
                 t_surf[alive[got]] = tq[got]
+            tm = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive], tau_m)
+            got = tm >= 0.0
+            t_med[alive[got]] = tm[got]
             heavy = w > thr
             if bool(heavy.any()):
                 colour, _, *probs = field.colour(cidx[heavy], cw[heavy], rays_d[gi[heavy]],
@@ -205,8 +217,9 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
         alive = alive[torch.exp(-tau_sum[alive]) >= t_stop]
     fg = opacity > DEPTH_MIN_OPACITY
     depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
+    median = torch.where(fg & (t_med >= 0.0), t_med.to(depth.dtype), depth)
     depth = torch.where(fg & (t_surf >= 0.0), t_surf.to(depth.dtype), depth)
-    out = {"rgb": rgb, "opacity": opacity, "depth": depth}
+    out = {"rgb": rgb, "opacity": opacity, "depth": depth, "median_depth": median}
     if labels:
         out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], lsum], -1)
     if normals:
@@ -278,7 +291,7 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
     return {k: torch.cat(v, 0) for k, v in parts.items()}
 
 
-OUTPUTS = ("rgb", "depth", "opacity", "normal", "labels")
+OUTPUTS = ("rgb", "depth", "median_depth", "opacity", "normal", "labels")
 
 
 def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
@@ -299,7 +312,8 @@ def render_camera(field: RadianceField, camera: Camera, k: int = 1, *,
     the opacity is below ``DEPTH_MIN_OPACITY``), and for a field with a label head
     ``labels`` (h*k, w*k) uint8 object ids (0 where the opacity is below
     ``LABEL_MIN_OPACITY``). ``depth`` is where the opacity reaches ``surface_opacity`` (0:
-    the expected distance; see the module docstring).
+    the expected distance; see the module docstring), ``median_depth`` (h*k, w*k) where it
+    reaches ``MEDIAN_OPACITY``.
     Box-average with `core.cameras.box_downsample` for pixel values.
     """
     wanted = OUTPUTS
@@ -339,8 +353,8 @@ def render_camera_torch(field: RadianceField, camera: Camera, k: int = 1, *,
                           normal_blur=normal_blur, surface_opacity=surface_opacity)
     finally:
         torch.set_num_threads(threads)
-    shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "opacity": (hk, wk),
-              "normal": (hk, wk, 3)}
+    shapes = {"rgb": (hk, wk, 3), "depth": (hk, wk), "median_depth": (hk, wk),
+              "opacity": (hk, wk), "normal": (hk, wk, 3)}
     maps = {key: out[key].reshape(shp).cpu().numpy().astype(np.float32)
             for key, shp in shapes.items()}
     if "label_probs" in out:

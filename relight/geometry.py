@@ -138,15 +138,18 @@ class Nerf:
 
         # geometry only: the fused density march, no colour (nerf/geometry_march.py); the
         # colour too (the same march) when the normals are refined by it
-        want = ("depth", "opacity", "normal", "labels") if prior == "none" else ("depth",
-                                                                                 "opacity")
+        # prior shapes decides from the median depth which shape a ray hit; the others place
+        # the point at the surface (nerf.render's depth)
+        want = (("depth", "opacity", "normal", "labels") if prior == "none" else
+                ("median_depth", "opacity") if prior == "shapes" else ("depth", "opacity"))
         if capture is not None:
             _check_capture(prior, capture)
             want += ("rgb",)
         if prior == "none":
             self.check(prior)
         out = nerf.render_camera(self.model(), camera, k=k, outputs=want)
-        maps = {"depth": _numpy(out["depth"]), "opacity": _numpy(out["opacity"])}
+        maps = {"depth": _numpy(out["median_depth" if prior == "shapes" else "depth"]),
+                "opacity": _numpy(out["opacity"])}
         if prior == "none":
             maps["normal"] = _numpy(out["normal"])
             maps["labels"] = np.asarray(_numpy(out["labels"]), dtype=np.uint8)

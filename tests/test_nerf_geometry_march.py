@@ -16,6 +16,7 @@ from nerf.geometry_march import march_geometry
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
+    MEDIAN_OPACITY,
     SURFACE_OPACITY,
     render_camera,
     render_camera_torch,
@@ -91,7 +92,7 @@ def test_slab_depth_and_opacity_are_the_hand_worked_series():
     assert abs(_slab_answer(field, alpha, ka - 1, kb - 1)[0] - low["depth"][0]) < 1e-5
 
 
-@pytest.mark.parametrize("q", [SURFACE_OPACITY, 0.5, 0.9])
+@pytest.mark.parametrize("q", [SURFACE_OPACITY, MEDIAN_OPACITY, 0.9])
 def test_slab_surface_is_where_the_opacity_reaches_the_surface_opacity(q):
     # the default depth: inside the first, second and sixth of the slab's samples, the
     # same in the kernel and the torch renderer
@@ -108,6 +109,11 @@ def test_slab_surface_is_where_the_opacity_reaches_the_surface_opacity(q):
     assert abs(expected - surface) > 1e-2
     if q == SURFACE_OPACITY:
         assert np.all(march_geometry(field, o, d)["depth"] == out["depth"])
+    # the median depth: the same at opacity 1/2, whatever the depth's own opacity
+    median = _slab_answer(field, alpha, ka, kb, surface_opacity=MEDIAN_OPACITY)[3]
+    assert np.max(np.abs(out["median_depth"] - median)) < 1e-5
+    assert np.max(np.abs(ref["median_depth"].numpy() - median)) < 1e-5
+    assert (q == MEDIAN_OPACITY) == bool(abs(median - surface) < 1e-9)
 
 
 def test_a_ray_below_the_surface_opacity_keeps_its_expected_distance():
@@ -118,6 +124,7 @@ def test_a_ray_below_the_surface_opacity_keeps_its_expected_distance():
     assert n == 2 and DEPTH_MIN_OPACITY < op < SURFACE_OPACITY
     out = march_geometry(field, o, d)
     assert np.max(np.abs(out["depth"] - expected)) < 1e-5
+    assert np.max(np.abs(out["median_depth"] - expected)) < 1e-5
     ref = render_flat(field, o, d, labels=False)
     assert np.max(np.abs(ref["depth"].numpy() - expected)) < 1e-5
 
@@ -198,6 +205,9 @@ def test_agrees_with_the_torch_renderer_on_a_labelled_field():
     assert fg.sum() > 300 and (ref["labels"] > 1).any() and (ref["labels"] == 1).any()
     assert np.max(np.abs(fast["opacity"] - ref["opacity"])) < 1e-4
     assert np.max(np.abs(fast["depth"] - ref["depth"])) < 1e-4
+    med = render_camera(field, cam, 1, outputs="median_depth")["median_depth"]
+    assert np.max(np.abs(med - ref["median_depth"])) < 1e-4
+    assert np.max(np.abs(med - fast["depth"])) > 1e-3  # twin: the surface is in front of it
     cos = (fast["normal"][fg] * ref["normal"][fg]).sum(-1)
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.1
     assert np.mean(fast["labels"] == ref["labels"]) > 0.999

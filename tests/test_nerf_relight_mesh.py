@@ -14,10 +14,10 @@ Measured 2026-12-20 02:25 UTC with the depth at the surface (`nerf.render.SURFAC
 the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
 distance as the depth, 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors
 (`nerf.config.PRIORS`: the training cut, the view-dependence penalty and the density TV) and
-the ``labelled`` normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the issue's limit is
-90 s; 900 steps took 85.2-88.6 s, too close to it, for 24.02 and 15.62 dB; 1500 steps 29.89
-and 15.21 dB). With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15 dB; before the priors
-(2026-12-16): 23.90 and 15.03 dB.
+the ``labelled`` normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the
+issue's limit is 90 s; 900 steps took 85.2-88.6 s, too close to it, for 24.02 and 15.62 dB;
+1500 steps 29.89 and 15.21 dB). With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15
+dB; before the priors (2026-12-16): 23.90 and 15.03 dB.
 """
 
 from __future__ import annotations

@@ -58,6 +58,8 @@ def fake_nerf(monkeypatch, tmp_path):
         g = cf.shade_rays(SCENE, o, d)
         out = {"rgb": np.zeros((*g["mask"].shape, 3), np.float32),
                "depth": g["depth"].astype(np.float32),
+               # the median a little behind the surface where something is hit
+               "median_depth": np.where(g["mask"] > 0, g["depth"] + 0.01, 0.0).astype(np.float32),
                "opacity": (g["mask"] > 0).astype(np.float32),
                "normal": g["normal"].astype(np.float32)}
         if state["labels"]:
@@ -90,6 +92,10 @@ def test_nerf_source_prior_none(fake_nerf):
     assert set(shapes) == {"depth", "opacity"}
     maps = src.maps(CAM, 2, "none")
     assert set(maps) == {"depth", "opacity", "normal", "labels"}
+    # prior shapes decides what was hit from the median depth, the others take the surface
+    hit = maps["depth"] > 0
+    np.testing.assert_allclose(shapes["depth"][hit], maps["depth"][hit] + 0.01, atol=1e-6)
+    np.testing.assert_array_equal(src.maps(CAM, 2, "centre")["depth"], maps["depth"])
     assert maps["labels"].dtype == np.uint8 and maps["normal"].shape == (32, 40, 3)
     light = SCENE.light.position
     vis = src.visibility(CAM, 2, maps, light)

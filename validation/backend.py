@@ -273,13 +273,14 @@ class RealBackend:
         return nerf.load_checkpoint(path)
 
     def render_nerf(self, model, camera: Camera, k: int) -> dict[str, np.ndarray]:
-        """{"depth", "opacity": (h*k, w*k), "normal": (h*k, w*k, 3) and, with a label head,
-        "labels": (h*k, w*k)} from the fused density march (no colour), and "rgb" (h, w, 3):
-        the NeRF's colour with one ray a pixel, at pixel centres, as NeRFs are evaluated."""
+        """{"depth", "median_depth", "opacity": (h*k, w*k), "normal": (h*k, w*k, 3) and, with
+        a label head, "labels": (h*k, w*k)} from the fused density march (no colour), and
+        "rgb" (h, w, 3): the NeRF's colour with one ray a pixel, at pixel centres, as NeRFs
+        are evaluated."""
         import nerf
 
-        out = nerf.render_camera(model, camera, k=k,
-                                 outputs=("depth", "opacity", "normal", "labels"))
+        out = nerf.render_camera(model, camera, k=k, outputs=(
+            "depth", "median_depth", "opacity", "normal", "labels"))
         out["rgb"] = nerf.render_camera(model, camera, k=1, outputs=("rgb",))["rgb"]
         return {n: _numpy(v) for n, v in out.items()}
 

@@ -86,7 +86,10 @@ def geometry_input(case: Case, ctx: Context) -> tuple[dict[str, np.ndarray] | No
     sec = float(maps["seconds"])
     if case.geometry == "oracle":
         return {"depth": noisy(maps["depth"], case.depth_noise)}, sec
-    geo = {"depth": maps["depth"], "opacity": maps["opacity"]}
+    # prior shapes decides from the median depth which shape was hit (nerf.render)
+    depth = maps["median_depth" if case.prior == "shapes" and "median_depth" in maps else
+                 "depth"]
+    geo = {"depth": depth, "opacity": maps["opacity"]}
     for n in ("normal", "labels"):
         if n in maps:
             geo[n] = maps[n]

@@ -101,7 +101,8 @@ class Geometry:
                     "cpu_seconds": np.array(time.process_time() - c0)}
         out = self.backend.render_nerf(self.models[source], camera, k)
         sec, cpu = time.perf_counter() - t0, time.process_time() - c0
-        maps = {n: np.asarray(out[n], np.float32) for n in ("depth", "opacity")}
+        maps = {n: np.asarray(out[n], np.float32) for n in ("depth", "median_depth", "opacity")
+                if n in out}
         if "normal" in out:
             maps["normal"] = np.asarray(out["normal"], np.float32)
         if "labels" in out:
