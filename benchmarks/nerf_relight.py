@@ -185,7 +185,7 @@ class Views:
 
         ren = ReferenceRenderer(scene)
         self.k, self.cams, self.conds, self.src = k, cams, conds, src
-        self.geo, self.truth, self.maps, self.refined = [], [], [], []
+        self.geo, self.truth, self.maps, self.refined, self.snap = [], [], [], [], []
         self.render_s = {"none": [], "depth": [], "refined": []}
         for cam in cams:
             self.geo.append(ren.render(cam.scaled(k), k=1, components=("depth", "normal", "mask")))
@@ -203,8 +203,8 @@ class Views:
             t = time.perf_counter()
             self.maps.append(src.maps(cam, k, "none"))
             self.render_s["none"].append(time.perf_counter() - t)
-            t = time.perf_counter()
-            src.maps(cam, k, "shapes")
+            t = time.perf_counter()  # prior shapes' depth: the median (what a ray hits)
+            self.snap.append(src.maps(cam, k, "shapes"))
             self.render_s["depth"].append(time.perf_counter() - t)
             t = time.perf_counter()  # the capture scene (the one trained on) refines them
             self.refined.append(src.maps(cam, k, "none", capture=scene))
@@ -248,7 +248,8 @@ def relight_views(v: Views, prior: str, variant=None, refined: bool = False) -> 
                 else:
                     kw = variant(i, cam, o, d, maps, geo, sc)
             else:
-                kw = {"depth": maps["depth"], "opacity": maps["opacity"]}
+                m = v.snap[i] if prior == "shapes" else maps
+                kw = {"depth": m["depth"], "opacity": m["opacity"]}
             out = relight.relight(sc, o, d, method="exact", prior=prior, supersample=v.k,
                                   **{n: kw[n] for n in ("depth", "opacity", "normal",
                                                         "labels", "visibility") if n in kw})
