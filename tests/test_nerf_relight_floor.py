@@ -8,7 +8,7 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 02:25 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
+Measured 2026-12-20 01:40 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
 the same checkpoint, re-scored): 23.05 dB; depth x 1.05: 17.26 dB; capture shading 23.09,
 against a wrong light 22.27 dB. Before, with the expected distance as the depth, 2026-12-19
 23:15 UTC (load 1, alone), with the NeRF's priors and the ``labelled`` normals: 22.95 dB;
@@ -113,7 +113,7 @@ def test_depth_five_percent_long_falls_below_floor(relit):
 def test_capture_shading_refines_the_normals(relit):
     """The normals refined by the field's colour under the capture light (given besides: the
     capture scene's light, ambient and materials) do no harm on this short NeRF (its gain is
-    measured on 5000-step NeRFs by `benchmarks/nerf_relight.py`: +0.9 to +1.9 dB); twin: the
+    measured on 5000-step NeRFs by `benchmarks/nerf_relight.py`: +1.2 to +2.2 dB); twin: the
     same refinement against a capture light that was not the one used costs over 0.3 dB, so
     the fit does follow the light."""
     plain = relit_psnr(relit)

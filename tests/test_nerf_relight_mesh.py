@@ -10,7 +10,7 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 02:25 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
+Measured 2026-12-20 01:40 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
 the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
 distance as the depth, 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors
 (`nerf.config.PRIORS`: the training cut, the view-dependence penalty and the density TV) and
