@@ -6,9 +6,10 @@ A provider's ``maps(view)`` returns, for the view's pixel-centre rays (h, w):
 (0 nothing, 1 sphere, 2 plane) or None when the source has none; optionally ``stride``
 (int): only every stride-th row and column was rendered (default 1).
 
-- `NerfMaps` (``nerf:CKPT``, the real path): the NeRF's depth and its label head's ids at the
-  fully covered pixels (`nerf.render.render_flat`); a checkpoint without a label head gives
-  normals and no labels instead (the fit then labels points from geometry, and says so).
+- `NerfMaps` (``nerf:CKPT``, the real path): the NeRF's depth (its expected termination
+  distance) and its label head's ids at the fully covered pixels (`nerf.render.render_flat`);
+  a checkpoint without a label head gives normals and no labels instead (the fit then labels
+  points from geometry, and says so).
 - `DatasetExtras` (``extras``, a control): the dataset's own depth EXR, normal EXR and label
   map beside each PNG (``<stem>_depth.exr``, ``<stem>_normal.exr``, ``<stem>_label.png`` or
   ``<stem>_mask.exr``): ground-truth geometry, to tell the fit's own error from the NeRF's.
@@ -101,7 +102,12 @@ class NerfMaps:
         threads = torch.get_num_threads()
         torch.set_num_threads(RENDER_THREADS)
         try:
-            out = render_flat(fld, o[sel], d[sel], normals=not labelled, labels=labelled)
+            # the expected distance, not nerf.render's surface: the fit was built on it, and
+            # on the quick preset's RGBA NeRF its relit composite is 45.8 / 47.1 dB (worst /
+            # mean) from it against 40.8 / 42.7 from the surface and 41.1 / 43.3 from the
+            # median (python -m benchmarks.fit --scenes --data D --ckpt M, 2026-12-20)
+            out = render_flat(fld, o[sel], d[sel], normals=not labelled, labels=labelled,
+                              surface_opacity=0.0)
         finally:
             torch.set_num_threads(threads)
         opacity = out["opacity"].cpu().numpy()
