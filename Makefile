@@ -32,9 +32,12 @@ screenshot: $(DEV_STAMP)
 	[ -f out/quick/report.html ] || $(MAKE) report
 	$(PY) scripts/screenshot.py --html out/quick/report.html --out docs/report.png
 
+# The tests on TEST_WORKERS processes (pytest-xdist), whole files to one process so a module's
+# fixture (a trained NeRF) is built once; 1 runs them in this process.
+TEST_WORKERS ?= 2
 test: $(DEV_STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 lint: $(DEV_STAMP)
 	$(PY) -m ruff check .
