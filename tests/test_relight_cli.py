@@ -146,7 +146,8 @@ def test_cli_prior_centre_from_oracle_depth(cams):
 
 def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     """``nerf:CKPT`` loads the checkpoint once (lazily) and asks `nerf.render_camera` for
-    depth and opacity at sub-sample resolution; a stand-in module records the calls."""
+    the median depth and opacity (prior ``shapes``, the default) at sub-sample resolution; a
+    stand-in module records the calls."""
     import types
 
     from relight.geometry import parse_geometry
@@ -154,12 +155,14 @@ def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     calls = []
     scene = Scene()
 
-    def render_camera(model, camera, k=1, **kwargs):
-        calls.append(("render", model, camera.name, k))
+    def render_camera(model, camera, k=1, outputs=None, **kwargs):
+        calls.append(("render", model, camera.name, k, tuple(outputs)))
         o, d = camera.rays(k)
         depth = cf.shade_rays(scene, o, d)["depth"].astype(np.float32)
-        return {"rgb": np.zeros((*depth.shape, 3), np.float32), "depth": depth,
-                "opacity": (depth > 0).astype(np.float32)}
+        out = {"rgb": np.zeros((*depth.shape, 3), np.float32), "median_depth": depth,
+               "depth": np.where(depth > 0, depth - 0.01, 0.0).astype(np.float32),
+               "opacity": (depth > 0).astype(np.float32)}
+        return {n: out[n] for n in outputs}
 
     fake = types.ModuleType("nerf")
     fake.load_checkpoint = lambda path: calls.append(("load", str(path))) or "model"
@@ -172,8 +175,8 @@ def test_nerf_geometry_source_calls_the_nerf_api(tmp_path, monkeypatch):
     for _ in range(2):
         maps = src.maps(cam, 2)
         assert maps["depth"].shape == maps["opacity"].shape == (24, 32)
-    assert calls == [("load", str(ckpt)), ("render", "model", "r_0", 2),
-                     ("render", "model", "r_0", 2)]
+    want_call = ("render", "model", "r_0", 2, ("median_depth", "opacity"))
+    assert calls == [("load", str(ckpt)), want_call, want_call]
     o, d = cam.rays(2)
     got = relight.relight(scene, o, d, supersample=2, **maps)
     want = relight.relight(scene, o, d, supersample=2)
