@@ -139,7 +139,8 @@ class Nerf:
         # geometry only: the fused density march, no colour (nerf/geometry_march.py); the
         # colour too (the same march) when the normals are refined by it
         # prior shapes decides from the median depth which shape a ray hit; the others place
-        # the point at the surface (nerf.render's depth)
+        # the point at the surface (nerf.render's depth); validation.evaluate.geometry_input
+        # makes the same choice for the matrix
         want = (("depth", "opacity", "normal", "labels") if prior == "none" else
                 ("median_depth", "opacity") if prior == "shapes" else ("depth", "opacity"))
         if capture is not None:

@@ -86,7 +86,9 @@ def geometry_input(case: Case, ctx: Context) -> tuple[dict[str, np.ndarray] | No
     sec = float(maps["seconds"])
     if case.geometry == "oracle":
         return {"depth": noisy(maps["depth"], case.depth_noise)}, sec
-    # prior shapes decides from the median depth which shape was hit (nerf.render)
+    # prior shapes decides from the median depth which shape was hit (nerf.render), as
+    # relight.geometry.Nerf.maps does; a backend whose maps have no median (the tests' stand-in
+    # backends) gives its depth
     depth = maps["median_depth" if case.prior == "shapes" and "median_depth" in maps else
                  "depth"]
     geo = {"depth": depth, "opacity": maps["opacity"]}
