@@ -194,11 +194,10 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
             w_local, _ = render_weights(tau, s.ray_idx, m)
             w = w_local * torch.exp(-tau_sum[alive][s.ray_idx]).to(w_local.dtype)
             gi = alive[s.ray_idx]  # global ray index of each sample
-            if tau_q > 0.0:
-                tq = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive], tau_q)
-                got = tq >= 0.0
-                t_surf[alive[got]] = tq[got]
-            tm = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive], tau_m)
+            tq, tm = surface_distance(tau, s.t, s.delta, s.ray_idx, m, tau_sum[alive],
+                                      (tau_q, tau_m))
+            got = tq >= 0.0
+            t_surf[alive[got]] = tq[got]
             got = tm >= 0.0
             t_med[alive[got]] = tm[got]
             heavy = w > thr

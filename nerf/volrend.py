@@ -75,22 +75,25 @@ def surface_distance(tau: Tensor,  # [S] optical thickness sigma * delta >= 0
                      ray_idx: Tensor,  # [S] long, sorted, in [0, n_rays)
                      n_rays: int,
                      tau_before: Tensor,  # [n_rays] float64 optical depth before these samples
-                     tau_q: float) -> Tensor:
-    """[n_rays] float64: the distance at which each ray's optical depth reaches ``tau_q``
-    (its opacity 1 - exp(-tau_q)), -1 where it does not within these samples.
+                     tau_levels: tuple[float, ...]) -> Tensor:
+    """[len(tau_levels), n_rays] float64: the distance at which each ray's optical depth
+    reaches each level (its opacity 1 - exp(-level)), -1 where it does not within these
+    samples (always for a level 0).
 
     A sample's density is constant over its interval [t - delta / 2, t + delta / 2], so the
-    optical depth grows linearly across it and the crossing is exact: t + ((tau_q - before)
-    / tau - 1/2) delta in the one sample with before < tau_q <= before + tau."""
+    optical depth grows linearly across it and the crossing is exact: t + ((level - before)
+    / tau - 1/2) delta in the one sample with before < level <= before + tau. The per-ray
+    running optical depth is summed once for every level."""
     t64 = tau.to(torch.float64)
     before = tau_before.to(torch.float64)[ray_idx] + _exclusive_segment_cumsum(tau, ray_idx,
                                                                               n_rays)
-    hit = (before < tau_q) & (before + t64 >= tau_q)
-    out = torch.full((n_rays,), -1.0, dtype=torch.float64, device=tau.device)
-    if bool(hit.any()):
-        dl = delta[hit] if isinstance(delta, Tensor) else delta
-        frac = (tau_q - before[hit]) / t64[hit]
-        out[ray_idx[hit]] = t[hit].to(torch.float64) + (frac - 0.5) * dl
+    out = torch.full((len(tau_levels), n_rays), -1.0, dtype=torch.float64, device=tau.device)
+    for i, level in enumerate(tau_levels):
+        hit = (before < level) & (before + t64 >= level)
+        if bool(hit.any()):
+            dl = delta[hit] if isinstance(delta, Tensor) else delta
+            frac = (level - before[hit]) / t64[hit]
+            out[i, ray_idx[hit]] = t[hit].to(torch.float64) + (frac - 0.5) * dl
     return out
 
 
