@@ -55,3 +55,12 @@ def to_numpy(x: Any, name: str) -> tuple[np.ndarray, Kind]:
     if a.dtype.kind not in "fiub":
         raise ValueError(f"{name}: expected a numeric array, got dtype {a.dtype}")
     return a, Kind()
+
+
+def readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (no copy). Numba types a read-only array apart from a
+    writable one and compiles a kernel variant for each; the kernels' inputs go in as
+    read-only views, so whether a caller's array was writable compiles nothing new."""
+    v = a.view()
+    v.flags.writeable = False
+    return v

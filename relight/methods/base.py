@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit, prange
 
 from core.scene import Scene
+from relight.arrays import readonly
 from relight.intersect import unit
 from relight.jit import KERNEL, SCALAR
 from relight.methods.store import add, store, store_sample
@@ -187,10 +188,11 @@ class KernelMethod:
         prm[INV_SAMPLES] = 1.0 / (k * k)
         dummy = np.zeros((1, 1), d.dtype)
 
-        def get(key, fallback):
+        def get(key, fallback):  # read-only, as o and d: one kernel variant per dtype
             v = maps.get(key)
-            return fallback if v is None else v
+            return readonly(fallback if v is None else v)
 
+        o, d = readonly(o), readonly(d)
         args = (get("depth", dummy), get("opacity", dummy),
                 get("normal", np.zeros((1, 1, 3), d.dtype)),
                 get("labels", np.zeros((1, 1), np.uint8)), get("visibility", dummy),

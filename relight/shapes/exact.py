@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from core.scene import Scene
+from relight.arrays import readonly
 from relight.shapes.bvh import STACK
 from relight.shapes.jit import CALLED, KERNEL
 from relight.shapes.pack import pack_scene
@@ -129,8 +130,8 @@ def cast_kernel(o, d, sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_
 def cast(scene: Scene, rays_o, rays_d) -> tuple[np.ndarray, np.ndarray]:
     """First hits of (H, W, 3) rays: (mask (H, W) uint8 object ids, depth (H, W) float32)."""
     dtype = np.float32 if np.asarray(rays_d).dtype == np.float32 else np.float64
-    o = np.ascontiguousarray(rays_o, dtype=dtype)
-    d = np.ascontiguousarray(rays_d, dtype=dtype)
+    o = readonly(np.ascontiguousarray(rays_o, dtype=dtype))
+    d = readonly(np.ascontiguousarray(rays_d, dtype=dtype))
     p = pack_scene(scene)
     b = p.bvh
     mask = np.zeros(d.shape[:2], np.uint8)
@@ -153,18 +154,22 @@ def render_exact(scene: Scene, rays_o, rays_d, k: int = 1,
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 64:
         raise ValueError(f"supersample: expected an integer k in [1, 64], got {k!r}")
     dtype = np.float32 if np.asarray(rays_d).dtype == np.float32 else np.float64
-    o = np.ascontiguousarray(rays_o, dtype=dtype)  # read as given, computed in float64
-    d = np.ascontiguousarray(rays_d, dtype=dtype)
+    # read as given (read-only views: one kernel variant per dtype), computed in float64
+    o = readonly(np.ascontiguousarray(rays_o, dtype=dtype))
+    d = readonly(np.ascontiguousarray(rays_d, dtype=dtype))
     if d.ndim != 3 or d.shape[-1] != 3 or o.shape != d.shape or d.shape[0] % k \
             or d.shape[1] % k:
         raise ValueError(f"rays_d: expected (h*{k}, w*{k}, 3) rays matching rays_o, got "
                          f"{d.shape} and {o.shape}")
     p = pack_scene(scene)
     hh, ww = d.shape[0] // k, d.shape[1] // k
-    if out is None:
-        out = {c: np.zeros((hh, ww, 3), np.float32)
+    fresh = out is None
+    if fresh:
+        # shaded in the rays' dtype, as `relight.api.allocate`'s arrays are, then returned as
+        # float32: one compiled kernel variant per ray dtype (each compiles in about 95 s)
+        out = {c: np.zeros((hh, ww, 3), dtype)
                for c in ("ambient", "diffuse", "specular", "composite")}
-        out["shadow"] = np.zeros((hh, ww), np.float32)
+        out["shadow"] = np.zeros((hh, ww), dtype)
         out["mask"] = np.zeros((hh, ww), np.uint8)
     else:
         out = dict(out)
@@ -175,4 +180,7 @@ def render_exact(scene: Scene, rays_o, rays_d, k: int = 1,
            b.hi, b.first, b.count, b.v0, b.e1, b.e2, p.tri_obj, p.tri_n, out["ambient"],
            out["diffuse"], out["specular"], out["composite"], out["shadow"], out["mask"],
            out["depth"], out["normal"])
+    if fresh:
+        out = {c: v if c == "mask" else v.astype(np.float32, copy=False)
+               for c, v in out.items()}
     return out
