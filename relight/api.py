@@ -29,7 +29,7 @@ import numpy as np
 
 from core.scene import Scene
 from relight import methods
-from relight.arrays import Kind, readonly, to_numpy
+from relight.arrays import Kind, to_numpy
 from relight.checks import finite_range
 from relight.params import ANALYTIC, PRIORS, n_labels
 
@@ -119,7 +119,7 @@ def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
     if d.ndim != 3:  # any (..., 3) batch becomes one row of rays
         o, d = o.reshape(1, -1, 3), d.reshape(1, -1, 3)
         out = {n: a.reshape(1, -1, *a.shape[len(lead):]) for n, a in out.items()}
-    return readonly(o), readonly(d), {n: readonly(a) for n, a in out.items()}, lead, kind
+    return o, d, out, lead, kind
 
 
 PRIOR_INPUTS = ("normal", "labels", "visibility")
