@@ -18,7 +18,7 @@ composites the same quantities:
   the opacity is at most ``DEPTH_MIN_OPACITY``; ``median_depth`` (...): the same at opacity
   ``MEDIAN_OPACITY`` (1/2: what the ray mostly hits);
 - ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
-- ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred one-step
+- ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred solid
   opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
   no label, a field without a label head, or on request) at ``point``, unit, 0 where the
   opacity is at most ``DEPTH_MIN_OPACITY``;
