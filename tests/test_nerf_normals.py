@@ -1,4 +1,5 @@
-"""`nerf.normals.thickness` (volume over area), which sets each object's ``labelled`` blur."""
+"""`nerf.normals`: the thickness (volume over area) that sets each object's ``labelled`` blur,
+and the solid opacity the normals blur."""
 
 from __future__ import annotations
 
@@ -29,3 +30,61 @@ def test_thickness_of_a_ball_and_a_tube():
     # twin: a ball of half the radius reads half as thick
     small = _soft(p.norm(dim=-1) - 6.0)
     assert math.isclose(thickness(small) / thickness(ball), 0.5, rel_tol=0.12)
+
+
+def _ball_with_a_soft_side(res: int = 49):
+    """A ball of radius 0.5 in a 2-wide box whose density, behind a skin that stops rays
+    alike all round, grows at once on its x < 0 side (a step's opacity 1 half a voxel in) but
+    slowly on its x > 0 side (a step's opacity 0.55 for the first 3 voxels), as the NeRFs grow
+    it on a sphere's lit side (`nerf.normals`' module docstring)."""
+    from nerf.bounds import Box
+    from nerf.config import NerfConfig
+    from nerf.field import RadianceField
+
+    field = RadianceField(Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)),
+                          NerfConfig(res=res, coarse_levels=0, upsample_at=()))
+    ax = [torch.arange(n, dtype=torch.float32) * field.voxel - 1.0 for n in field.shape]
+    p = torch.stack(torch.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3)
+    inside = (0.5 - p.norm(dim=-1)) / field.voxel  # voxels under the surface
+    soft = torch.sigmoid(p[:, 0] / 0.1)  # 0 on the x < 0 side, 1 on the x > 0 side
+    step_sigma = -math.log(1 - 0.55) / field.config.step_ratio  # a step's opacity 0.55
+    sigma = torch.where(inside < 0, 1e-9, torch.where(
+        inside < 3, (1 - soft) * 40.0 + soft * step_sigma, 40.0))
+    with torch.no_grad():
+        field.density.copy_((torch.log(sigma) - field.shift)[:, None])
+    return field
+
+
+def _sphere_points(n: int = 400, r: float = 0.5, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    v = torch.randn(n, 3, generator=g)
+    v = v / v.norm(dim=-1, keepdim=True)
+    return v[v[:, 2].abs() < 0.7] * r  # away from the poles
+
+
+def test_solid_opacity_normals_ignore_how_the_density_grows_behind_the_surface():
+    """The blurred solid opacity's normal is radial on a ball whose skin is softer on one
+    side; the twin, a step's opacity blurred alike, leans toward that side."""
+    from nerf.grid import trilinear
+    from nerf.normals import _gradient, solid_opacity, unit
+
+    field = _ball_with_a_soft_side()
+    pts = _sphere_points()
+    radial = pts / pts.norm(dim=-1, keepdim=True)
+    tangent_x = torch.tensor([1.0, 0.0, 0.0]) - radial[:, :1] * radial
+    tangent_x = tangent_x / tangent_x.norm(dim=-1, keepdim=True)
+
+    def errors(length: float) -> tuple[float, float]:
+        g = _gradient(solid_opacity(field, length), 3.0)
+        n = unit(-trilinear(g, field.shape, field.to_voxel(pts)))
+        ang = torch.rad2deg(torch.arccos((n * radial).sum(-1).clamp(-1, 1)))
+        lean = torch.rad2deg(((n - radial) * tangent_x).sum(-1))  # toward +x, degrees
+        return float(ang.mean()), float(lean.mean())
+
+    solid, solid_lean = errors(8.0)
+    step, step_lean = errors(field.config.step_ratio)
+    print(f"solid {solid:.2f} deg (lean {solid_lean:.2f}), step {step:.2f} ({step_lean:.2f})")
+    # measured: solid 0.43 deg (lean 0.02), step 1.70 deg (lean 1.46; the x < 0 half leans
+    # little, so the mean over the ball is about half the soft side's)
+    assert solid < 0.7 and abs(solid_lean) < 0.3
+    assert step > 1.2 and step_lean > 1.0

@@ -8,7 +8,10 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 01:40 UTC with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
+Measured 2026-12-20 08:40 UTC with the normals blurring the solid opacity
+(`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.19 dB; depth x 1.05:
+17.27 dB; capture shading 23.16, against a wrong light 22.51 dB.
+Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
 the same checkpoint, re-scored): 23.05 dB; depth x 1.05: 17.26 dB; capture shading 23.09,
 against a wrong light 22.27 dB. Before, with the expected distance as the depth, 2026-12-19
 23:15 UTC (load 1, alone), with the NeRF's priors and the ``labelled`` normals: 22.95 dB;
@@ -34,8 +37,8 @@ from nerf.config import PRIORS
 STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 23.05  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.1      # 1.95 dB under it
+MEASURED_DB = 23.19  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.3      # 1.89 dB under it
 
 
 @pytest.fixture(scope="module")
