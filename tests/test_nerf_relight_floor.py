@@ -8,7 +8,7 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 08:40 UTC with the normals blurring the solid opacity
+Measured 2026-12-20 07:18 UTC with the normals blurring the solid opacity
 (`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.19 dB; depth x 1.05:
 17.27 dB; capture shading 23.16, against a wrong light 22.51 dB.
 Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;

@@ -10,7 +10,7 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 08:40 UTC with the normals blurring the solid opacity
+Measured 2026-12-20 07:18 UTC with the normals blurring the solid opacity
 (`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.40 dB; depth x 1.05: 16.62 dB.
 Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
 the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
