@@ -17,11 +17,12 @@ composites the same quantities:
   density is constant), sum_i w_i t_i / opacity on a ray whose opacity never does, 0 where
   the opacity is at most ``DEPTH_MIN_OPACITY``; ``median_depth`` (...): the same at opacity
   ``MEDIAN_OPACITY`` (1/2: what the ray mostly hits);
-- ``point`` (..., 3): ``o + depth * d``, where the normal is evaluated (``o`` where no hit);
+- ``point`` (..., 3): ``o + depth * d`` (``o`` where no hit);
 - ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred solid
   opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
-  no label, a field without a label head, or on request) at ``point``, unit, 0 where the
-  opacity is at most ``DEPTH_MIN_OPACITY``;
+  no label, a field without a label head, or on request) at the density's onset near the
+  depth (`nerf.normals.onset_distance`), unit, 0 where the opacity is at most
+  ``DEPTH_MIN_OPACITY``;
 - ``labels`` (...) uint8 (a field with a label head): argmax over ids 1.. of the label
   head's softmax composited over the samples heavier than the render weight threshold,
   0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel;
@@ -46,7 +47,14 @@ import torch
 from numba import njit, prange
 
 from nerf.field import MAX_LOG, RadianceField
-from nerf.normals import DEFAULT_METHOD, gradient_grids
+from nerf.normals import (
+    DEFAULT_METHOD,
+    ONSET_FROM,
+    ONSET_STEP,
+    ONSET_TO,
+    gradient_grids,
+    onset_log_sigma,
+)
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
@@ -77,6 +85,37 @@ def _corner(u, n):  # pragma: no cover - compiled
 def _cell(u, n):  # pragma: no cover - compiled
     """floor(u) clamped to [0, n - 1] (`nerf.sampler._cells`)."""
     return min(max(int(math.floor(u)), 0), n - 1)
+
+
+@njit(inline="always", cache=True)
+def _raw_at(raw, ux, uy, uz):  # pragma: no cover - compiled
+    """Trilinear raw density at voxel coordinates (ux, uy, uz) (`nerf.grid.trilinear`)."""
+    nx, ny, nz = raw.shape
+    i0, fx = _corner(ux, nx)
+    j0, fy = _corner(uy, ny)
+    k0, fz = _corner(uz, nz)
+    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+    return (gx * (gy * (gz * raw[i0, j0, k0] + fz * raw[i0, j0, k0 + 1])
+                  + fy * (gz * raw[i0, j0 + 1, k0] + fz * raw[i0, j0 + 1, k0 + 1]))
+            + fx * (gy * (gz * raw[i0 + 1, j0, k0] + fz * raw[i0 + 1, j0, k0 + 1])
+                    + fy * (gz * raw[i0 + 1, j0 + 1, k0] + fz * raw[i0 + 1, j0 + 1, k0 + 1])))
+
+
+@njit(inline="always", cache=True)
+def _onset(raw, level, o, d, dep, t_from, n_steps, h):  # pragma: no cover - compiled
+    """`nerf.normals.onset_distance` of one ray: ``o``, ``d`` in voxel units (d carries
+    1 / voxel, t in world units), ``level`` = `onset_log_sigma` - shift, the window from
+    ``dep + t_from`` in ``n_steps`` steps of ``h`` (world)."""
+    x0 = 0.0
+    for k in range(n_steps):
+        t = dep + t_from + k * h
+        x = _raw_at(raw, o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]) - level
+        if x >= 0.0:
+            if k == 0:
+                return dep
+            return t - h + min(max(-x0 / (x - x0), 0.0), 1.0) * h
+        x0 = x
+    return dep
 
 
 @njit(inline="always", cache=True)
@@ -113,15 +152,16 @@ def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
 @njit(parallel=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
            feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
-           heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, tau_m, rays_o,
-           rays_d, depth, median, opacity, point, normal, labels,
-           rgb):  # pragma: no cover - compiled
+           heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, tau_m,
+           onset_level, onset_from, onset_steps, onset_h, rays_o, rays_d, depth, median,
+           opacity, point, normal, labels, rgb):  # pragma: no cover - compiled
     """Fill depth, opacity (N,), point, normal, rgb (N, 3), labels (N,) uint8 for rays
     (N, 3); the label head is w1, b1, w2, b2, the colour head cw1, cb1, cw2, cb2. ``ggrid``
     (G, nx, ny, nz, 3): the gradient grids; a ray's normal is from grid 0, or with
     ``per_label`` from the grid of its label (0: none, the plain grid). ``tau_q`` > 0: the
     depth is where the optical depth reaches it (0: the expected distance); ``median`` (N,)
-    the same at ``tau_m``."""
+    the same at ``tau_m``. The normal is read at the density's onset (`_onset`: from
+    ``onset_from`` in ``onset_steps`` steps of ``onset_h``, world units around the depth)."""
     nx, ny, nz = raw.shape
     ox_n, oy_n, oz_n = occ.shape
     cx_n, cy_n, cz_n = occ_c.shape
@@ -267,9 +307,10 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
                         best, lab = lsum[q], q + 1
             if fg and has_normals:
                 gi = lab if per_label else 0
-                i0, fx = _corner((point[r, 0] - lo[0]) * inv_v, nx)
-                j0, fy = _corner((point[r, 1] - lo[1]) * inv_v, ny)
-                k0, fz = _corner((point[r, 2] - lo[2]) * inv_v, nz)
+                tn = _onset(raw, onset_level, o, d, dep, onset_from, onset_steps, onset_h)
+                i0, fx = _corner(o[0] + tn * d[0], nx)
+                j0, fy = _corner(o[1] + tn * d[1], ny)
+                k0, fz = _corner(o[2] + tn * d[2], nz)
                 gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
                 s = 0.0
                 for a in range(3):
@@ -378,7 +419,10 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
                cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
                per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
-               tau_q, surface_tau(MEDIAN_OPACITY), o, d, depth, median, opacity, point,
+               tau_q, surface_tau(MEDIAN_OPACITY),
+               float(onset_log_sigma() - field.shift), float(ONSET_FROM * field.voxel),
+               int(round((ONSET_TO - ONSET_FROM) / ONSET_STEP)) + 1,
+               float(ONSET_STEP * field.voxel), o, d, depth, median, opacity, point,
                normal, lab, colour)
     out = {"depth": depth.reshape(lead), "median_depth": median.reshape(lead),
            "opacity": opacity.reshape(lead), "point": point.reshape(lead + (3,))}

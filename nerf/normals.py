@@ -90,6 +90,8 @@ DEFAULT_LABEL_BLUR = 3.0  # voxels: the widest ``labelled`` blur (module docstri
 MIN_LABEL_BLUR = 1.0  # voxels: the narrowest
 LABEL_BLUR_PER_THICKNESS = 1.8  # ``labelled``: an object's blur per voxel of its thickness
 SOLID_VOXELS = 8.0  # the blurred opacity is that of a segment this long (module docstring)
+# where a ray's normal is read (`onset_distance`): the window around its depth, in voxels
+ONSET_FROM, ONSET_TO, ONSET_STEP = -3.0, 1.0, 0.25
 
 
 def unit(v: Tensor) -> Tensor:
@@ -208,6 +210,42 @@ def gradient_grids(field: RadianceField, method: str = DEFAULT_METHOD,
                           label_gradient_grids(field, blur)])
     b = DEFAULT_BLUR if blur is None or method == "labelled" else blur
     return smoothed_gradient_grid(field, b)[None]
+
+
+def onset_log_sigma() -> float:
+    """log of the density (per voxel) at which `solid_opacity` reaches 1/2: ln(ln 2 / L)."""
+    return math.log(math.log(2.0) / SOLID_VOXELS)
+
+
+@torch.no_grad()
+def onset_distance(field: RadianceField, rays_o: Tensor, rays_d: Tensor,
+                   depth: Tensor) -> Tensor:
+    """[N] where each ray's normal is read: the first point at which the density reaches the
+    `solid_opacity`'s half level (`onset_log_sigma`), searched from ``ONSET_FROM`` to
+    ``ONSET_TO`` voxels around ``depth`` [N] (world) in steps of ``ONSET_STEP``, the log
+    density interpolated linearly between the two steps around the crossing; ``depth``
+    itself where the window starts above that level or never reaches it. [N, 3] world rays.
+
+    The surface depth lies behind this onset by however fast the density grows (module
+    docstring), and on a curved object the normal at a point behind the surface along the
+    ray is the normal of another surface point. `nerf.geometry_march` does the same in its
+    kernel."""
+    offs = torch.arange(ONSET_FROM, ONSET_TO + 1e-9, ONSET_STEP, dtype=torch.float32,
+                        device=depth.device) * field.voxel
+    ts = depth.float()[:, None] + offs[None]  # [N, K]
+    pts = rays_o.float()[:, None] + ts[..., None] * rays_d.float()[:, None]
+    x = (field.raw_density(field.to_voxel(pts.reshape(-1, 3))).reshape(ts.shape)
+         + field.shift - onset_log_sigma())
+    above = x >= 0
+    first = torch.where(above.any(1), above.float().argmax(1),
+                        torch.zeros(len(depth), dtype=torch.long, device=depth.device))
+    ok = first > 0
+    rows = torch.nonzero(ok).squeeze(1)
+    j = first[ok]
+    x0, x1 = x[rows, j - 1], x[rows, j]
+    out = depth.float().clone()
+    out[rows] = ts[rows, j - 1] + (-x0 / (x1 - x0)).clamp(0, 1) * (ts[rows, j] - ts[rows, j - 1])
+    return out
 
 
 def normals_at(field: RadianceField, points: Tensor, method: str = DEFAULT_METHOD,

@@ -60,7 +60,7 @@ from torch import Tensor
 
 from core.cameras import Camera
 from nerf.field import RadianceField
-from nerf.normals import DEFAULT_METHOD, normals_at, raw_gradient_normals
+from nerf.normals import DEFAULT_METHOD, normals_at, onset_distance, raw_gradient_normals
 from nerf.sampler import Samples, march
 from nerf.volrend import accumulate, distortion, render_weights, surface_distance
 
@@ -274,7 +274,10 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
             if normals and normal_method != "samples":
                 fg = r["opacity"] > DEPTH_MIN_OPACITY
                 nrm = torch.zeros_like(o[i:i + chunk])
-                pts = o[i:i + chunk][fg] + r["depth"][fg, None] * d[i:i + chunk][fg]
+                oc, dc, dep = o[i:i + chunk][fg], d[i:i + chunk][fg], r["depth"][fg]
+                if normal_method in ("smoothed", "labelled"):  # read at the density's onset
+                    dep = onset_distance(field, oc, dc, dep)
+                pts = oc + dep[:, None] * dc
                 ids = None
                 if normal_method == "labelled" and "label_probs" in r:
                     ids = label_ids(r["label_probs"], r["opacity"])[fg]

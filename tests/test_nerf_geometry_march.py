@@ -13,6 +13,7 @@ from core.cameras import Camera, look_at
 from nerf.bounds import Box
 from nerf.config import NerfConfig
 from nerf.geometry_march import march_geometry
+from nerf.normals import normals_at, onset_log_sigma
 from nerf.render import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
@@ -172,21 +173,41 @@ def _ball(centre=(0.0, 0.0, 0.0), radius=0.5, res=41, n_labels=0, seed=0):
     return field
 
 
+def _onset_radius(field, radius: float) -> float:
+    """Where the density of `_ball` and `_two_balls` (raw 10 + 4 per voxel inside the
+    radius) reaches `nerf.normals.onset_log_sigma`: the surface a normal is read on."""
+    return radius - (onset_log_sigma() - field.shift - 10.0) / 4.0 * field.voxel
+
+
 def _camera(w: int = 24) -> Camera:
     return Camera(look_at([0.4, -2.6, 1.3], [0.0, 0.0, 0.0]), w, w, 0.6, "t")
 
 
 def test_ball_normals_are_radial():
+    """The normal is the ball's own at the point where the ray meets it (where its density
+    starts: `nerf.normals.onset_distance`). Twins: the same grid read at the depth point,
+    which lies a skin behind, is the normal of another point of the ball; and directions
+    from a centre 0.15 away are not the normals."""
     field = _ball()
     o, d = _camera(32).rays(1)
     out = march_geometry(field, o, d)
     hit = out["opacity"] > 0.5
     assert hit.sum() > 200
-    radial = out["point"][hit] / np.linalg.norm(out["point"][hit], axis=-1, keepdims=True)
-    err = np.degrees(np.arccos(np.clip((out["normal"][hit] * radial).sum(-1), -1, 1)))
-    assert err.mean() < 2.0 and err.max() < 6.0, (err.mean(), err.max())
+    oh, dh = o[hit].astype(np.float64), d[hit].astype(np.float64)
+    r = _onset_radius(field, 0.5)
+    b = (oh * dh).sum(-1)
+    t = -b - np.sqrt(b * b - (oh * oh).sum(-1) + r * r)  # every ray here meets the ball
+    radial = (oh + t[:, None] * dh) / r
+
+    def err(n):
+        return np.degrees(np.arccos(np.clip((n * radial).sum(-1), -1, 1)))
+
+    # measured: 0.58 mean, 1.21 max; at the depth point 4.35 and 11.1
+    e = err(out["normal"][hit])
+    assert e.mean() < 1.0 and e.max() < 3.0, (e.mean(), e.max())
+    at_depth = err(normals_at(field, torch.as_tensor(out["point"][hit])).numpy())
+    assert at_depth.mean() > 3.0, at_depth.mean()
     assert np.all(np.abs(np.linalg.norm(out["point"][hit], axis=-1) - 0.5) < 2 * field.voxel)
-    # twin: directions from a centre 0.15 away are not the normals
     off = out["point"][hit] - [0.15, 0.0, 0.0]
     off /= np.linalg.norm(off, axis=-1, keepdims=True)
     bad = np.degrees(np.arccos(np.clip((out["normal"][hit] * off).sum(-1), -1, 1)))
@@ -254,12 +275,19 @@ def test_labelled_normals_keep_each_object_apart():
         hit = (out["opacity"] > 0.5) & (out["labels"] > 0)
         p = out["point"][hit]
         centre = np.where(out["labels"][hit, None] == 1, [-0.36, 0.0, 0.0], [0.36, 0.0, 0.0])
-        radial = (p - centre) / np.linalg.norm(p - centre, axis=-1, keepdims=True)
-        near = np.abs(p[:, 0]) < 0.2  # within 0.2 of the gap
+        # radial where the ray meets its ball (where its density starts)
+        oc, dh = o[hit] - centre, d[hit]
+        b = (oc * dh).sum(-1)
+        disc = b * b - (oc * oc).sum(-1) + _onset_radius(field, 0.35) ** 2
+        q = oc + (-b - np.sqrt(np.maximum(disc, 0.0)))[:, None] * dh
+        radial = q / np.linalg.norm(q, axis=-1, keepdims=True)
+        near = (np.abs(p[:, 0]) < 0.2) & (disc > 0)  # within 0.2 of the gap
         assert near.sum() > 50 and set(np.unique(out["labels"][hit])) == {1, 2}
         cos = np.clip((out["normal"][hit] * radial).sum(-1), -1, 1)
         errs[(method, blur)] = float(np.degrees(np.arccos(cos))[near].mean())
-    # measured: labelled 0.14, smoothed at 3 voxels 10.7, smoothed at 1.5 1.84 degrees
+    # measured: labelled 0.22, smoothed at 3 voxels 14.5, smoothed at 1.5 3.7 degrees
+    # (against the radial direction where each ray meets its ball; at the depth point,
+    # before the onset, 0.14, 10.7 and 1.84 against the radial direction there)
     assert errs[("labelled", None)] < 0.5, errs
     assert errs[("smoothed", 3.0)] > 5.0, errs
     assert errs[("smoothed", None)] > 1.0, errs

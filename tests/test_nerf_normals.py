@@ -88,3 +88,33 @@ def test_solid_opacity_normals_ignore_how_the_density_grows_behind_the_surface()
     # little, so the mean over the ball is about half the soft side's)
     assert solid < 0.7 and abs(solid_lean) < 0.3
     assert step > 1.2 and step_lean > 1.0
+
+
+def test_onset_distance_finds_where_the_density_reaches_the_half_level():
+    """On a field whose log density grows linearly downward (exact under trilinear
+    interpolation), rays straight down find the level's height (the kernel's own search is
+    held to this one by the geometry march's torch-agreement tests). Twin: a window that
+    starts below the level already keeps the depth."""
+    from nerf.bounds import Box
+    from nerf.config import NerfConfig
+    from nerf.field import RadianceField
+    from nerf.normals import ONSET_FROM, onset_distance, onset_log_sigma
+
+    field = RadianceField(Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)),
+                          NerfConfig(res=33, coarse_levels=0, upsample_at=()))
+    z = torch.arange(field.shape[2], dtype=torch.float32) * field.voxel - 1.0
+    level = onset_log_sigma() - field.shift
+    z_star = 0.1  # the level's height
+    with torch.no_grad():  # raw = level + 8 per world unit below z_star
+        field.density.view(*field.shape)[:] = (level + 8.0 * (z_star - z)).view(1, 1, -1)
+    n = 16
+    g = torch.Generator().manual_seed(0)
+    o = torch.cat([torch.rand(n, 2, generator=g) - 0.5, torch.full((n, 1), 0.9)], 1)
+    d = torch.tensor([[0.0, 0.0, -1.0]]).expand(n, 3)
+    want = 0.9 - z_star
+    depth = torch.full((n,), want + 1.5 * field.voxel)  # the depth a skin behind
+    got = onset_distance(field, o, d, depth)
+    assert torch.allclose(got, torch.full((n,), want), atol=1e-4), got
+    # twin: the window starts (ONSET_FROM voxels before the depth) below the level already
+    deep = torch.full((n,), want + (1.0 - ONSET_FROM) * field.voxel)
+    assert torch.equal(onset_distance(field, o, d, deep), deep)
