@@ -8,7 +8,10 @@ the NeRF's depth points, normals, labels and transmittance, nothing from the sce
 held to a floor under the measured value; the negative twin scales the NeRF's depth by 1.05
 (the transmittance recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 07:18 UTC with the normals blurring the solid opacity
+Measured 2026-12-20 07:53 UTC with the normals read at the density's onset
+(`nerf.normals.onset_distance`; the same 800 steps, retrained in 63.3 s): 23.26 dB; depth x
+1.05: 17.27 dB; capture shading 23.20, against a wrong light 22.47 dB. Before it, 07:18 UTC,
+with the normals blurring the solid opacity
 (`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.19 dB; depth x 1.05:
 17.27 dB; capture shading 23.16, against a wrong light 22.51 dB.
 Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
@@ -37,8 +40,8 @@ from nerf.config import PRIORS
 STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 23.19  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.3      # 1.89 dB under it
+MEASURED_DB = 23.26  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.4      # 1.86 dB under it
 
 
 @pytest.fixture(scope="module")

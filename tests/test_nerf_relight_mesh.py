@@ -10,7 +10,9 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 07:18 UTC with the normals blurring the solid opacity
+Measured 2026-12-20 07:53 UTC with the normals read at the density's onset
+(`nerf.normals.onset_distance`; the same 800 steps, retrained in 57.4 s): 23.71 dB; depth x
+1.05: 16.54 dB. Before it, 07:18 UTC, with the normals blurring the solid opacity
 (`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.40 dB; depth x 1.05: 16.62 dB.
 Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
 the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
@@ -40,8 +42,8 @@ STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
 NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
 NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
-MEASURED_DB = 23.40  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.5      # 1.90 dB under it
+MEASURED_DB = 23.71  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 21.8      # 1.91 dB under it
 
 
 @pytest.fixture(scope="module")
