@@ -70,6 +70,17 @@ composite pooled / sphere / plane normal error):
 
   On the hidden scene, unseen for this choice: 34.59 / 4.9 / 4.0 at a step's opacity, 36.84 /
   3.04 / 2.96 at 8 voxels.
+
+**Where a ray's normal is read** (`onset_distance`; `nerf.render` and `nerf.geometry_march`
+call it for ``smoothed`` and ``labelled``): where the density first reaches the solid
+opacity's half level (`onset_log_sigma`), not at the surface depth (opacity 0.3 along the
+ray), which lies a skin behind it: 0.033-0.034 behind the truth on the spheres of both
+scenes above, about 0.4 voxels. On a curved object the normal at a point behind the surface
+along the ray is the normal of another surface point (up to 3.5 deg on the hidden scene's
+sphere of radius 0.55). Measured as above, composite pooled / sphere normal error:
+nerf_scene 32.69 / 2.53 -> 33.41 / 1.46; the hidden scene, unseen, 36.85 / 3.05 -> 37.87 /
+2.22. The depth itself stays at the surface: at the onset it cost nerf_scene 1.1 dB (its
+plane sits above the truth).
 """
 
 from __future__ import annotations
