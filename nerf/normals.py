@@ -6,8 +6,9 @@ normal EXR on held-out views, sphere and plane pixels apart):
 - ``samples``: the weight-averaged unit -grad(raw density) of the samples along the ray
   (the trilinear grid's gradient is constant along one axis within a cell, so it is noisy);
 - ``depth``: -grad(raw density) at the depth point ``o + depth * d`` only;
-- ``smoothed``: -grad of the solid opacity grid (below) blurred by a Gaussian of ``blur`` voxels,
-  at the depth point: central differences of the blurred grid at the grid points,
+- ``smoothed``: -grad of the solid opacity grid (below) blurred by a Gaussian of ``blur``
+  voxels, at the ray's density onset (below; the depth point before): central differences
+  of the blurred grid at the grid points,
   interpolated trilinearly (a smooth gradient field; the blur averages out the voxel-scale
   wobble of a surface that is a density ramp about a voxel thick);
 - ``labelled`` (the default; a field with a label head): the same, but of the solid opacity
