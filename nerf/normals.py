@@ -173,8 +173,12 @@ def thickness(vol: Tensor) -> float:
     of ``vol`` over the sum of its gradient's magnitude (r / 3 for a ball of radius r, r / 2
     for a tube; a density ramp a voxel wide reads about 0.6 of that)."""
     g = torch.gradient(vol)
-    area = torch.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2).sum()
-    return float(vol.sum() / area.clamp(min=1e-12))
+    area = torch.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2)
+    # numpy's float64 sums, not torch's: a torch sum's order follows its thread count, and
+    # the blur this sets would move the normals' last bits between a serial run (2 threads)
+    # and Dask's one-thread workers (`validation/executors.py`)
+    total = float(vol.detach().double().cpu().numpy().sum())
+    return total / max(float(area.detach().double().cpu().numpy().sum()), 1e-12)
 
 
 def label_blurs(field: RadianceField, alpha: Tensor, probs: Tensor) -> list[float]:

@@ -118,3 +118,37 @@ def test_onset_distance_finds_where_the_density_reaches_the_half_level():
     # twin: the window starts (ONSET_FROM voxels before the depth) below the level already
     deep = torch.full((n,), want + (1.0 - ONSET_FROM) * field.voxel)
     assert torch.equal(onset_distance(field, o, d, deep), deep)
+
+
+def test_normal_grids_do_not_depend_on_torch_threads():
+    """The ``labelled`` gradient grids are the same bits on 1 and 2 torch threads (a serial
+    run uses 2, a Dask worker 1, and their metrics must be equal). Twin: torch's own float32
+    sum of the same thickness area differs between the two, so a thickness from it would
+    move each object's blur, and the grids, by a last bit."""
+    from nerf.bounds import Box
+    from nerf.config import NerfConfig
+    from nerf.field import RadianceField
+    from nerf.normals import gradient_grids
+
+    field = RadianceField(Box((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)),
+                          NerfConfig(res=33, coarse_levels=0, upsample_at=()), n_labels=3)
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        field.density.copy_(torch.randn(field.density.shape, generator=g) * 4.0 + 12.0)
+        field.features.copy_(torch.randn(field.features.shape, generator=g))
+    before = torch.get_num_threads()
+    grids, sums = [], []
+    try:
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            for cached in ("_label_normal_grids", "_normal_grid"):
+                if hasattr(field, cached):
+                    delattr(field, cached)
+            grids.append(gradient_grids(field).clone())
+            vol = torch.rand(33, 33, 33, generator=torch.Generator().manual_seed(1))
+            d = torch.gradient(vol)
+            sums.append(torch.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2).sum().item())
+    finally:
+        torch.set_num_threads(before)
+    assert torch.equal(grids[0], grids[1])
+    assert sums[0] != sums[1]  # measured: 12646.29296875 against 12646.2939453125
