@@ -2,7 +2,10 @@
 
 The tiny matrix (`CONFIG`): 32x32 pixels, supersample 2, one view, two lights (the report's
 (0, 2.5, 1.5) and (0, 0, 5)) x three sphere colours, a small NeRF (grid 48) trained on 16
-views at 32x32 under the first light for a 10 s wall-clock budget.
+views at 32x32 under the first light for a 10 s wall-clock budget, relit with prior
+``shapes`` and, from its own normals, labels and shadow rays, ``none`` (so the Dask test below
+also holds the NeRF's normals to the same bits on a worker's one thread as on the serial
+run's two).
 
 SIGKILL: one run of ``validation/run_matrix.py`` is killed while its NeRF trains (a fresh
 cache: every entry left verifies, the partial build is no entry), started again and killed
@@ -46,6 +49,7 @@ supersample = 2
 views = 1
 grid_cells = 6
 geometries = ["analytic", "oracle", "nerf"]
+priors = ["shapes", "none"]
 cache_dir = "{cache}"
 [[lights]]
 name = "report"
@@ -139,7 +143,7 @@ def _rows(out: Path) -> list[dict[str, str]]:
 
 
 def _metrics(out: Path) -> list[tuple]:
-    return sorted((r["light"], r["colour"], r["view"], r["method"], r["geometry"],
+    return sorted((r["light"], r["colour"], r["view"], r["method"], r["geometry"], r["prior"],
                    r["component"], r["region"], r["psnr"], r["ssim"], r["max_abs_err"])
                   for r in _rows(out))
 
@@ -288,11 +292,13 @@ def test_exact_analytic_target(runs):
 def test_every_combination_is_present_and_finite(runs):
     _, out, _ = runs
     rows = _rows(out)
+    regions = ("all", "sphere", "plane")
     assert {(r["method"], r["geometry"], r["prior"], r["component"], r["region"])
             for r in rows} == {
         (m, g, "shapes", c, reg) for m in ("exact", "approx", "stylized")
         for g in ("analytic", "oracle", "nerf") for c in COMPONENTS
-        for reg in ("all", "sphere", "plane")}
+        for reg in regions} | {  # prior none: the NeRF's own normals and labels
+        ("exact", "nerf", "none", c, reg) for c in COMPONENTS for reg in regions}
     assert all(int(r["nonfinite"]) == 0 for r in rows)
     assert all(not math.isnan(float(r["psnr"])) for r in rows if r["region"] == "all")
 
