@@ -3,9 +3,10 @@
 The tiny matrix (`CONFIG`): 32x32 pixels, supersample 2, one view, two lights (the report's
 (0, 2.5, 1.5) and (0, 0, 5)) x three sphere colours, a small NeRF (grid 48) trained on 16
 views at 32x32 under the first light for a 10 s wall-clock budget, relit with prior
-``shapes`` and, from its own normals, labels and shadow rays, ``none`` (so the Dask test below
-also holds the NeRF's normals to the same bits on a worker's one thread as on the serial
-run's two).
+``shapes`` and, from its own normals, labels and shadow rays, ``none`` (so the restarts and
+the Dask run below are compared on prior ``none`` too). This field is too small to show the
+thread-count dependence of the normal grids that the medium preset showed (with the old
+torch sums this test still passed); `tests/test_nerf_normals.py` holds that one.
 
 SIGKILL: one run of ``validation/run_matrix.py`` is killed while its NeRF trains (a fresh
 cache: every entry left verifies, the partial build is no entry), started again and killed
