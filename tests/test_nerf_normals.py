@@ -94,7 +94,7 @@ def test_onset_distance_finds_where_the_density_reaches_the_half_level():
     """On a field whose log density grows linearly downward (exact under trilinear
     interpolation), rays straight down find the level's height (the kernel's own search is
     held to this one by the geometry march's torch-agreement tests). Twin: a window that
-    starts below the level already keeps the depth."""
+    starts where the density is already above the level keeps the depth."""
     from nerf.bounds import Box
     from nerf.config import NerfConfig
     from nerf.field import RadianceField
@@ -115,7 +115,7 @@ def test_onset_distance_finds_where_the_density_reaches_the_half_level():
     depth = torch.full((n,), want + 1.5 * field.voxel)  # the depth a skin behind
     got = onset_distance(field, o, d, depth)
     assert torch.allclose(got, torch.full((n,), want), atol=1e-4), got
-    # twin: the window starts (ONSET_FROM voxels before the depth) below the level already
+    # twin: the window starts (ONSET_FROM voxels before the depth) past the level's height
     deep = torch.full((n,), want + (1.0 - ONSET_FROM) * field.voxel)
     assert torch.equal(onset_distance(field, o, d, deep), deep)
 
@@ -123,8 +123,9 @@ def test_onset_distance_finds_where_the_density_reaches_the_half_level():
 def test_normal_grids_do_not_depend_on_torch_threads():
     """The ``labelled`` gradient grids are the same bits on 1 and 2 torch threads (a serial
     run uses 2, a Dask worker 1, and their metrics must be equal). Twin: torch's own float32
-    sum of the same thickness area differs between the two, so a thickness from it would
-    move each object's blur, and the grids, by a last bit."""
+    sum of a thickness area grid of this size differs between the two, so a thickness from
+    it would move each object's blur, and the grids, by a last bit (with torch's sums in
+    `nerf.normals.thickness` the first assertion fails)."""
     from nerf.bounds import Box
     from nerf.config import NerfConfig
     from nerf.field import RadianceField
