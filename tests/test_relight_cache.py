@@ -46,7 +46,6 @@ def test_every_method_kernel_loads_from_the_cache():
         assert hits == 1 and misses == 0, (name, hits, misses)
 
 
-
 def test_writable_and_read_only_inputs_share_one_kernel_variant():
     """numba types a read-only array apart from a writable one; the kernels get read-only
     views (`relight.arrays.readonly`), so camera rays (read-only), a caller's own copies and
