@@ -81,9 +81,12 @@ RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine
 def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3], unit dirs
                 *, offset: Tensor | None = None, normals: bool = False,
                 distortion_loss: bool = False, labels: bool = False,
-                t_stop: float = 0.0, view_residual: bool = False) -> dict[str, Tensor]:
+                t_stop: float = 0.0, view_residual: bool = False,
+                tv: tuple[bool, bool] = (True, True)) -> dict[str, Tensor]:
     """Render one batch (differentiable when grad is enabled). See the module docstring.
 
+    ``tv``: whether to compute ``tv_density`` and ``tv_features`` (0 when not); training
+    asks only for a loss it weighs (the two cost 9% of a step's time when unused).
     With ``distortion_loss``, also ``distortion`` [N]: see `nerf.volrend.distortion`.
     ``t_stop`` > 0: samples whose transmittance (before them, from the field as it is, no
     gradient) is at most ``t_stop`` are dropped before the differentiable pass, as nerfacc's
@@ -105,13 +108,13 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
                 keep = trans > t_stop
             s = Samples(s.ray_idx[keep], s.t[keep], s.u[keep], s.delta, s.n_seg_max)
             cidx, cw = cidx[keep], cw[keep]
-    sigma, tv_density = field.sigma(cidx, cw)
+    sigma, tv_density = field.sigma(cidx, cw, tv=tv[0])
     tau = sigma * s.delta
     w, _ = render_weights(tau, s.ray_idx, n)
     heavy = w.detach() > field.config.weight_threshold
     ri, wh, uh = s.ray_idx[heavy], w[heavy], s.u[heavy]
     labels = labels and field.has_labels
-    colour, tv_features, *rest = field.colour(cidx[heavy], cw[heavy], rays_d[ri],
+    colour, tv_features, *rest = field.colour(cidx[heavy], cw[heavy], rays_d[ri], tv=tv[1],
                                               labels=labels, view=view_residual)
     probs = rest[:1] if labels else []
     rgb = accumulate(colour, wh, ri, n)

@@ -263,7 +263,8 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         offset = torch.rand(n_rays, generator=gen, device=device)
         out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
                           distortion_loss=config.distortion_weight > 0, labels=use_labels,
-                          t_stop=config.train_t_stop, view_residual=config.view_weight > 0)
+                          t_stop=config.train_t_stop, view_residual=config.view_weight > 0,
+                          tv=(config.tv_density > 0, config.tv_features > 0))
         loss = torch.mean((srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
         if config.linear_weight:
             loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)

@@ -23,18 +23,30 @@ apt_install() {
     fi
 }
 
-# compile_bytecode: write the bytecode of every installed module and of the checkout's own.
-# Where PYTHONDONTWRITEBYTECODE is set (it is on this project's machines) Python reads
-# bytecode but never writes it, so without this every process (each test subprocess, each
-# Dask worker) compiles every module it imports from source: importing torch, numba, scipy,
-# scikit-image and the pipeline took 7.4 s against 2.5 s with the bytecode (load 2.7,
-# 2026-12-17). A file edited later is compiled in memory as usual. Already compiled files
-# are skipped, so a second call costs a second or two. One file does not compile (torch
-# ships it in Python 3.12 syntax, for its own tests, and nothing here imports it): skipped.
+# compile_bytecode [MODULE ...]: write the bytecode of the modules the project imports, and
+# of the checkout's own. Where PYTHONDONTWRITEBYTECODE is set (it is on this project's
+# machines) Python reads bytecode but never writes it, so without this every process (each
+# test subprocess, each Dask worker) compiles every module it imports from source: importing
+# torch, numba, scipy, scikit-image and the pipeline took 7.4 s against 2.5 s with the
+# bytecode (load 2.7, 2026-12-17). The bytecode is written by importing the project's entry
+# modules in two Pythons that may write it (one for torch's side, one for the rest, side by
+# side), not by compiling every file of the venv: 11.6 s against 32.7 s for compileall's
+# 9633 files, and the imports then take 4.0-4.4 s against 3.3-3.7 (2026-12-21, quiet). A
+# module imported later without bytecode is compiled in memory as usual.
 compile_bytecode() {
-    .venv/bin/python -m compileall -q -j 0 -x 'py312_intrinsics' .venv/lib core nerf \
-        reference relight validation benchmarks >/dev/null ||
+    importer='import importlib, sys
+for m in sys.argv[1:]:
+    importlib.import_module(m)'
+    env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" torch torch.optim \
+        nerf.train nerf.render relight "$@" &
+    torch_side=$!
+    env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" core.mitsuba_env \
+        reference.renderer validation.pipeline validation.executors validation.outputs \
+        matplotlib.pyplot distributed dask.distributed skimage.metrics scipy.optimize ||
         echo "setup: some modules have no bytecode (they compile on import)" >&2
+    wait "$torch_side" || echo "setup: some of torch's modules have no bytecode" >&2
+    .venv/bin/python -m compileall -q -j 0 core nerf reference relight validation \
+        benchmarks >/dev/null || echo "setup: some of the checkout's modules have no bytecode" >&2
 }
 
 if [ "$WHAT" = run ]; then
@@ -49,7 +61,7 @@ if [ "$WHAT" = run ]; then
     compile_bytecode
 else
     $PIP -e '.[dev]'
-    compile_bytecode
+    compile_bytecode pytest xdist playwright.sync_api
     [ -x /usr/bin/chromium ] || apt_install chromium "the browser test of the report"
 fi
 echo "setup: ready (.venv, $WHAT)"

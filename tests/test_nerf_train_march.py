@@ -102,3 +102,19 @@ def test_march_visible_rejects_a_bad_t_stop():
     for bad in (0, 1, -1e-4, float("nan")):
         with pytest.raises(ValueError, match="t_stop"):
             march_visible(field, o, d, offset=off, t_stop=bad)
+
+
+def test_render_rays_without_the_tv_terms_renders_the_same_bits():
+    """Training asks for a total variation only when its loss weighs it: the rest is the
+    same to the bit, and the terms asked for are the ones computed."""
+    field = _field()
+    o, d, off = _rays(256)
+    with torch.no_grad():
+        a = render_rays(field, o, d, offset=off, labels=True)
+        b = render_rays(field, o, d, offset=off, labels=True, tv=(False, False))
+        c = render_rays(field, o, d, offset=off, labels=True, tv=(True, False))
+    for k in ("rgb", "opacity", "depth", "label_probs", "alpha_sum"):
+        assert torch.equal(a[k], b[k]), k
+    assert float(a["tv_density"]) > 0 and float(a["tv_features"]) > 0
+    assert float(b["tv_density"]) == 0 and float(b["tv_features"]) == 0
+    assert torch.equal(c["tv_density"], a["tv_density"]) and float(c["tv_features"]) == 0

@@ -193,6 +193,35 @@ def test_warmup_child_reports_why_it_failed():
     assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")
 
 
+def test_largest_resolution_covers_the_sweeps_only_when_they_run():
+    from dataclasses import replace
+
+    from validation.config import MatrixConfig, Sweeps
+
+    cfg = MatrixConfig(resolution=100, sweeps=Sweeps(resolution=48, resolutions=(32.0, 300.0)))
+    assert cfg.largest_resolution() == 300
+    assert replace(cfg, sweeps=replace(cfg.sweeps, enabled=False)).largest_resolution() == 100
+
+
+def test_metric_warm_up_compiles_threaded_kernels_only_for_big_images(monkeypatch):
+    """Below the threads' threshold only the serial variants are compiled: the sizes
+    `measure` is called at follow the run's largest image."""
+    import validation.metrics
+    from validation.backend import compile_metric_kernels
+
+    sizes = []
+    monkeypatch.setattr(validation.metrics, "measure",
+                        lambda truth, *a, **k: sizes.append(truth["shadow"].shape[0]))
+    compile_metric_kernels(100)
+    assert sizes == [16]
+    sizes.clear()
+    compile_metric_kernels(256)
+    assert sizes == [16, 256]
+    sizes.clear()
+    compile_metric_kernels()
+    assert sizes == [16, 256]
+
+
 def _build_slowly(root: str, log: str, lock: bool = True) -> str:
     import os
     import time

@@ -3,7 +3,7 @@
 The matrix and the sweeps talk to a `Backend`; `RealBackend` forwards to the three packages
 (imported on first use, so reading a config imports neither Mitsuba nor torch). Unit tests
 pass a small fake with the same methods. `warm_up` compiles relight's kernels in a child
-process while the NeRF trains (``python -m validation.backend METHOD...``).
+process while the NeRF trains (``python -m validation.backend [--resolution N] METHOD...``).
 
 Shapes: a camera of w x h at supersample k has (h*k, w*k) sub-sample geometry maps; every
 image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
@@ -371,11 +371,15 @@ def die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
-def start_warm_up(methods: tuple[str, ...]) -> subprocess.Popen | None:
-    """Start compiling ``methods`` (relight's numba kernels are cached on disk) in a child
-    that dies with its parent; None if it cannot start."""
+def start_warm_up(methods: tuple[str, ...], resolution: int | None = None
+                  ) -> subprocess.Popen | None:
+    """Start compiling ``methods`` (relight's numba kernels are cached on disk) and the
+    metrics' kernels for images of at most ``resolution`` pixels a side (None: any; see
+    `compile_metric_kernels`) in a child that dies with its parent; None if it cannot
+    start."""
+    size = [] if resolution is None else ["--resolution", str(int(resolution))]
     try:
-        return subprocess.Popen([sys.executable, "-m", "validation.backend", *methods],
+        return subprocess.Popen([sys.executable, "-m", "validation.backend", *size, *methods],
                                 cwd=REPO_ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE, text=True,
                                 preexec_fn=die_with_parent)
@@ -399,7 +403,7 @@ def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str 
     return None
 
 
-def compile_kernels(methods: list[str]) -> None:
+def compile_kernels(methods: list[str], resolution: int | None = None) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
     a few pixels with the argument types the matrix uses: every method on 8x8 pixels at
     supersample 2, without and with depth (float64 rays, depth and opacity, and with depth
@@ -418,7 +422,7 @@ def compile_kernels(methods: list[str]) -> None:
         for dt in (np.float64, NERF_DTYPE):
             relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
                             depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
-    compile_metric_kernels()
+    compile_metric_kernels(resolution)
     try:
         import nerf
         from nerf.bounds import Box
@@ -436,17 +440,26 @@ def compile_kernels(methods: list[str]) -> None:
                   normals=geo["normal"])
 
 
-def compile_metric_kernels() -> None:
+def compile_metric_kernels(resolution: int | None = None) -> None:
     """`validation.metrics.measure` once at a size below and one above its kernels'
-    threshold for threads (each has a serial and a threaded variant)."""
+    threshold for threads (each has a serial and a threaded variant); only below it when
+    every image is at most ``resolution`` pixels a side and so below the threshold (the
+    quick preset's 100: the threaded variants cost 18 s of compiling in a fresh clone, for
+    nothing)."""
     from validation.metrics import measure
+    from validation.prepass import PARALLEL_MIN
 
     rng = np.random.default_rng(0)
-    for n in (16, 256):
+    sizes = (16,) if resolution is not None and resolution ** 2 < PARALLEL_MIN else (16, 256)
+    for n in sizes:
         truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
         test = {c: v + 0.01 for c, v in truth.items()}
         measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
 
 
 if __name__ == "__main__":
-    compile_kernels(sys.argv[1:])
+    args = sys.argv[1:]
+    res = None
+    if args[:1] == ["--resolution"]:
+        res, args = int(args[1]), args[2:]
+    compile_kernels(args, res)

@@ -228,6 +228,14 @@ class MatrixConfig:
     scenes: tuple[str, ...] = ()  # several scenes, one matrix each (`validation.multi`)
     source: str = "defaults"  # where it was read from (not a TOML key)
 
+    def largest_resolution(self) -> int:
+        """The largest image side a cell of this run measures: the matrix's (the speed
+        series' is at most it), and the sweeps' when they run."""
+        sides = [self.resolution]
+        if self.sweeps.enabled:
+            sides += [self.sweeps.resolution, *(int(r) for r in self.sweeps.resolutions)]
+        return max(sides)
+
     def scene_path(self) -> Path:
         p = Path(self.scene)
         return p if p.is_absolute() else REPO_ROOT / p

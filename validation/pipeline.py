@@ -105,8 +105,9 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     fitted: dict[str, Any] = {}
     if sources:  # each source trains and is fitted in a process of its own, concurrently
         t0 = time.perf_counter()
-        child = (start_warm_up(cfg.methods) if isinstance(backend, RealBackend) and not all(
-            is_cached(cfg, base, backend, s) for s in sources) else None)
+        warm = isinstance(backend, RealBackend) and not all(
+            is_cached(cfg, base, backend, s) for s in sources)
+        child = start_warm_up(cfg.methods, cfg.largest_resolution()) if warm else None
         trained, fitted, built = build_sources(cfg, base, backend, sources, log)
         stages.update(built)
         if child is not None and (why := wait_warm_up(child)):
