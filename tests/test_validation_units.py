@@ -193,6 +193,13 @@ def test_warmup_child_reports_why_it_failed():
     assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")
 
 
+def test_warm_up_parts_are_checked():
+    from validation.backend import compile_kernels
+
+    with pytest.raises(ValueError, match="parts: unknown"):
+        compile_kernels(["exact"], parts=("relight", "metric"))
+
+
 def test_largest_resolution_covers_the_sweeps_only_when_they_run():
     from dataclasses import replace
 

@@ -2,8 +2,9 @@
 
 The matrix and the sweeps talk to a `Backend`; `RealBackend` forwards to the three packages
 (imported on first use, so reading a config imports neither Mitsuba nor torch). Unit tests
-pass a small fake with the same methods. `warm_up` compiles relight's kernels in a child
-process while the NeRF trains (``python -m validation.backend [--resolution N] METHOD...``).
+pass a small fake with the same methods. `start_warm_up` compiles the matrix's kernels in
+two children while the NeRFs train (``python -m validation.backend [--resolution N]
+[--parts relight,metrics,nerf] METHOD...``).
 
 Shapes: a camera of w x h at supersample k has (h*k, w*k) sub-sample geometry maps; every
 image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
@@ -16,6 +17,7 @@ import inspect
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -371,58 +373,80 @@ def die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
+WARM_UP_PARTS = (("relight",), ("metrics", "nerf"))  # one child each, side by side
+
+
 def start_warm_up(methods: tuple[str, ...], resolution: int | None = None
-                  ) -> subprocess.Popen | None:
-    """Start compiling ``methods`` (relight's numba kernels are cached on disk) and the
-    metrics' kernels for images of at most ``resolution`` pixels a side (None: any; see
-    `compile_metric_kernels`) in a child that dies with its parent; None if it cannot
-    start."""
+                  ) -> list[subprocess.Popen]:
+    """Start compiling what the matrix runs (`compile_kernels`: numba caches it on disk) in
+    children that die with their parent, one per `WARM_UP_PARTS` entry: relight's kernels
+    for ``methods`` in one, the metrics' (for images of at most ``resolution`` pixels a
+    side; None: any) and the NeRF's in the other. Two, not one, so that the compiling is
+    not left to one core once the NeRFs are trained: in a fresh clone's quick preset one
+    child compiled for 38 s after both NeRFs and their fits were done. The children that
+    could not start are left out."""
     size = [] if resolution is None else ["--resolution", str(int(resolution))]
-    try:
-        return subprocess.Popen([sys.executable, "-m", "validation.backend", *size, *methods],
-                                cwd=REPO_ROOT, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True,
-                                preexec_fn=die_with_parent)
-    except OSError:
-        return None
+    children = []
+    for part in WARM_UP_PARTS:
+        try:
+            children.append(subprocess.Popen(
+                [sys.executable, "-m", "validation.backend", *size, "--parts", ",".join(part),
+                 *methods], cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                text=True, preexec_fn=die_with_parent))
+        except OSError:
+            pass
+    return children
 
 
-def wait_warm_up(child: subprocess.Popen | None, timeout: float = 600.0) -> str | None:
-    """None if the child compiled, else why not (the matrix then compiles them itself)."""
-    if child is None:
+def wait_warm_up(children: list[subprocess.Popen], timeout: float = 600.0) -> str | None:
+    """None if every child compiled, else why not (the matrix then compiles what is
+    missing itself)."""
+    if not children:
         return "not started"
-    try:
-        _, err = child.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        child.kill()
-        child.communicate()
-        return f"timed out after {timeout:g} s"
-    if child.returncode != 0:
-        tail = (err or "").strip().splitlines()[-1:] or ["no message"]
-        return f"exit {child.returncode}: {tail[0]}"
-    return None
+    why = None
+    t_end = time.monotonic() + timeout
+    for child in children:
+        try:
+            _, err = child.communicate(timeout=max(0.0, t_end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.communicate()
+            why = why or f"timed out after {timeout:g} s"
+            continue
+        if child.returncode != 0:
+            tail = (err or "").strip().splitlines()[-1:] or ["no message"]
+            why = why or f"exit {child.returncode}: {tail[0]}"
+    return why
 
 
-def compile_kernels(methods: list[str], resolution: int | None = None) -> None:
+def compile_kernels(methods: list[str], resolution: int | None = None,
+                    parts: tuple[str, ...] = ("relight", "metrics", "nerf")) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
-    a few pixels with the argument types the matrix uses: every method on 8x8 pixels at
+    a few pixels with the argument types the matrix uses; ``parts`` says which of three:
+    ``relight``, every method on 8x8 pixels at
     supersample 2, without and with depth (float64 rays, depth and opacity, and with depth
-    in ``NERF_DTYPE`` too: a NeRF's maps); the metrics' kernels (`compile_metric_kernels`);
-    and, where ``nerf`` imports, the fused NeRF march with colour and labels and the
-    shadow-ray march, on an untrained field. A fresh clone's
-    first cell spent 47 s compiling the last two while the NeRFs trained."""
-    import relight
+    in ``NERF_DTYPE`` too: a NeRF's maps); ``metrics``, the metrics' kernels
+    (`compile_metric_kernels`); ``nerf``, where it imports, the fused NeRF march with
+    colour and labels and the shadow-ray march, on an untrained field. A fresh clone's first
+    cell spent 47 s compiling the last two while the NeRFs trained."""
     from core.cameras import look_at
 
+    if unknown := set(parts) - {"relight", "metrics", "nerf"}:
+        raise ValueError(f"parts: unknown {sorted(unknown)}; expected relight, metrics, nerf")
     cam = Camera(look_at((3.0, -2.0, 2.0)), 8, 8)
     o, d = cam.rays(2)
     depth = np.full(o.shape[:2], 4.0)
-    for m in methods:
+    if "relight" in parts:
+        import relight
+    for m in methods if "relight" in parts else ():
         relight.relight(Scene(), o, d, method=m, supersample=2)
         for dt in (np.float64, NERF_DTYPE):
             relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
                             depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
-    compile_metric_kernels(resolution)
+    if "metrics" in parts:
+        compile_metric_kernels(resolution)
+    if "nerf" not in parts:
+        return
     try:
         import nerf
         from nerf.bounds import Box
@@ -458,8 +482,12 @@ def compile_metric_kernels(resolution: int | None = None) -> None:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    res = None
-    if args[:1] == ["--resolution"]:
-        res, args = int(args[1]), args[2:]
-    compile_kernels(args, res)
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m validation.backend",
+                                description="compile the matrix's kernels (numba caches them)")
+    p.add_argument("--resolution", type=int, default=None)
+    p.add_argument("--parts", default="relight,metrics,nerf")
+    p.add_argument("methods", nargs="*")
+    args = p.parse_args()
+    compile_kernels(args.methods, args.resolution, tuple(args.parts.split(",")))

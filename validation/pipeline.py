@@ -107,10 +107,10 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
         t0 = time.perf_counter()
         warm = isinstance(backend, RealBackend) and not all(
             is_cached(cfg, base, backend, s) for s in sources)
-        child = start_warm_up(cfg.methods, cfg.largest_resolution()) if warm else None
+        children = start_warm_up(cfg.methods, cfg.largest_resolution()) if warm else []
         trained, fitted, built = build_sources(cfg, base, backend, sources, log)
         stages.update(built)
-        if child is not None and (why := wait_warm_up(child)):
+        if warm and (why := wait_warm_up(children)):
             log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")
         stages["nerf_cache_s"] = time.perf_counter() - t0  # the NeRFs and their fits
 
