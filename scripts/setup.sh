@@ -28,21 +28,30 @@ apt_install() {
 # machines) Python reads bytecode but never writes it, so without this every process (each
 # test subprocess, each Dask worker) compiles every module it imports from source: importing
 # torch, numba, scipy, scikit-image and the pipeline took 7.4 s against 2.5 s with the
-# bytecode (load 2.7, 2026-12-17). The bytecode is written by importing the project's entry
-# modules in two Pythons that may write it (one for torch's side, one for the rest, side by
-# side), not by compiling every file of the venv: 11.6 s against 32.7 s for compileall's
-# 9633 files, and the imports then take 4.0-4.4 s against 3.3-3.7 (2026-12-21, quiet). A
-# module imported later without bytecode is compiled in memory as usual.
+# bytecode (load 2.7, 2026-12-17), and torch's first optimizer another 7.6 s (it imports
+# torch._dynamo, and that sympy). The bytecode is written by importing what the project's
+# processes import (the entry modules, the modules they import later, an optimizer of each
+# kind) in two Pythons that may write it, side by side, not by compiling every file of the
+# venv: 16 s against 32.7 s for compileall's 9633 files (2026-12-21, quiet). A module
+# imported later without bytecode is compiled in memory as usual.
 compile_bytecode() {
     importer='import importlib, sys
 for m in sys.argv[1:]:
-    importlib.import_module(m)'
+    importlib.import_module(m)
+if "torch" in sys.modules:
+    import torch
+    w = [torch.zeros(1, requires_grad=True)]
+    torch.optim.Adam(w)
+    torch.optim.LBFGS(w)'
     env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" torch torch.optim \
-        nerf.train nerf.render relight "$@" &
+        torch._dynamo nerf.train nerf.render relight relight.fit.scene "$@" &
     torch_side=$!
     env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" core.mitsuba_env \
-        reference.renderer validation.pipeline validation.executors validation.outputs \
-        matplotlib.pyplot distributed dask.distributed skimage.metrics scipy.optimize ||
+        reference.renderer reference.dataset validation.pipeline validation.executors \
+        validation.outputs validation.recovery matplotlib.pyplot distributed \
+        dask.distributed skimage.metrics skimage.util scipy.optimize scipy.stats \
+        scipy.integrate scipy.interpolate imageio.v2 imageio.v3 PIL.PngImagePlugin \
+        PIL.JpegImagePlugin PIL.GifImagePlugin PIL.BmpImagePlugin ||
         echo "setup: some modules have no bytecode (they compile on import)" >&2
     wait "$torch_side" || echo "setup: some of torch's modules have no bytecode" >&2
     .venv/bin/python -m compileall -q -j 0 core nerf reference relight validation \
