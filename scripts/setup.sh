@@ -31,9 +31,9 @@ apt_install() {
 # bytecode (load 2.7, 2026-12-17), and torch's first optimizer another 7.6 s (it imports
 # torch._dynamo, and that sympy). The bytecode is written by importing what the project's
 # processes import (the entry modules, the modules they import later, an optimizer of each
-# kind) in two Pythons that may write it, side by side, not by compiling every file of the
-# venv: 16 s against 32.7 s for compileall's 9633 files (2026-12-21, quiet). A module
-# imported later without bytecode is compiled in memory as usual.
+# kind, one numba function) in two Pythons that may write it, side by side, not by
+# compiling every file of the venv: 16 s against 32.7 s for compileall's 9633 files
+# (2026-12-21, quiet). A module imported later without bytecode is compiled in memory.
 compile_bytecode() {
     importer='import importlib, sys
 for m in sys.argv[1:]:
@@ -42,7 +42,10 @@ if "torch" in sys.modules:
     import torch
     w = [torch.zeros(1, requires_grad=True)]
     torch.optim.Adam(w)
-    torch.optim.LBFGS(w)'
+    torch.optim.LBFGS(w)
+else:  # what numba imports only when it compiles
+    import numba, numpy
+    numba.njit(lambda x: x.sum() + 1)(numpy.ones(2))'
     env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" torch torch.optim \
         torch._dynamo nerf.train nerf.render relight relight.fit.scene "$@" &
     torch_side=$!

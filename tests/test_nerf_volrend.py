@@ -12,7 +12,7 @@ import torch
 from nerf.bounds import Box
 from nerf.config import ConfigError, NerfConfig
 from nerf.field import RadianceField, cell_tv
-from nerf.grid import trilinear
+from nerf.grid import corners, trilinear
 from nerf.sampler import box_interval, march
 from nerf.sh import sh_encode
 from nerf.volrend import accumulate, distortion, render_weights
@@ -73,6 +73,25 @@ def test_trilinear_is_exact_for_affine_functions():
     u = torch.tensor([[0.3, 1.7, 0.2], [2.99, 4.0, 2.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
     expect = u @ torch.tensor([1.5, -2.0, 0.25], dtype=torch.float64) + 3.0
     assert torch.allclose(trilinear(values, shape, u)[:, 0], expect)
+
+
+def test_corners_are_each_corners_product_of_axis_weights_bit_for_bit():
+    """The outer-product weights equal the per-corner product over x, y, z, and the flat
+    indices the per-corner C-order index, to the bit (a training run's weights depend on
+    both), clamped at the grid's boundary cells."""
+    shape = (7, 6, 5)
+    u = torch.rand(500, 3, generator=torch.Generator().manual_seed(0)) * 8 - 1
+    idx, w = corners(u, shape)
+    hi = torch.tensor([n - 2 for n in shape])
+    uc = torch.minimum(u.clamp(min=0.0), (hi + 1).float())
+    i0 = torch.minimum(uc.floor().long(), hi)
+    f = uc - i0.float()
+    for c, (a, b, e) in enumerate((a, b, e) for a in (0, 1) for b in (0, 1) for e in (0, 1)):
+        axes = [f[:, i] if o else 1.0 - f[:, i] for i, o in enumerate((a, b, e))]
+        assert torch.equal(w[:, c], axes[0] * axes[1] * axes[2])
+        ii = i0 + torch.tensor([a, b, e])
+        assert torch.equal(idx[:, c], (ii[:, 0] * shape[1] + ii[:, 1]) * shape[2] + ii[:, 2])
+    assert int(idx.max()) < shape[0] * shape[1] * shape[2] and int(idx.min()) >= 0
 
 
 def test_box_interval_closed_form():
