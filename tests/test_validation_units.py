@@ -189,8 +189,12 @@ def test_failed_build_leaves_no_entry(tmp_path):
 def test_warmup_child_reports_why_it_failed():
     from validation.backend import start_warm_up, wait_warm_up
 
-    why = wait_warm_up(start_warm_up(("magic",)))
+    children = start_warm_up(("magic",))
+    assert len(children) == 2  # relight's kernels; the metrics' and the NeRF's
+    why = wait_warm_up(children)
     assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")
+    # both refuse the method before they compile anything
+    assert all(c.returncode == 1 for c in children)
 
 
 def test_warm_up_parts_are_checked():

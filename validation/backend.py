@@ -430,9 +430,12 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
     colour and labels and the shadow-ray march, on an untrained field. A fresh clone's first
     cell spent 47 s compiling the last two while the NeRFs trained."""
     from core.cameras import look_at
+    from relight.methods import get
 
     if unknown := set(parts) - {"relight", "metrics", "nerf"}:
         raise ValueError(f"parts: unknown {sorted(unknown)}; expected relight, metrics, nerf")
+    for m in methods:  # every part refuses an unknown method before it compiles anything
+        get(m)
     cam = Camera(look_at((3.0, -2.0, 2.0)), 8, 8)
     o, d = cam.rays(2)
     depth = np.full(o.shape[:2], 4.0)
