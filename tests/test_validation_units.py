@@ -226,6 +226,9 @@ def test_metric_warm_up_compiles_threaded_kernels_only_for_big_images(monkeypatc
     compile_metric_kernels(100)
     assert sizes == [16]
     sizes.clear()
+    compile_metric_kernels(150)  # 22,500 pixels, but an RGB image's digest is 67,500 words
+    assert sizes == [16, 256]
+    sizes.clear()
     compile_metric_kernels(256)
     assert sizes == [16, 256]
     sizes.clear()

@@ -423,12 +423,12 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
                     parts: tuple[str, ...] = ("relight", "metrics", "nerf")) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
     a few pixels with the argument types the matrix uses; ``parts`` says which of three:
-    ``relight``, every method on 8x8 pixels at
-    supersample 2, without and with depth (float64 rays, depth and opacity, and with depth
-    in ``NERF_DTYPE`` too: a NeRF's maps); ``metrics``, the metrics' kernels
-    (`compile_metric_kernels`); ``nerf``, where it imports, the fused NeRF march with
-    colour and labels and the shadow-ray march, on an untrained field. A fresh clone's first
-    cell spent 47 s compiling the last two while the NeRFs trained."""
+    ``relight``, every method on 8x8 pixels at supersample 2, without and with depth
+    (float64 rays, depth and opacity, and with depth in ``NERF_DTYPE`` too: a NeRF's maps);
+    ``metrics``, the metrics' kernels (`compile_metric_kernels`); ``nerf``, where it
+    imports, the fused NeRF march with colour and labels and the shadow-ray march, on an
+    untrained field. A fresh clone's first cell spent 47 s compiling the last two while the
+    NeRFs trained."""
     from core.cameras import look_at
     from relight.methods import get
 
@@ -470,14 +470,18 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
 def compile_metric_kernels(resolution: int | None = None) -> None:
     """`validation.metrics.measure` once at a size below and one above its kernels'
     threshold for threads (each has a serial and a threaded variant); only below it when
-    every image is at most ``resolution`` pixels a side and so below the threshold (the
-    quick preset's 100: the threaded variants cost 18 s of compiling in a fresh clone, for
-    nothing)."""
+    every image is at most ``resolution`` pixels a side, so that every kernel's input is
+    under its threshold: the image's pixels, and the 64-bit words of an RGB float64 image's
+    digest (the quick preset's 100: the threaded variants cost 18 s of compiling in a fresh
+    clone, for nothing)."""
+    from validation import digest, prepass, region_stats, ssim
     from validation.metrics import measure
-    from validation.prepass import PARALLEL_MIN
 
     rng = np.random.default_rng(0)
-    sizes = (16,) if resolution is not None and resolution ** 2 < PARALLEL_MIN else (16, 256)
+    pixels = min(prepass.PARALLEL_MIN, ssim.PARALLEL_MIN, region_stats.PARALLEL_MIN)
+    small = (resolution is not None and resolution ** 2 < pixels
+             and 3 * resolution ** 2 < digest.PARALLEL_MIN)
+    sizes = (16,) if small else (16, 256)
     for n in sizes:
         truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
         test = {c: v + 0.01 for c, v in truth.items()}
