@@ -24,7 +24,7 @@ def grid_shape(size: tuple[float, float, float], res: int) -> tuple[tuple[int, i
     return shape, voxel  # type: ignore[return-value]
 
 
-def _flat(i: Tensor, shape: tuple[int, int, int]) -> Tensor:
+def flat_index(i: Tensor, shape: tuple[int, int, int]) -> Tensor:
     """Flat indices [...] of integer grid coordinates ``i`` [..., 3] (C order)."""
     return (i[..., 0] * shape[1] + i[..., 1]) * shape[2] + i[..., 2]
 
@@ -44,7 +44,7 @@ def corners(u: Tensor,  # [S, 3] voxel coordinates
     # the same order as a per-corner product over x, y, z (bit for bit), in half the time
     wx, wy, wz = (torch.stack([g[:, i], f[:, i]], -1) for i in range(3))
     w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(-1, 8)
-    idx = _flat(i0, shape)[:, None] + _flat(_OFFSETS.to(u.device), shape)[None, :]
+    idx = flat_index(i0, shape)[:, None] + flat_index(_OFFSETS.to(u.device), shape)[None, :]
     return idx, w
 
 

@@ -17,6 +17,7 @@ import torch
 from torch import Tensor
 
 from nerf.field import COARSE, RadianceField
+from nerf.grid import flat_index
 
 
 @dataclass
@@ -84,7 +85,7 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     cc = _cells(uc, field.occ.shape) // block
     occ_c = field.occ_coarse
     cc = torch.minimum(cc, torch.tensor(occ_c.shape, device=dev) - 1)
-    keep = occ_c.reshape(-1)[(cc[:, 0] * occ_c.shape[1] + cc[:, 1]) * occ_c.shape[2] + cc[:, 2]]
+    keep = occ_c.reshape(-1)[flat_index(cc, occ_c.shape)]
     rr, jj = rr[keep], jj[keep]
     if rr.numel() == 0:
         return empty
@@ -98,6 +99,5 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     rr, t = rr[inside], t[inside]
     u = o[rr] + t[:, None] * d[rr]
     c = _cells(u, field.occ.shape)
-    occ = field.occ
-    keep = occ.reshape(-1)[(c[:, 0] * occ.shape[1] + c[:, 1]) * occ.shape[2] + c[:, 2]]
+    keep = field.occ.reshape(-1)[flat_index(c, field.occ.shape)]
     return Samples(rr[keep], t[keep], u[keep], step, n_max)

@@ -441,11 +441,12 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
     depth = np.full(o.shape[:2], 4.0)
     if "relight" in parts:
         import relight
-    for m in methods if "relight" in parts else ():
-        relight.relight(Scene(), o, d, method=m, supersample=2)
-        for dt in (np.float64, NERF_DTYPE):
-            relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
-                            depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
+
+        for m in methods:
+            relight.relight(Scene(), o, d, method=m, supersample=2)
+            for dt in (np.float64, NERF_DTYPE):
+                relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
+                                depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
     if "metrics" in parts:
         compile_metric_kernels(resolution)
     if "nerf" not in parts:
