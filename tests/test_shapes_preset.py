@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,9 @@ def test_shapes_preset_lists_both_scenes_and_keeps_old_keys():
     subs = multi.scene_configs(cfg)
     assert [n for n, _ in subs] == ["two_spheres", "torus"]
     assert all(not c.scenes and c.scene.endswith(f"{n}.toml") for n, c in subs)
+    priors = tomllib.loads((ROOT / "nerf" / "priors.toml").read_text())
+    assert dict(cfg.training.nerf) == priors  # the NeRF's priors, as nerf/priors.toml has them
+    assert cfg.training.views == 60
     quick = load_preset("quick").to_dict()  # one-scene configs keep their keys (run keys)
     assert "scenes" not in quick and all("object" not in c for c in quick["colours"])
 
