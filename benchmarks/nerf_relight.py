@@ -23,7 +23,9 @@ the truth's foreground sub-samples, and the seconds a user waits per view: NeRF 
 rays + relight for the first light, then shadow rays + relight for each further light with the
 geometry cached (load average printed: timings under load).
 
-``--diagnose`` adds prior ``none`` with one NeRF input at a time (and two pairs) replaced by
+``--diagnose`` adds, per light, where the NeRF's shadow edges are (`shadow_edges`: its
+occluder's outline from the truth's points, and how far its own points move each shadow ray
+toward the sphere), then prior ``none`` with one NeRF input at a time (and two pairs) replaced by
 the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the
 sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given);
 ``--improve`` the variants measured to improve it from the NeRF's own data: normals (and
@@ -138,14 +140,9 @@ def centre_normals(scene: Scene, o, d, depth, labels) -> np.ndarray:
 def exact_visibility(scene: Scene, o, d, depth, mask) -> np.ndarray:
     """0/1 visibility of the segment from each depth point to the light against the sphere
     (the truth's: plane points only; a sphere point's own shadow is n.l <= 0)."""
-    x = o + depth[..., None] * d
-    to_light = np.asarray(scene.light.position) - x
-    dist = np.linalg.norm(to_light, axis=-1)
-    u = to_light / np.maximum(dist, 1e-12)[..., None]
-    oc = x - np.asarray(scene.sphere.center)
-    b = np.einsum("...i,...i", oc, u)
-    q = oc - b[..., None] * u
-    blocked = (b < 0) & (-b < dist) & (np.einsum("...i,...i", q, q) < scene.sphere.radius ** 2)
+    x = (o + depth[..., None] * d).reshape(-1, 3)
+    miss, between = miss_distance(scene, x, scene.light.position)
+    blocked = ((miss < 0) & between).reshape(depth.shape)
     return np.where(blocked & (mask == 2), 0.0, 1.0).astype(np.float32)
 
 
@@ -313,6 +310,67 @@ def swap(what: str):
     return variant
 
 
+def miss_distance(scene: Scene, x: np.ndarray, light) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distance (n,) by which the segment from each point of (n, 3) ``x`` to ``light``
+    misses the sphere's surface (< 0: it passes through the sphere), and whether the sphere
+    lies between the point and the light along it (n,) bool."""
+    u = np.asarray(light, np.float64) - x
+    dist = np.linalg.norm(u, axis=-1)
+    u = u / np.maximum(dist, 1e-12)[:, None]
+    oc = x - np.asarray(scene.sphere.center)
+    b = np.einsum("ni,ni->n", oc, u)
+    q = oc - b[:, None] * u
+    return np.linalg.norm(q, axis=-1) - scene.sphere.radius, (b < 0) & (-b < dist)
+
+
+def half_level(miss: np.ndarray, vis: np.ndarray, lo: float = -0.1, hi: float = 0.1,
+               bins: int = 20) -> float:
+    """The miss distance at which the mean of ``vis`` over bins of ``miss`` crosses 1/2."""
+    edges = np.linspace(lo, hi, bins + 1)
+    idx = np.digitize(miss, edges)
+    prof = np.array([vis[idx == k].mean() if (idx == k).any() else np.nan
+                     for k in range(1, bins + 1)])
+    cen = 0.5 * (edges[1:] + edges[:-1])
+    ok = np.isfinite(prof)
+    return float(np.interp(0.5, prof[ok], cen[ok])) if ok.sum() > 1 else float("nan")
+
+
+def shadow_edges(v: Views) -> list[str]:
+    """Per light, over plane sub-samples whose true shadow segment passes within 0.1 of the
+    sphere: the miss distance at which the NeRF's transmittance from the truth's points
+    crosses 1/2 (its occluder's calibration: 0 is the true outline), and the median change
+    of the miss distance from the truth's points to the NeRF's (its points' share of a
+    shadow's size: < 0 moves the rays toward the sphere, which grows its shadows)."""
+    import nerf.visibility as nv
+
+    src = v.src
+    if src._grid is None:
+        src._grid = nv.density_grid(src.model())
+    lines = []
+    for name, sc in v.conds[:3]:  # the three lights (L1+col is L1's geometry)
+        m_truth, shift = [], []
+        t_truth = []
+        for i, cam in enumerate(v.cams):
+            geo, maps = v.geo[i], v.maps[i]
+            o, d = cam.rays(v.k)
+            sel = (np.rint(geo["mask"]) == 2) & (maps["depth"] > 0)
+            xt = (o + geo["depth"][..., None] * d)[sel]
+            xn = (o + maps["depth"][..., None] * d)[sel]
+            mt, between = miss_distance(sc, xt, sc.light.position)
+            mn, _ = miss_distance(sc, xn, sc.light.position)
+            near = between & (np.abs(mt) < 0.1)
+            m_truth.append(mt[near])
+            shift.append(mn[near] - mt[near])
+            t_truth.append(nv.transmittance(src._grid, xt[near], np.asarray(sc.light.position,
+                                            np.float64), normals=geo["normal"][sel][near]))
+        mt, dm, tt = (np.concatenate(a) for a in (m_truth, shift, t_truth))
+        lines.append(f"# {name}: {mt.size} plane sub-samples near a shadow edge; the NeRF's "
+                     f"transmittance from the truth's points is 1/2 at miss "
+                     f"{half_level(mt, tt):+.4f}; the NeRF's points move the miss by "
+                     f"{np.median(dm):+.4f} (median)")
+    return lines
+
+
 _FITS: dict = {}
 
 
@@ -392,6 +450,10 @@ def main(argv: list[str] | None = None) -> int:
         print(row(prior, relight_views(v, prior)), flush=True)
     print(row("none + capture shading", relight_views(v, "none", refined=True)), flush=True)
     if args.diagnose:
+        print("# shadow edges: the occluder against the NeRF's points (miss distances from "
+              "the true sphere's surface, world units)")
+        for line in shadow_edges(v):
+            print(line, flush=True)
         print("# prior none, one input from the truth (the rest the NeRF's)")
         for what in ("depth", "normal", "labels", "visibility", "depth+visibility",
                      "normal+visibility", "all"):

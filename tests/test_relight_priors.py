@@ -3,7 +3,7 @@ form, each floor with a negative twin, and the inputs ``none`` needs, checked.
 
 What each path is given: the exact closed-form depth (float32, what an oracle render holds),
 and for ``none`` the closed-form normal, the object ids (the reference's mask) and the 0/1
-visibility of the shadow segment against the sphere. From those ``none`` must reproduce
+transmittance of the shadow segment through the sphere (its own surface included). From those ``none`` must reproduce
 ``exact`` from analytic geometry; normals turned by 10 degrees, or depth 5% long, must not.
 """
 
@@ -45,13 +45,15 @@ def psnr(ref, test, component: str) -> float:
 
 def visibility(scene: Scene, o: np.ndarray, d: np.ndarray) -> np.ndarray:
     """(...) 0/1: the segment from the first hit to the light misses the sphere (1 where
-    nothing is hit); written from the contract, as `closed_form.shade_rays` computes V."""
+    nothing is hit), the transmittance prior ``none`` takes: V of the contract (as
+    `closed_form.shade_rays` computes it) on the plane, and on the sphere its own surface
+    (0 where the point faces away from the light, which the segment then enters)."""
     g = cf.trace(scene, o, d)
     to_light = np.asarray(scene.light.position) - g["x"]
     dist = np.linalg.norm(to_light, axis=-1)
     t = cf.intersect_sphere(g["x"], to_light / dist[..., None], scene.sphere.center,
                             scene.sphere.radius, t_min=1e-6)
-    return np.where((g["mask"] == 2) & (t < dist), 0.0, 1.0)
+    return np.where((g["mask"] > 0) & (t < dist), 0.0, 1.0)
 
 
 def exact_inputs(scene: Scene, cam: Camera) -> dict[str, np.ndarray]:

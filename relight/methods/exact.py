@@ -12,7 +12,14 @@ Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Met
     centre (sphere) or +z (plane); the shadow ray from the point tested against the sphere.
   - ``NONE``: the depth point, the source's normal (normalised; a zero normal shades as
     ambient only), the material of the source's label (the packed table), and the source's
-    visibility in [0, 1] multiplying E; nothing from the scene's shapes.
+    visibility in [0, 1] multiplying E; nothing from the scene's shapes. The visibility is a
+    transmittance to the light with the point's own object included (a field's, or exactly
+    0 behind a closed surface facing away), so a point the light reaches through it (above
+    ``VISIBLE_LIT``) counts as lit in ``shadow`` whatever the sign of its normal's n.l
+    (its E stays max(0, n.l)): a normal tilted away from a grazing light on a flat
+    surface does not shadow a point the light reaches. Measured (`benchmarks/nerf_relight`,
+    5000-step NeRFs; chosen on nerf_scene): shadow +0.01 / +0.02 / +0.02 dB on three
+    nerf_scene NeRFs (0.5 lost 0.6 dB there: soft terminators), +0.42 on the hidden scene.
 Scenes other than one sphere on the plane (several spheres, meshes): analytic geometry is
 `relight.shapes.exact.render_exact` (closed-form spheres with mutual shadows, meshes by ray
 casting through a BVH), prior ``none`` works as above with one material row per object
@@ -48,6 +55,8 @@ from relight.params import (
     pack,
 )
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
+
+VISIBLE_LIT = 0.99  # prior none: a transmittance above this is lit whatever n.l (docstring)
 
 
 @njit(**SCALAR)
@@ -105,6 +114,8 @@ def sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, label, vis, prm):
         nx, ny, nz = _unit_or_zero(nx, ny, nz, prm)
         ar, ag, ab, fr, fg, fb, sr, sg, sb, lit = shade(label, nx, ny, nz, -dx, -dy, -dz,
                                                         lx, ly, lz, inv_d2, vis, prm)
+        if vis > VISIBLE_LIT:
+            lit = vis
         return label, ar, ag, ab, fr, fg, fb, sr, sg, sb, lit
     if mode == ANALYTIC:
         ts = sphere_t(ox, oy, oz, dx, dy, dz, prm)
