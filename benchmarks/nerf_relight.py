@@ -138,12 +138,13 @@ def centre_normals(scene: Scene, o, d, depth, labels) -> np.ndarray:
 
 
 def exact_visibility(scene: Scene, o, d, depth, mask) -> np.ndarray:
-    """0/1 visibility of the segment from each depth point to the light against the sphere
-    (the truth's: plane points only; a sphere point's own shadow is n.l <= 0)."""
+    """0/1 transmittance of the segment from each depth point (labelled > 0) to the light
+    through the true sphere: the truth's visibility as prior ``none`` takes it, the sphere's
+    own surface included (a sphere point facing away from the light is behind it)."""
     x = (o + depth[..., None] * d).reshape(-1, 3)
     miss, between = miss_distance(scene, x, scene.light.position)
     blocked = ((miss < 0) & between).reshape(depth.shape)
-    return np.where(blocked & (mask == 2), 0.0, 1.0).astype(np.float32)
+    return np.where(blocked & (mask > 0), 0.0, 1.0).astype(np.float32)
 
 
 def fit_normals(maps: dict, o: np.ndarray, d: np.ndarray, window: int,
