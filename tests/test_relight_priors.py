@@ -140,6 +140,32 @@ def test_none_soft_visibility_scales_e_and_is_the_shadow():
     np.testing.assert_array_equal(part["mask"], g["mask"])
 
 
+def test_none_lit_where_the_light_arrives_whatever_the_normal():
+    """A plane normal tilted away from the light (a field's normal near the horizon): lit in
+    ``shadow`` where the visibility is above ``VISIBLE_LIT``, with no diffuse light (E is
+    max(0, n.l)); below it the sign test holds and the point is dark. The twin: the same
+    normals with the visibility just under the threshold stay unlit."""
+    from relight.methods.exact import VISIBLE_LIT
+
+    scene = SCENES["moved"]
+    cam = CAMS[0]
+    o, d = cam.rays(1, dtype=np.float32)
+    g = cf.shade_rays(scene, o, d)
+    plane = g["mask"] == 2
+    x = cf.trace(scene, o, d)["x"]
+    to_l = np.asarray(scene.light.position) - x
+    to_l /= np.linalg.norm(to_l, axis=-1, keepdims=True)
+    away = g["normal"] - 2.0 * np.sum(g["normal"] * to_l, -1, keepdims=True) * to_l
+    away = np.where(plane[..., None], away, g["normal"]).astype(np.float32)  # n.l < 0 on the plane
+    kw = {"depth": g["depth"].astype(np.float32), "normal": away,
+          "labels": g["mask"].astype(np.uint8)}
+    for v, want in ((1.0, 1.0), (0.995, 0.995), (VISIBLE_LIT - 0.005, 0.0), (0.5, 0.0)):
+        out = relight.relight(scene, o, d, prior="none",
+                              visibility=np.full(g["mask"].shape, v, np.float32), **kw)
+        np.testing.assert_allclose(out["shadow"][plane], want, atol=1e-6, err_msg=str(v))
+        assert not np.any(out["diffuse"][plane]), v
+
+
 def test_none_material_comes_from_the_label():
     """The labels pick the material row: every hit pixel called the plane (2) has the
     plane's Lambertian albedo and no highlight; called 0 it is background."""
