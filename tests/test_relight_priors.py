@@ -3,8 +3,9 @@ form, each floor with a negative twin, and the inputs ``none`` needs, checked.
 
 What each path is given: the exact closed-form depth (float32, what an oracle render holds),
 and for ``none`` the closed-form normal, the object ids (the reference's mask) and the 0/1
-transmittance of the shadow segment through the sphere (its own surface included). From those ``none`` must reproduce
-``exact`` from analytic geometry; normals turned by 10 degrees, or depth 5% long, must not.
+transmittance of the shadow segment through the sphere (its own surface included). From
+those ``none`` must reproduce ``exact`` from analytic geometry; normals turned by 10 degrees,
+or depth 5% long, must not.
 """
 
 from __future__ import annotations
