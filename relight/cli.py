@@ -3,6 +3,7 @@
     python -m relight --scene S.toml --cameras C.json --method M --geometry G --out DIR
                       [--supersample K] [--prior shapes|centre|none]
     python -m relight fit --ckpt CKPT --data DATA --out FIT.toml [--intensity R G B]
+    python -m relight check --ckpt CKPT --data DATA --capture CAPTURE.toml [--split train]
 
 ``--prior`` (geometry from depth only; default ``shapes``) says what the method takes from the
 scene file's shapes (DESIGN.md "Methods"); ``none`` needs ``nerf:CKPT`` (a field to march for
@@ -115,10 +116,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def entry(argv: Sequence[str] | None = None) -> int:
-    """``python -m relight [fit] ...``: ``fit`` recovers a scene file (`relight.fit.cli`)."""
+    """``python -m relight [fit|check] ...``: ``fit`` recovers a scene file
+    (`relight.fit.cli`), ``check`` scores a NeRF's geometry against its own images
+    (`relight.consistency`)."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args[:1] == ["fit"]:
         from relight.fit.cli import main as fit_main
 
         return fit_main(args[1:])
+    if args[:1] == ["check"]:
+        from relight.consistency import main as check_main
+
+        return check_main(args[1:])
     return run(main, args, PROG)

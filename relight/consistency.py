@@ -1,0 +1,152 @@
+"""The capture check: a field's own geometry, relit under the capture's light, against the
+images it was trained on. A figure that needs no truth.
+
+    >>> from relight.consistency import capture_check
+    >>> r = capture_check(parse_geometry("nerf:M.pt"), capture, split.cameras, split.display,
+    ...                   split.alpha)
+    >>> r.psnr, r.views            # pooled dB; [(name, dB, outlier share)]
+
+    python -m relight check --ckpt M.pt --data D --capture CAPTURE.toml [--split train]
+
+Each view is relit with ``exact`` + prior ``none`` from the field's maps (`relight.geometry`:
+its depth, normals, labels and transmittance) under ``capture``, the scene the images were
+taken under: its light, ambient term and materials, which the relit composite needs and
+nothing about shape (a scene recovered by ``python -m relight fit`` serves). The composite
+(sRGB, clipped to [0, 1]) is compared with the image on the pixels the image covers fully
+(alpha >= ``FULL``): silhouette pixels mix in the background, which the relit composite does
+not hold in the same way. A pixel's squared error, summed over RGB, counts up to ``CAP``
+(0.03: about 0.1 per channel), so the horizon and the silhouettes' last pixels, where a
+field's geometry ends, do not outweigh the rest; the share of capped pixels is reported. PSNR
+= 10 log10(3 n / sum min(e, CAP)), data range 1.
+
+What it sees is the geometry the images fix: a plane standing up in front of the truth
+changes the shading the images show, so it costs here. What no training view sees, it
+cannot. Measured (`benchmarks/nerf_relight.py`, 2026-12-21): on five NeRFs of the hidden
+scene (three seeds, 10000 steps, a 128-point grid) the check over the 48 training views,
+36.06 / 36.35 / 36.54 / 36.94 / 37.17 dB, ranks them as the unseen views' relit composite
+against Mitsuba does, 31.72 / 36.54 / 36.81 / 37.64 / 38.54 dB. On nerf_scene, whose worst
+error is a band of the near plane that no training view sees, it scores 36.1 for NeRFs of
+28.9 and 29.6 dB, and 34.5 for one of 23.9.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.cameras import Camera
+from core.imageio import srgb_encode
+from core.scene import Scene
+
+FULL = 0.999   # the alpha of a fully covered pixel
+CAP = 0.03     # the most squared error (summed over RGB) one pixel counts
+
+
+@dataclass(frozen=True)
+class CaptureCheck:
+    """``psnr``: pooled over every view's counted pixels (dB); ``views``: per view (name, dB,
+    share of its counted pixels whose error was capped); ``pixels``: pixels counted."""
+
+    psnr: float
+    views: list[tuple[str, float, float]]
+    pixels: int
+
+
+def _psnr(se: float, n: int) -> float:
+    return float("inf") if se <= 0.0 else float(10.0 * np.log10(3.0 * n / se))
+
+
+def view_error(composite: np.ndarray, display: np.ndarray, alpha: np.ndarray,
+               cap: float = CAP) -> tuple[float, int, int]:
+    """(capped squared error summed, pixels counted, pixels capped) of one view: linear
+    (h, w, 3) ``composite`` against the (h, w, 3) sRGB image ``display`` where the (h, w)
+    ``alpha`` is at least `FULL`."""
+    x = np.clip(srgb_encode(np.asarray(composite, np.float64)), 0.0, 1.0)
+    sel = np.asarray(alpha) >= FULL
+    e = ((x[sel] - np.asarray(display, np.float64)[sel]) ** 2).sum(-1)
+    return float(np.minimum(e, cap).sum()), int(sel.sum()), int((e > cap).sum())
+
+
+def capture_check(source, capture: Scene, cameras: list[Camera], display: np.ndarray,
+                  alpha: np.ndarray, *, k: int = 2) -> CaptureCheck:
+    """Relight each of ``cameras`` under ``capture`` from ``source`` (a `relight.geometry`
+    ``nerf:CKPT`` source with a label head) and score it against its image: ``display``
+    (n, h, w, 3) sRGB, ``alpha`` (n, h, w) coverage, at supersample ``k``."""
+    from relight.api import relight
+
+    if not isinstance(capture, Scene):
+        raise ValueError(f"capture: expected a core.scene.Scene, got {type(capture).__name__}")
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"supersample: expected a positive integer, got {k!r}")
+    if len(cameras) == 0 or len(display) != len(cameras) or len(alpha) != len(cameras):
+        raise ValueError(f"cameras: expected one image and alpha per camera, got "
+                         f"{len(cameras)} cameras, {len(display)} images, {len(alpha)} alphas")
+    source.check("none")
+    views, se_all, n_all = [], 0.0, 0
+    for cam, img, a in zip(cameras, display, alpha, strict=True):
+        if img.shape[:2] != (cam.h, cam.w):
+            raise ValueError(f"display: image of {cam.name} is {img.shape[1]}x{img.shape[0]}, "
+                             f"its camera {cam.w}x{cam.h}")
+        o, d = cam.rays(k, dtype=np.float32)
+        maps = source.maps(cam, k, "none")
+        vis = source.visibility(cam, k, maps, capture.light.position)
+        out = relight(capture, o, d, method="exact", prior="none", supersample=k,
+                      visibility=vis, **{n: maps[n] for n in ("depth", "opacity", "normal",
+                                                              "labels")})
+        se, n, capped = view_error(out["composite"], img, a)
+        views.append((cam.name, _psnr(se, n), capped / max(n, 1)))
+        se_all += se
+        n_all += n
+    return CaptureCheck(_psnr(se_all, n_all), views, n_all)
+
+
+PROG = "python -m relight check"
+
+
+def main(argv=None) -> int:
+    """``python -m relight check``: print the capture check; bad input: one line, exit 2."""
+    from core.cli import run
+
+    return run(_main, argv, PROG)
+
+
+def _main(argv) -> int:
+    from pathlib import Path
+
+    from core.cli import ArgumentParser
+    from core.scene import load_scene
+    from nerf.data import load_split
+    from relight.geometry import parse_geometry
+
+    p = ArgumentParser(prog=PROG, description="A NeRF's own geometry relit under the capture's "
+                       "light against its images: a check that needs no truth.")
+    p.add_argument("--ckpt", required=True, help="NeRF checkpoint with a label head")
+    p.add_argument("--data", required=True, help="its NeRF-synthetic dataset (RGBA PNGs)")
+    p.add_argument("--capture", required=True, metavar="SCENE",
+                   help="the scene TOML the images were taken under (its light, ambient and "
+                        "materials; python -m relight fit recovers one)")
+    p.add_argument("--split", default="train", help="the split to score (default train)")
+    p.add_argument("--supersample", type=int, default=2, metavar="K",
+                   help="K x K sub-samples per pixel (default 2)")
+    args = p.parse_args(argv)
+    if args.supersample < 1:
+        raise ValueError(f"supersample: expected a positive integer, got {args.supersample}")
+    data = Path(args.data)
+    if not data.is_dir():
+        raise FileNotFoundError(f"data: dataset folder not found: {data}")
+    capture = load_scene(args.capture)
+    source = parse_geometry(f"nerf:{args.ckpt}")
+    source.check("none")
+    split = load_split(data, args.split)
+    if split is None:
+        raise FileNotFoundError(f"split: {data / f'transforms_{args.split}.json'} not found")
+    r = capture_check(source, capture, split.cameras, split.display, split.alpha,
+                      k=args.supersample)
+    print(f"# {args.ckpt} relit under {args.capture}'s light against {data}/{args.split} "
+          f"({len(r.views)} views, k = {args.supersample}; pixels with alpha >= {FULL}, "
+          f"squared error capped at {CAP})")
+    for name, db, capped in r.views:
+        print(f"{name:12} {db:6.2f} dB   capped {100 * capped:5.2f} %")
+    print(f"{'pooled':12} {r.psnr:6.2f} dB   ({r.pixels} pixels)")
+    return 0
