@@ -21,7 +21,8 @@ field's geometry ends, do not outweigh the rest; the share of capped pixels is r
 
 What it sees is the geometry the images fix: a plane standing up in front of the truth
 changes the shading the images show, so it costs here. What no training view sees, it
-cannot. Measured (`benchmarks/nerf_relight.py`, 2026-12-21): on five NeRFs of the hidden
+cannot. Measured (2026-12-21; the truth's figures by `benchmarks/nerf_relight.py`): on five
+NeRFs of the hidden
 scene (three seeds, 10000 steps, a 128-point grid) the check over the 48 training views,
 36.06 / 36.35 / 36.54 / 36.94 / 37.17 dB, ranks them as the unseen views' relit composite
 against Mitsuba does, 31.72 / 36.54 / 36.81 / 37.64 / 38.54 dB; on the hidden torus's three

@@ -17,9 +17,10 @@ Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Met
     0 behind a closed surface facing away), so a point the light reaches through it (above
     ``VISIBLE_LIT``) counts as lit in ``shadow`` whatever the sign of its normal's n.l
     (its E stays max(0, n.l)): a normal tilted away from a grazing light on a flat
-    surface does not shadow a point the light reaches. Measured (`benchmarks/nerf_relight`,
-    5000-step NeRFs; chosen on nerf_scene): shadow +0.01 / +0.02 / +0.02 dB on three
-    nerf_scene NeRFs (0.5 lost 0.6 dB there: soft terminators), +0.42 on the hidden scene.
+    surface does not shadow a point the light reaches. Measured (`benchmarks/nerf_relight`;
+    chosen on nerf_scene): shadow +0.01 / +0.02 / +0.02 dB on three nerf_scene NeRFs (0.5
+    lost 0.6 dB there: soft terminators); read on the hidden scene, +0.42 / +0.05 / +0.08 dB
+    on three seeds' 5000-step NeRFs and +0.10 on a 10000-step one.
 Scenes other than one sphere on the plane (several spheres, meshes): analytic geometry is
 `relight.shapes.exact.render_exact` (closed-form spheres with mutual shadows, meshes by ray
 casting through a BVH), prior ``none`` works as above with one material row per object
