@@ -1,7 +1,7 @@
 """Relighting from a NeRF on unseen views, against Mitsuba, for each depth prior.
 
     python -m benchmarks.nerf_relight --data DIR --ckpt CKPT --scene TRUE.toml \
-        [--res 100 --k 2 --views 4 --diagnose --improve]
+        [--res 100 --k 2 --views 4 --diagnose --improve --check]
 
 Given: the NeRF checkpoint (trained on whatever its ``inputs`` say), the dataset's training
 cameras (to pick unseen views) and the true scene (the materials and the truth). Evaluation
@@ -28,6 +28,8 @@ occluder's outline from the truth's points, and how far its own points move each
 toward the sphere), then prior ``none`` with one NeRF input at a time (and two pairs) replaced by
 the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the
 sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given);
+``--check`` adds the capture check (`relight.consistency`: the training views relit under the
+capture's light against their PNGs, a figure that needs no truth), to set beside the table;
 ``--improve`` the variants measured to improve it from the NeRF's own data: normals (and
 points) from a robust local plane or sphere fit of the depth points (`nerf.fit_normals`),
 shadow-ray start offsets. A fit's seconds are in t1 of the first row that computes it; rows
@@ -416,6 +418,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="prior none with one NeRF input at a time from the truth")
     ap.add_argument("--improve", action="store_true",
                     help="prior none with the variants from the NeRF's own maps")
+    ap.add_argument("--check", action="store_true",
+                    help="also the capture check over the training views (python -m relight "
+                         "check: no truth)")
     args = ap.parse_args(argv)
     for name in ("res", "k", "views"):
         if getattr(args, name) < 1:
@@ -450,6 +455,16 @@ def main(argv: list[str] | None = None) -> int:
     for prior in PRIORS:
         print(row(prior, relight_views(v, prior)), flush=True)
     print(row("none + capture shading", relight_views(v, "none", refined=True)), flush=True)
+    if args.check:
+        from nerf.data import load_split
+        from relight.consistency import capture_check
+
+        split = load_split(args.data, "train")
+        t = time.perf_counter()
+        r = capture_check(src, scene, split.cameras, split.display, split.alpha, k=args.k)
+        print(f"# capture check (no truth: the {len(r.views)} training views relit under the "
+              f"capture's light against their PNGs): {r.psnr:.2f} dB, "
+              f"{time.perf_counter() - t:.1f} s", flush=True)
     if args.diagnose:
         print("# shadow edges: the occluder against the NeRF's points (miss distances from "
               "the true sphere's surface, world units)")
