@@ -165,14 +165,13 @@ def transmittance(src, o, d, maps: dict, light, offset: float | None = None) -> 
     """The NeRF's transmittance from the depth points of ``maps`` to ``light``, (h, w)."""
     import nerf.visibility as nv
 
-    if src._grid is None:
-        src._grid = nv.density_grid(src.model())
+    grid = src.grid()
     depth = maps["depth"]
     hit = depth > 0
     vis = np.ones(depth.shape, np.float32)
-    vis[hit] = nv.transmittance(src._grid, o[hit] + depth[hit][:, None] * d[hit],
+    vis[hit] = nv.transmittance(grid, o[hit] + depth[hit][:, None] * d[hit],
                                 np.asarray(light, np.float64), normals=maps["normal"][hit],
-                                offset=None if offset is None else offset * src._grid.voxel)
+                                offset=None if offset is None else offset * grid.voxel)
     return vis
 
 
@@ -346,9 +345,7 @@ def shadow_edges(v: Views) -> list[str]:
     shadow's size: < 0 moves the rays toward the sphere, which grows its shadows)."""
     import nerf.visibility as nv
 
-    src = v.src
-    if src._grid is None:
-        src._grid = nv.density_grid(src.model())
+    grid = v.src.grid()
     lines = []
     for name, sc in v.conds[:3]:  # the three lights (L1+col is L1's geometry)
         m_truth, shift = [], []
@@ -364,7 +361,7 @@ def shadow_edges(v: Views) -> list[str]:
             near = between & (np.abs(mt) < 0.1)
             m_truth.append(mt[near])
             shift.append(mn[near] - mt[near])
-            t_truth.append(nv.transmittance(src._grid, xt[near], np.asarray(sc.light.position,
+            t_truth.append(nv.transmittance(grid, xt[near], np.asarray(sc.light.position,
                                             np.float64), normals=geo["normal"][sel][near]))
         mt, dm, tt = (np.concatenate(a) for a in (m_truth, shift, t_truth))
         lines.append(f"# {name}: {mt.size} plane sub-samples near a shadow edge; the NeRF's "

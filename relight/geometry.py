@@ -120,6 +120,14 @@ class Nerf:
             self._model = nerf.load_checkpoint(self.ckpt)
         return self._model
 
+    def grid(self):
+        """The field's `nerf.visibility.DensityGrid` for the shadow rays, built once."""
+        import nerf.visibility
+
+        if self._grid is None:
+            self._grid = nerf.visibility.density_grid(self.model())
+        return self._grid
+
     def check(self, prior: str) -> None:
         _check_prior(prior)
         if prior == "none" and not getattr(self.model(), "has_labels", False):
@@ -169,8 +177,6 @@ class Nerf:
         depth and normal, (h*k, w*k)), pushed off along the normal; 1 where nothing was hit."""
         import nerf.visibility
 
-        if self._grid is None:
-            self._grid = nerf.visibility.density_grid(self.model())
         o, d = camera.rays(k)
         depth = maps["depth"]
         hit = depth > 0.0
@@ -178,7 +184,7 @@ class Nerf:
         vis = np.ones(depth.shape, np.float32)
         normals = maps.get("normal")
         vis[hit] = nerf.visibility.transmittance(
-            self._grid, pts, np.asarray(light_position, np.float64),
+            self.grid(), pts, np.asarray(light_position, np.float64),
             normals=None if normals is None else normals[hit])
         return vis
 
