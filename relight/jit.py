@@ -15,8 +15,9 @@ source files changed since they were written.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 from pathlib import Path
+
+from core.source_digest import source_digest as _code_digest
 
 SCALAR = {"inline": "always", "fastmath": True, "error_model": "numpy", "cache": True}
 KERNEL = {"parallel": True, "fastmath": True, "error_model": "numpy", "cache": True}
@@ -25,12 +26,8 @@ _ROOT = Path(__file__).resolve().parent
 
 
 def source_digest() -> str:
-    """Hash of every ``relight`` source file (names and contents)."""
-    h = hashlib.sha256()
-    for p in sorted(_ROOT.rglob("*.py")):
-        h.update(str(p.relative_to(_ROOT)).encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    """`core.source_digest.source_digest` of every ``relight`` module (names and code)."""
+    return _code_digest([_ROOT], _ROOT)
 
 
 def invalidate_stale_cache() -> None:

@@ -12,7 +12,6 @@ image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
 
 from __future__ import annotations
 
-import hashlib
 import inspect
 import signal
 import subprocess
@@ -25,6 +24,7 @@ import numpy as np
 
 from core.cameras import Camera, box_downsample
 from core.scene import Scene
+from core.source_digest import source_digest as _code_digest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
@@ -66,14 +66,9 @@ class Backend(Protocol):
 
 
 def source_digest(packages: tuple[str, ...], root: Path = REPO_ROOT) -> str:
-    """sha256 (16 hex) of every ``*.py`` file of ``packages`` under ``root``: code is part of
-    what produced a cached result."""
-    h = hashlib.sha256()
-    for pkg in packages:
-        for p in sorted((root / pkg).rglob("*.py")):
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    """`core.source_digest.source_digest` of ``packages`` under ``root``: code is part of what
+    produced a cached result, its docstrings and comments are not."""
+    return _code_digest([root / pkg for pkg in packages], root)
 
 
 class RealBackend:
