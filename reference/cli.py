@@ -1,4 +1,4 @@
-"""``python -m reference render|dataset``: Mitsuba 3 ground truth on disk.
+"""``python -m reference render|dataset|benchmark``: Mitsuba 3 ground truth on disk.
 
 Bad input (an invalid scene or camera file, a bad option) exits 2 with one line naming the
 problem, and nothing is written to ``--out``: outputs are built in a staging folder and
@@ -51,6 +51,25 @@ def _parser() -> ArgumentParser:
                    help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
     d.add_argument("--no-extras", action="store_true",
                    help="write only the transforms and the RGBA PNGs")
+    b = sub.add_parser(
+        "benchmark", help="write a relighting benchmark: a capture and the relit truth",
+        description="Writes BENCH/transforms_train.json and train/r_<i>.png (+ _label.png): "
+        "the capture under the scene's light; BENCH/transforms_test.json: evaluation views, "
+        "each at least 5 deg from every training view; BENCH/conditions.json: each light x "
+        "colour of the conditions file; BENCH/test/<condition>/r_<i>.png and "
+        "r_<i>/<component>.exr: the relit truth; BENCH/test/geometry/r_<i>/{depth,normal,"
+        "mask,albedo}.exr; BENCH/README.md: the protocol (docs/DESIGN.md, Benchmark).")
+    b.add_argument("--scene", required=True, help="scene TOML file (the capture's)")
+    b.add_argument("--conditions", required=True, metavar="C.toml",
+                   help="[[lights]] and [[colours]] tables (a matrix config works)")
+    b.add_argument("--train-views", type=int, required=True, metavar="N")
+    b.add_argument("--test-views", type=int, required=True, metavar="M")
+    b.add_argument("--res", type=int, required=True, metavar="R", help="image side in pixels")
+    b.add_argument("--out", required=True, metavar="BENCH", help="output folder")
+    b.add_argument("--seed", type=int, default=0, metavar="X",
+                   help="seed of the capture's views (default 0)")
+    b.add_argument("--supersample", type=int, default=DEFAULT_K, metavar="K",
+                   help=f"K x K sub-samples per pixel (default {DEFAULT_K})")
     return p
 
 
@@ -120,9 +139,43 @@ def _dataset(args) -> int:
     return 0
 
 
+def _benchmark(args) -> int:
+    from core.atomic import staged_dir
+    from core.conditions import ConditionsError, load_conditions
+    from core.scene import load_scene
+    from reference.benchmark import benchmark_cameras
+
+    scene = load_scene(args.scene)
+    try:
+        conditions = load_conditions(args.conditions, scene)
+    except ConditionsError as e:
+        raise UserError(f"--conditions: {e}") from None
+    k = _check_k(args.supersample)
+    try:  # validates the counts and the held-out views before anything is written
+        benchmark_cameras(args.train_views, args.test_views, args.res, args.seed)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    _check_out(args.out)
+    from reference.benchmark import write_benchmark
+
+    command = " ".join(["python -m reference benchmark", "--scene", args.scene, "--conditions",
+                        args.conditions, "--train-views", str(args.train_views),
+                        "--test-views", str(args.test_views), "--res", str(args.res),
+                        "--out", args.out, "--seed", str(args.seed)]
+                       + (["--supersample", str(k)] if k != DEFAULT_K else []))
+    total = args.train_views + args.test_views * len(conditions)
+    with staged_dir(args.out) as stage:
+        counts = write_benchmark(scene, conditions, stage, train_views=args.train_views,
+                                 test_views=args.test_views, res=args.res, seed=args.seed, k=k,
+                                 command=command, progress=_progress(total, "image"))
+    print(f"wrote a benchmark of {counts['train']} training views, {counts['test']} evaluation "
+          f"views x {counts['conditions']} conditions to {args.out}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    return {"render": _render, "dataset": _dataset}[args.command](args)
+    return {"render": _render, "dataset": _dataset, "benchmark": _benchmark}[args.command](args)
 
 
 def entry(argv: Sequence[str] | None = None) -> int:

@@ -141,3 +141,63 @@ def pred_frame(files: dict[str, Path], truth: dict[str, np.ndarray]) -> dict[str
                             f"{t.shape[1]}x{t.shape[0]} (size mismatch)")
         out[c] = img
     return out
+
+
+# -- a benchmark (`python -m reference benchmark`) and the predictions for it ------------------
+BENCH_FILES = ("conditions.json", "transforms_test.json")
+
+
+def benchmark(root: Path) -> tuple[list[str], list[str]]:
+    """(condition names, evaluation view names) of the benchmark at ``root``; a
+    `core.cli.UserError` naming ``--benchmark`` when it is not one."""
+    import json
+
+    from core.cameras import frame_name
+
+    if not root.is_dir():
+        raise UserError(f"--benchmark: {root} is not a folder")
+    for f in BENCH_FILES:
+        if not (root / f).is_file():
+            raise UserError(f"--benchmark: {root} is not a benchmark (no {f}; "
+                            "`python -m reference benchmark` writes one)")
+    try:
+        conds = [c["name"] for c in json.loads((root / "conditions.json").read_text())]
+        views = [frame_name(f["file_path"])
+                 for f in json.loads((root / "transforms_test.json").read_text())["frames"]]
+    except (ValueError, KeyError, TypeError) as e:
+        raise UserError(f"--benchmark: {root} is not a benchmark (conditions.json or "
+                        f"transforms_test.json unreadable: {e})") from None
+    if not conds or not views:
+        raise UserError(f"--benchmark: {root} is not a benchmark (no conditions or no views)")
+    for c in conds:
+        if not (root / "test" / c).is_dir():
+            raise UserError(f"--benchmark: {root / 'test' / c} is missing (the truth of "
+                            f"condition {c!r})")
+    return conds, views
+
+
+def prediction(pred_dir: Path, condition: str, view: str) -> dict[str, Path]:
+    """{component: file} a prediction gives for one condition and view: the components of
+    ``<condition>/<view>/`` (`components`), and ``<condition>/<view>.exr`` or ``.png`` as
+    the composite where that folder does not hold one; {} when there is none."""
+    folder = pred_dir / condition / view
+    found = {}
+    if folder.is_dir():
+        found = {c: p for c in COMPONENTS for ext in (".png", ".exr")
+                 if (p := folder / f"{c}{ext}").is_file()}
+    if "composite" not in found:
+        for ext in (".exr", ".png"):
+            p = pred_dir / condition / f"{view}{ext}"
+            if p.is_file():
+                found["composite"] = p
+                break
+    return dict(sorted(found.items(), key=lambda kv: COMPONENTS.index(kv[0])))
+
+
+def check_finite(img: np.ndarray, path: Path) -> np.ndarray:
+    """``img`` unchanged, or a `core.cli.UserError` naming ``path`` if it holds NaN or inf."""
+    bad = ~np.isfinite(img)
+    if bad.any():
+        raise UserError(f"--pred: {path} holds {int(bad.sum())} non-finite value(s) (NaN or "
+                        "inf); a benchmark prediction must be finite")
+    return img

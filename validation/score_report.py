@@ -118,3 +118,89 @@ def report_html(rows: list[dict], kept: list[dict], *, truth: str, pred: str) ->
     return env.get_template(TEMPLATE).render(
         truth=truth, pred=pred, n_views=len({r["view"] for r in rows}), summary=summary(rows),
         rows=_rows(rows), views=_images(kept), err_scale=ERR_SCALE)
+
+
+# -- the benchmark form ------------------------------------------------------------------------
+BENCH_TEMPLATE = "score_benchmark.html.j2"
+
+
+def benchmark_summary(rows: list[dict]) -> list[dict]:
+    """Per component x region x alignment over every scored condition and view: ``psnr``
+    pooled (the PSNR of the mean MSE), ``psnr_min`` the lowest view's, ``ssim`` the mean,
+    ``gain_db`` the pooled PSNR minus ``none``'s, ``n`` the images pooled."""
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["component"], r["region"], r["align"]), []).append(r)
+    out, base = [], {}
+    for (c, reg, a), rs in groups.items():
+        p = pooled_psnr([r["mse"] for r in rs])
+        ss = [r["ssim"] for r in rs if not math.isnan(r["ssim"])]
+        if a == "none":
+            base[(c, reg)] = p
+        gain = 0.0 if p == base[(c, reg)] else p - base[(c, reg)]
+        out.append({"component": c, "region": reg, "align": a, "n": len(rs), "psnr": p,
+                    "psnr_min": min((r["psnr"] for r in rs if not math.isnan(r["psnr"])),
+                                    default=math.nan),
+                    "ssim": sum(ss) / len(ss) if ss else math.nan, "gain_db": gain})
+    return out
+
+
+def _side_by_side(summary: list[dict], aligns: list[str]) -> list[dict]:
+    """One row per component x region, a cell per alignment: PSNR, gain, SSIM."""
+    table: dict[tuple[str, str], dict] = {}
+    for s in summary:
+        row = table.setdefault((s["component"], s["region"]),
+                               {"component": s["component"], "region": s["region"], "n": s["n"],
+                                "cells": {}})
+        row["cells"][s["align"]] = {"psnr": fmt_db(s["psnr"]), "ssim": fmt(s["ssim"]),
+                                    "gain": "" if s["align"] == "none" else
+                                    ("+" if s["gain_db"] >= 0 else "") + fmt_db(s["gain_db"])}
+    return [{**r, "cells": [r["cells"].get(a, {"psnr": "-", "ssim": "-", "gain": ""})
+                            for a in aligns]} for r in table.values()]
+
+
+def _per_condition(rows: list[dict], aligns: list[str]) -> list[dict]:
+    """The composite over the foreground, per condition and alignment (pooled over views)."""
+    comp = "composite" if any(r["component"] == "composite" for r in rows) else rows[0]["component"]
+    by: dict[str, dict[str, list[float]]] = {}
+    for r in rows:
+        if r["component"] == comp and r["region"] == "fg":
+            by.setdefault(r["condition"], {}).setdefault(r["align"], []).append(r["mse"])
+    out = []
+    for cond, per in by.items():
+        none = pooled_psnr(per["none"])
+        cells = []
+        for a in aligns:
+            p = pooled_psnr(per.get(a, []))
+            cells.append({"psnr": fmt_db(p), "gain": "" if a == "none" else
+                          ("+" if p - none >= 0 else "") + fmt_db(0.0 if p == none else p - none)})
+        out.append({"condition": cond, "views": len(per["none"]), "cells": cells})
+    return [{"component": comp, "rows": out}]
+
+
+def _bench_images(kept: list[dict], aligns: list[str]) -> list[dict]:
+    out = []
+    for k in kept:
+        c = "composite" if "composite" in k["aligned"]["none"] else next(iter(k["aligned"]["none"]))
+        t = k["truth"][c]
+        cols = [{"align": a, "img": preview_uri(k["aligned"][a][c], c),
+                 "err": heat_uri(error_map(t, k["aligned"][a][c], c))} for a in aligns]
+        out.append({"condition": k["condition"], "view": k["view"], "component": c,
+                    "truth": preview_uri(t, c), "mask": mask_uri(k["mask"]), "cols": cols})
+    return out
+
+
+def benchmark_html(res: dict, summary: list[dict], meta: dict) -> str:
+    """The benchmark form's page: raw and aligned side by side, with the gain."""
+    import jinja2
+
+    aligns = meta["alignments"]
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(Path(__file__).resolve().parent / "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
+    rows = [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
+             "gain_db": fmt_db(r["gain_db"])} for r in res["rows"]]
+    return env.get_template(BENCH_TEMPLATE).render(
+        meta=meta, aligns=aligns, table=_side_by_side(summary, aligns),
+        per_condition=_per_condition(res["rows"], aligns), views=_bench_images(res["kept"], aligns),
+        rows=rows, err_scale=ERR_SCALE)
