@@ -1,60 +1,27 @@
 """Training and model configuration: one frozen, validated dataclass.
 
-The defaults are the model the sphere-on-a-plane scene needs (``benchmarks/nerf.py --sweep``
-is the evidence): a dense density grid and a dense feature grid of ``res`` = 96 points along
-the longest box side (voxel 0.087 on the 8.2-wide cube the cameras give), ``features`` = 4
-channels, decoded with a one-hidden-layer colour head that also sees the view direction (the
-Phong lobe is the only view-dependent part of the scene), and a label head. On the
-100 x 100, 48-view benchmark dataset bigger grids scored worse on held-out views for the
-same seconds (an older sweep, with depth supervision off: res 224 x 8 features, 180 s: test
-PSNR 23.3 dB; res 96 x 4, 180 s: 32.5 dB): the images do not constrain more voxels, and
-fewer voxels train more steps a second.
+The defaults are the model the sphere-on-a-plane scene needs (evidence:
+``python -m benchmarks.nerf --sweep``): dense density and feature grids of ``res`` = 96
+points along the longest box side (voxel 0.087 on the 8.2-wide cube the cameras give),
+``features`` = 4 channels, a one-hidden-layer colour head that also sees the view direction
+(the Phong lobe is the scene's only view-dependent part), and a label head. Bigger grids
+score worse on held-out views for the same seconds: the images do not constrain more voxels.
 
-Inputs: by default the RGBA PNGs only (photometric + opacity against the alpha) and the label
-PNGs when present. Before the three priors below, ``python -m benchmarks.nerf`` (180 s, RGBA +
-labels, bounds from the cameras) measured test PSNR 33.45 dB after 5030 steps (load average 4),
-33.03 dB after 1981 (load 5-8), 32.61 dB after 1545 (load 11-13); median depth error 0.141 (the
-plane comes out about a voxel high, and the sphere's cast shadow is partly explained by
-geometry: colour alone constrains a uniform plane weakly); label accuracy 0.997.
-``depth_weight`` > 0 (opt in) adds the renders' own depth maps: 2000 steps with 0.1 gave depth
-error 0.011 and normal errors 3.0 (sphere) and 3.0 degrees (plane), against 5.8 and 24.5
-without.
+Inputs: the RGBA PNGs (colour, alpha), label PNGs when present; depth maps if ``depth_weight`` > 0.
 
-Three generic priors, opt in together as ``PRIORS`` (``--config nerf/priors.toml``; nothing in
-them is about the scene's shapes; measured with `benchmarks/nerf_relight.py`, prior ``none``,
-5000 steps, RGBA + labels, 60 views at 100 px, 4 unseen views, k = 2, tuned on
-``benchmarks/nerf_scene.toml`` only):
+Three generic priors, opt in together as `PRIORS` (``--config nerf/priors.toml``), nothing in
+them about the scene's shapes (evidence: ``python -m benchmarks.nerf_relight``, prior
+``none``, tuned on ``benchmarks/nerf_scene.toml`` only):
 
-- ``train_t_stop`` = 1e-4: training samples behind the point where a ray's transmittance
-  falls below it are dropped before the differentiable pass (`nerf.train_march`, nerfacc's
-  ``early_stop_eps``). Without it 92% of a batch's samples sat behind the first surface (84
-  a ray), so ``batch_samples`` bought 256 rays a step; with it about 1800. Held-out PSNR at
-  the same 5000 steps and about the same seconds: 33.48 -> 35.12 dB (nerf_scene), 36.12 ->
-  38.45 dB (hidden scene); relit composite barely moved (23.90 -> 24.50, 27.95 -> 28.06).
-- ``view_weight`` = 0.03: an L1 penalty on the view-dependent part of the colour (the colour
-  minus the colour with the SH terms above degree 0 zeroed, composited per ray). A uniform
-  plane seen at the wrong height shows each camera a slightly different point of it; a
-  view-dependent colour head hides that parallax, so the height was free: the plane sat a
-  voxel high (median 0.094). With the penalty only the highlight pays for view dependence:
-  median height 0.022.
+- ``train_t_stop`` = 1e-4: samples behind the point where a ray's transmittance falls below
+  it are dropped before the differentiable pass (`nerf.train_march`), so a step's sample
+  budget buys rays near the surfaces;
+- ``view_weight`` = 0.03: an L1 penalty on the view-dependent part of the colour, so that the
+  colour head cannot hide the parallax of a uniform plane at the wrong height;
 - ``tv_density`` = 1e-4: the total variation of the raw density where the batch samples, a
-  minimal-surface prior against the bumps a textureless plane leaves (worst in the sphere's
-  cast shadow, which the field otherwise explains with a bulge).
+  minimal-surface prior against the bumps a textureless plane leaves.
 
-Prior ``none`` composite / plane normal error (nerf_scene, the scene these were chosen on):
-all off 23.90 dB / 20.5 deg; ``train_t_stop`` 24.50 / 19.6; + view 0.01 24.78 / 19.5; +
-view 0.03 24.74 / 17.7; + view 0.1 24.65 / 13.9; + view 0.03 + TV 1e-4 **28.44 / 8.3**
-(diffuse 20.0 -> 28.5 dB, shadow 9.9 -> 18.0 dB); view 0.01 + TV 1e-4 and view 0.03 + TV 3e-5
-gave 27.5-28.1. On the hidden scene (``benchmarks/hidden_scene.toml``, not tuned on): 27.95 ->
-**32.71 dB** (worst view 24.77 -> 32.30, plane normal 8.65 -> 4.20 deg; the sphere's normal
-7.9 -> 9.2 deg: the smoothness and the view penalty cost the highlight's geometry). The
-three cost training time: 5000 steps took about 400 s with the cut alone and 560-600 s with
-all three (two runs side by side on the 2 cores). They stay opt in because a step with the cut
-does about 3x the work (its sample budget buys about 3x the rays near the surfaces, where the
-heads run): at the presets' fixed step counts the matrix's NeRFs would take about 3x longer
-(quick preset at 2400 steps: 345 s against 120 s a NeRF), and at 1200 steps, the same time,
-the quick preset's short NeRFs gained nothing (prior ``none`` 20.4 against 20.7 dB). On the
-test suite's fit fixture the RGBA NeRF's albedo then missed its 0.02 target (0.026).
+They stay opt in: a step with the cut does about 3x the work. Figures: docs/decisions.md.
 """
 
 from __future__ import annotations

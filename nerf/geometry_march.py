@@ -6,36 +6,22 @@ rgb per ray.
     >>> march_geometry(field, rays_o, rays_d, rgb=True)["rgb"]   # + the colour head
 
 One fused numba kernel marches every ray the way `nerf.render.render_flat` does at inference
-(the same box and ``near``, midpoint samples ``field.step`` apart, segments of
-``RENDER_OCC_BLOCK / step_ratio`` steps skipped on the dilated coarse occupancy and samples on
-the fine occupancy at the render threshold, raw density interpolated then activated,
-windows of ``WINDOW_SEGMENTS`` segments with early termination below ``TERMINATE_T``), and
-composites the same quantities:
+(the same box, ``near``, step, occupancy skipping, thresholds, windows and early
+termination) and composites the same quantities:
 
-- ``opacity`` (...): sum_i w_i; ``depth`` (...): where the ray's optical depth reaches
-  -ln(1 - ``SURFACE_OPACITY``) (its opacity ``SURFACE_OPACITY``; exact within a sample, whose
-  density is constant), sum_i w_i t_i / opacity on a ray whose opacity never does, 0 where
-  the opacity is at most ``DEPTH_MIN_OPACITY``; ``median_depth`` (...): the same at opacity
-  ``MEDIAN_OPACITY`` (1/2: what the ray mostly hits);
-- ``point`` (..., 3): ``o + depth * d`` (``o`` where no hit);
-- ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (-grad of the blurred solid
-  opacity grid of the ray's object, trilinear; ``smoothed``, of the whole grid, for a ray with
-  no label, a field without a label head, or on request) at the density's onset near the
-  depth (`nerf.normals.onset_distance`), unit, 0 where the opacity is at most
-  ``DEPTH_MIN_OPACITY``;
-- ``labels`` (...) uint8 (a field with a label head): argmax over ids 1.. of the label
-  head's softmax composited over the samples heavier than the render weight threshold,
-  0 where the opacity is below ``LABEL_MIN_OPACITY`` -- the label head runs in the kernel;
-- ``rgb`` (..., 3) (with ``rgb=True``): sum_i w_i c_i over the same heavy samples, c_i =
-  softplus(head([f_i, sh(d)])) as `nerf.field.RadianceField.colour` -- the colour head runs
-  in the kernel too; the view direction is constant along a ray, so its SH encoding and its
-  part of the first layer (plus the bias) are computed once per ray, and per heavy sample
-  only the feature part. `nerf.render.render_camera` serves every map from here (one march)
-  with the default normals.
-
-The only differences to the torch path are floating point: the kernel marches and runs the
-heads in float64 from the float32 rays and grids torch sees, torch in float32 (a sample on
-an occupancy cell boundary can fall on the other side).
+- ``opacity`` (...): sum_i w_i; ``depth`` (...): where the ray's opacity reaches
+  ``SURFACE_OPACITY`` (exact within a sample), sum_i w_i t_i / opacity where it never does,
+  0 where the opacity is at most ``DEPTH_MIN_OPACITY``; ``median_depth`` (...): the same at
+  ``MEDIAN_OPACITY``; ``point`` (..., 3): ``o + depth * d`` (``o`` where no hit);
+- ``normal`` (..., 3): `nerf.normals`' ``labelled`` normal (``smoothed`` for a ray with no
+  label, a field without a label head, or on request) at the density's onset near the depth
+  (`nerf.normals.onset_distance`), unit, 0 where the opacity is at most ``DEPTH_MIN_OPACITY``;
+- ``labels`` (...) uint8 (a label head): the argmax over ids 1.. of the label head's softmax
+  composited over the heavy samples, 0 below ``LABEL_MIN_OPACITY``;
+- ``rgb`` (..., 3) (``rgb=True``): sum_i w_i c_i over the same samples, c_i as
+  `nerf.field.RadianceField.colour`; the view direction's part of the first layer is
+  computed once per ray. The heads run in the kernel, in float64 from the float32 rays and
+  grids (torch: float32, so a sample on an occupancy cell boundary can fall on the other side).
 """
 
 from __future__ import annotations

@@ -1,87 +1,26 @@
-"""Surface normals from the density field.
+"""Surface normals from the density field: [N, 3] unit world normals per ray.
 
-Three ways, compared by ``benchmarks/nerf.py --normals`` (mean angle to the reference's
-normal EXR on held-out views, sphere and plane pixels apart):
+Four methods (`METHODS`; evidence: ``python -m benchmarks.nerf`` for the angle to the
+reference's normals, ``python -m benchmarks.nerf_relight`` for the relit composite):
 
 - ``samples``: the weight-averaged unit -grad(raw density) of the samples along the ray
-  (the trilinear grid's gradient is constant along one axis within a cell, so it is noisy);
+  (noisy: the trilinear grid's gradient is constant along one axis within a cell);
 - ``depth``: -grad(raw density) at the depth point ``o + depth * d`` only;
-- ``smoothed``: -grad of the solid opacity grid (below) blurred by a Gaussian of ``blur``
-  voxels, at the ray's density onset (below; the depth point before): central differences
-  of the blurred grid at the grid points,
-  interpolated trilinearly (a smooth gradient field; the blur averages out the voxel-scale
-  wobble of a surface that is a density ramp about a voxel thick);
-- ``labelled`` (the default; a field with a label head): the same, but of the solid opacity
+- ``smoothed``: -grad of the solid opacity grid blurred by a Gaussian of ``blur`` voxels
+  (central differences at the grid points, interpolated trilinearly), read at the ray's
+  density onset: the blur averages out the voxel-scale wobble of a surface that is a
+  density ramp about a voxel thick;
+- ``labelled`` (the default; a field with a label head): the same, of the solid opacity
   weighted by the label head's probability of the ray's object, ``alpha * p_L``, each object
-  blurred by its own width (`label_blurs`). The blur of ``smoothed`` also averages in the
-  other objects near a surface (the plane under a sphere's base, a sphere beside a torus), so
-  it is kept small; with one object's opacity only, a wider blur averages out more of the
-  surface's wobble without that bleed (the blur of a ball or a slab is still a ball or a slab,
-  so the direction of its gradient is unchanged). A thin or tightly curved object does not
-  keep its shape under a wide blur, so each object's blur is `LABEL_BLUR_PER_THICKNESS` x
-  its `thickness` (volume over area), within 1-3 voxels. Rays with no label (opacity below
-  the label threshold) and fields without a label head take ``smoothed``.
+  blurred by `LABEL_BLUR_PER_THICKNESS` x its `thickness` (volume over area), within
+  `MIN_LABEL_BLUR`-`DEFAULT_LABEL_BLUR` voxels: a wide blur without bleeding in the
+  neighbours, a narrower one for a thin object. Rays with no label take ``smoothed``.
 
-  Measured with ``benchmarks/nerf_relight.py`` (prior ``none``, 5000 steps with the NeRF's
-  priors, 4 unseen views, k = 2, 2026-12-19), composite pooled (worst view), sphere / plane
-  normal error:
-
-  | normals | nerf_scene (tuned on) | hidden scene | hidden torus, per view |
-  |---|---|---|---|
-  | ``smoothed`` 1.5 | 28.44 (25.18) 7.2/8.3 | 32.71 (32.30) 9.2/4.2 | 28.9 28.7 29.0 30.3 |
-  | ``labelled`` 1.5 | 28.47 (25.17) | 32.73 (32.20) | - |
-  | ``labelled`` 2 | 29.11 (26.65) | 33.43 (32.94) | 28.0 28.7 28.8 29.8 |
-  | ``labelled`` 3 | 29.70 (28.83) 5.9/6.6 | 33.93 (33.42) 5.9/4.2 | 25.1 27.8 27.1 27.7 |
-  | ``labelled`` 1.8 x thick | 29.65 (28.76) 5.9/6.6 | 33.67 (33.03) 6.6/4.2 | 29.1 28.8 29.3 30.4 |
-
-  A single wide blur helps the spheres and the plane and costs the torus (its tube is about
-  2.5 voxels thick) up to 3.8 dB a view; the blur per object keeps both. The thickness
-  reads 1.3-1.6 voxels for the spheres, 2.3-2.5 for the plane and 0.9 for the torus. The
-  factor 1.8 puts the nerf_scene sphere near its best blur (3) and the torus near 1.5,
-  where ``smoothed`` had it: chosen on nerf_scene and on the hidden torus, so the torus
-  column is no longer unseen for this choice (the hidden scene's still is).
-
-The opacity that is blurred is the **solid opacity** 1 - exp(-sigma x `SOLID_VOXELS`), the
-opacity of a segment `SOLID_VOXELS` voxels long, not that of one march step (half a voxel).
-The images constrain where a ray stops, not how the density grows behind that point, and the
-NeRF grows it at different rates over one surface. Measured on the hidden scene's sphere
-(`benchmarks/hidden_scene.toml`, the 5000-step RGBA NeRF, at the truth's surface points of 4
-unseen views): a step's opacity is 0.13-0.15 at the surface all round; half a voxel inside it
-is 0.99 on the dark side (n.l < 0) but 0.57 on the lit side (n.l > 0.5), and still 0.65 two
-voxels in. A blur reads that softer skin as a tilt: the ``labelled`` normal leaned toward the
-capture light by 3.3 deg on average (mean error 4.3 deg), while the raw gradient, noisy
-(11 deg), leaned by 0.45 deg only. The solid opacity is near 1 from about where the ray stops,
-on every side, so its blur is the blur of a solid: at the same points, over 8 voxels and
-blurred by 3, the mean error is 0.5 deg. It is a pointwise map of sigma (a thin part stays as
-thin); it lifts faint fog (sigma 0.01 a voxel: 0.08), and a longer segment would lift it
-further, so the thickness that sets each object's blur is still read from a step's opacity
-(the solid's would count lifted fog: on the hidden torus's 5000-step NeRF the tube read 1.03
-voxels instead of 0.91, and its region lost 0.3-1.7 dB a view). `SOLID_VOXELS` was chosen
-on ``nerf_scene`` (the tuning scene) with ``benchmarks/nerf_relight.py`` (prior ``none``,
-composite pooled / sphere / plane normal error):
-
-  | opacity over (voxels) | nerf_scene |
-  |---|---|
-  | 0.5 (one step, before) | 30.03 / 4.14 / 6.61 |
-  | 2 | 32.13 / 2.74 / 6.08 |
-  | 4 | 32.54 / 2.53 / 5.73 |
-  | 8 | 32.68 / 2.54 / 5.41 |
-  | 16 | 32.74 / 2.65 / 5.14 |
-  | 32 | 32.76 / 2.82 / 5.02 |
-
-  On the hidden scene, unseen for this choice: 34.59 / 4.9 / 4.0 at a step's opacity, 36.84 /
-  3.04 / 2.96 at 8 voxels.
-
-**Where a ray's normal is read** (`onset_distance`; `nerf.render` and `nerf.geometry_march`
-call it for ``smoothed`` and ``labelled``): where the density first reaches the solid
-opacity's half level (`onset_log_sigma`), not at the surface depth (opacity 0.3 along the
-ray), which lies a skin behind it: 0.033-0.034 behind the truth on the spheres of both
-scenes above, about 0.4 voxels. On a curved object the normal at a point behind the surface
-along the ray is the normal of another surface point (up to 3.5 deg on the hidden scene's
-sphere of radius 0.55). Measured as above, composite pooled / sphere normal error:
-nerf_scene 32.69 / 2.53 -> 33.41 / 1.46; the hidden scene, unseen, 36.85 / 3.05 -> 37.87 /
-2.22. The depth itself stays at the surface: at the onset it cost nerf_scene 1.1 dB (its
-plane sits above the truth).
+The blurred opacity is the **solid opacity** 1 - exp(-sigma x `SOLID_VOXELS`): the images fix
+where a ray stops, not how fast the density grows behind it, and a blur of one step's opacity
+reads the softer skin of a lit side as a tilt toward the light. The normal is read where the
+density first reaches the solid opacity's half level (`onset_distance`), not at the surface
+depth a skin behind it; the depth stays at the surface. The figures: docs/decisions.md.
 """
 
 from __future__ import annotations

@@ -1,53 +1,27 @@
 """Rendering rays and cameras from a `RadianceField`.
 
 Outputs per ray:
-- ``rgb`` [N, 3]: linear radiance sum_i w_i c_i over a black background (comparable with the
-  reference composite);
-- ``opacity`` [N]: accumulated alpha sum_i w_i;
-- ``depth`` [N]: 0 where opacity < ``DEPTH_MIN_OPACITY`` (background); otherwise
-  - `render_rays` (training, where the depth loss needs a gradient): the expected
-    termination distance along the unit ray normalised by opacity, sum_i w_i t_i / opacity;
-  - inference (`render_rays_terminating`, `render_flat`, `render_camera`,
-    `nerf.geometry_march`): the surface, the distance at which the ray's opacity reaches
-    ``SURFACE_OPACITY`` (`nerf.volrend.surface_distance`, exact within a sample), and the
-    expected distance on rays whose opacity never does. The expected distance puts the
-    point of a ray that grazes an object and then meets the ground between the two, in
-    the air; the first 30 % of the opacity finds the first surface. Measured with prior
-    ``none`` on unseen views (`python -m benchmarks.nerf_relight`): chosen on the tuning
-    scene (benchmarks/nerf_scene.toml, 5000 steps; opacity 0.5 / 0.3 / 0.2 / 0.1 against the
-    expected distance) and then read on the others, composite dB and sphere normal
-    error, expected -> surface: tuning scene 29.65 -> 30.03 dB (5.9 -> 4.1 deg), hidden
-    scene 33.67 -> 34.59 (6.6 -> 4.9 deg), the quick preset's NeRFs 20.88 -> 21.01
-    (photometric) and 28.96 -> 29.55 (depth-supervised);
-- ``median_depth`` [N] (inference): the same at opacity ``MEDIAN_OPACITY``, 1/2 (nerfstudio's
-  median depth, exact within a sample): the unbiased edge between what a ray mostly hits
-  and what lies behind it. Prior ``shapes`` decides from it which shape was hit: on the tuning
-  scene 38.63 dB (the expected distance), 37.88 (the surface, which grows every object by
-  its skin) and 39.64 (the median);
-- ``normal`` [N, 3] (on request): unit world normals, 0 where opacity <
-  ``DEPTH_MIN_OPACITY``; `render_rays` and ``normal_method="samples"`` average the unit
-  -grad(sigma) of the samples by weight, `render_flat` / `render_camera` by default take
-  `nerf.normals`' ``labelled`` normal at the depth point ``o + depth * d``.
-- ``label_probs`` [N, n_labels] (fields with a label head, on request): per-ray
-  distribution over object ids, id 0 = 1 - opacity, ids 1.. the composited softmax of the
-  label head; `render_camera` gives ``labels``, its argmax as uint8, 0 where the opacity is
-  below ``LABEL_MIN_OPACITY``.
-Samples lighter than ``weight_threshold`` get no colour (nor normal) evaluation: their
-contribution is below the threshold, and skipping them is most of the speed.
+- ``rgb`` [N, 3]: linear radiance sum_i w_i c_i over black; ``opacity`` [N]: sum_i w_i;
+- ``depth`` [N]: 0 where opacity < ``DEPTH_MIN_OPACITY``; otherwise, in `render_rays`
+  (training: the depth loss needs a gradient) the expected termination distance
+  sum_i w_i t_i / opacity, and at inference the surface: where the ray's opacity reaches
+  ``SURFACE_OPACITY`` (`nerf.volrend.surface_distance`, exact within a sample), the expected
+  distance where it never does. The expected distance of a ray that grazes an object and
+  then meets the ground lies between the two, in the air; the surface is the first one hit;
+- ``median_depth`` [N] (inference): the same at ``MEDIAN_OPACITY``, 1/2 (nerfstudio's): the
+  unbiased edge between what a ray mostly hits and what lies behind it (prior ``shapes``);
+- ``normal`` [N, 3] (on request): unit world normals, 0 where opacity < ``DEPTH_MIN_OPACITY``;
+  `render_rays` and ``normal_method="samples"`` average -grad(sigma) over the samples,
+  `render_flat` / `render_camera` take `nerf.normals`' ``labelled`` normal by default;
+- ``label_probs`` [N, n_labels] (a label head, on request): id 0 = 1 - opacity, ids 1.. the
+  composited softmax; `render_camera` gives ``labels``, the argmax as uint8, 0 below
+  ``LABEL_MIN_OPACITY``.
 
-Inference (`render_flat`, `render_camera`) is stricter, for speed: cells count as occupied
-only above a one-step opacity of ``RENDER_OCC_THRESHOLD`` (leftover fog is skipped), the
-coarse skipping grid groups ``RENDER_OCC_BLOCK`` cells, rays are marched front to back in
-windows of ``WINDOW_SEGMENTS`` coarse segments and stop once their transmittance is below
-``TERMINATE_T`` (early ray termination), samples lighter than ``RENDER_WEIGHT_THRESHOLD``
-get no colour and lighter than ``NORMAL_WEIGHT_THRESHOLD`` no normal, and
-`render_camera_torch` uses ``RENDER_THREADS`` torch threads. On the benchmark model (180 s)
-this took an 800 x 800 view from 20.3 s to about 5 s at the same test PSNR; normals moved
-< 0.3 deg (99th percentile). `render_camera` with the default ``smoothed`` normals serves
-every map from `nerf.geometry_march` instead: one numba kernel that marches and composites
-exactly so (colour and labels included), in float64. Training renders each ray up to where
-its transmittance falls below ``config.train_t_stop`` (`render_rays`, `nerf.train_march`),
-whole rays when that is 0.
+Samples lighter than ``weight_threshold`` get no colour (most of the speed); inference is
+stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``, ``WINDOW_SEGMENTS``),
+and `render_camera` serves every map from `nerf.geometry_march`'s numba kernel. Training
+renders each ray up to where its transmittance falls below ``config.train_t_stop``.
+Evidence: ``python -m benchmarks.nerf_relight``; the figures: docs/decisions.md.
 """
 
 from __future__ import annotations

@@ -1,47 +1,27 @@
 """Training: random pixel batches, coarse-to-fine grids, a fixed step count or a time budget.
 
-Inputs: the training split's RGBA PNGs (``rgb * alpha``, the sRGB image over black, and the
-alpha), plus the label PNGs when the dataset has them and ``config.labels`` is on, plus the
-depth EXRs only when ``depth_weight`` > 0 (opt in). The checkpoint and the stats record which
-(``inputs``).
+Inputs: the training split's RGBA PNGs (``rgb * alpha`` over black, and the alpha), the label
+PNGs when present and ``config.labels`` is on, the depth EXRs only with ``depth_weight`` > 0;
+the checkpoint and the stats record which (``inputs``).
 
-Schedule: progress ``p`` is ``step / steps`` when a step count is set (``steps`` argument or
-``config.steps``; reproducible), and the time budget is then only a cap (``budget_hit`` says
-whether it stopped the run early); without a step count ``p = seconds / budget_s``. The grid
-doubles its resolution when p passes each of ``config.upsample_at``, the learning rates
-decay exponentially from ``lr`` to ``lr * lr_decay`` over p, and training stops at p = 1.
-
-Samples: each ray's, up to where its transmittance falls below ``config.train_t_stop``
-(`nerf.train_march`); the batch's ray count adapts so that it holds about
-``config.batch_samples`` samples.
+Schedule: progress ``p`` is ``step / steps`` with a step count (``steps`` or ``config.steps``;
+reproducible; the time budget is then only a cap, ``budget_hit`` says whether it cut the run),
+else ``seconds / budget_s``. The grid doubles its resolution as p passes each of
+``config.upsample_at``, the learning rates decay exponentially from ``lr`` to ``lr * lr_decay``,
+and training stops at p = 1. Rays are sampled up to the transmittance ``config.train_t_stop``
+(`nerf.train_march`), as many rays a batch as hold about ``config.batch_samples`` samples.
 
 Loss per batch: MSE of sRGB-encoded clipped colours against the PNG's ``rgb * alpha`` (the
-metric's own space) plus ``linear_weight`` x MSE of linear radiance (the same target
-decoded) plus ``mask_weight`` x MSE of opacity against the PNG alpha, plus
-``label_weight`` x the cross-entropy of the per-ray id distribution (`nerf.render`) against
-the label PNG, plus ``depth_weight`` x the depth-supervision loss (`depth_loss`: DS-NeRF
-style Huber between the rendered expected depth and the dataset depth on foreground rays),
-plus ``sparsity_weight`` x the per-ray sum of sample opacities, plus ``view_weight`` x the
-per-ray composited view-dependent part of the colour (`nerf.field.RadianceField.view_residual`),
-plus ``distortion_weight`` x
-the mip-NeRF 360 distortion loss (per ray, distances in world units), plus ``tv_density``
-and ``tv_features`` x the total variation of the grids over the cells the batch sampled.
+metric's own space), plus, each times its ``*_weight``: MSE of linear radiance, MSE of opacity
+against the alpha, the label cross-entropy, the depth loss (`depth_loss`, DS-NeRF style Huber),
+sparsity (the per-ray sum of sample opacities), the view-dependent part of the colour
+(`nerf.field.RadianceField.view_residual`), the mip-NeRF 360 distortion loss; plus
+``tv_density`` and ``tv_features`` x the total variation of the grids over the sampled cells.
 
-Snapshots (``snapshots``: {seconds: path}): the model as a run with that time budget as
-its cap would have finished it, taken from this one run. A budget that caps a fixed step
-count only cuts the schedule short, so until the cut both runs take the same steps, and the
-copy is what the capped run would have saved (its occupancy updated, its held-out PSNR
-scored, both on the copy: this run goes on unchanged). A budget this run never reaches gets
-the final model. Saving and scoring a snapshot are not training time, like the curve's
-evaluations. One run of 480 s then gives the whole 30-480 s budget sweep, instead of five
-runs of 930 s together.
-
-Determinism: weights and batches come from ``seed`` (``torch.manual_seed`` and a seeded
-generator). With a step count (and the cap not hit) two runs with the same seed on the same
-CPU give identical checkpoints. When the time budget drives or cuts the schedule, the number
-of steps and the moments of the upsampling follow wall time, so they depend on the
-machine's load. On CUDA, ``index_add`` accumulates with atomics and is not bitwise
-reproducible.
+Snapshots (``snapshots``: {seconds: path}): from this one run, the model a run capped at that
+budget would have saved (both take the same steps until the cap), so one run gives a whole
+budget sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give
+identical checkpoints; a time budget follows wall time, and CUDA's ``index_add`` is atomic.
 """
 
 from __future__ import annotations
@@ -88,9 +68,9 @@ def depth_loss(depth: Tensor, target: Tensor, huber: float) -> Tensor:
 def set_threads(threads: int | None = None) -> int:
     """Set torch's CPU threads: ``threads``, else $NERF_THREADS, else 1.
 
-    Why 1 on the project's 2-core machine: a training step is many small ops, and 2 threads
-    were no faster (0.29 vs 0.30 s a step, machine quiet) but up to 8x slower while other
-    processes used the cores (OpenMP threads wait on each other). Set NERF_THREADS to change.
+    Why 1 on the project's 2-core machine: a training step is many small ops; 2 threads are
+    no faster alone, and up to 8x slower while other processes use the cores (OpenMP threads
+    wait on each other). Set NERF_THREADS to change.
     """
     if threads is None and os.environ.get("NERF_THREADS"):
         threads = int(os.environ["NERF_THREADS"])

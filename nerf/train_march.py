@@ -3,13 +3,10 @@ transmittance cut done in the same pass.
 
     >>> s = march_visible(field, rays_o, rays_d, offset=offset, t_stop=1e-4)   # a Samples
 
-`nerf.sampler.march` returns every sample in occupied cells along the whole ray. On an
-opaque scene most of them lie behind the first surface: on the hidden scene's 5000-step
-NeRF, 92% of the samples of a training batch sit more than 2 voxels behind the rendered
-depth (84 samples a ray), where the space under the plane, never seen, keeps the density of
-its first coarse steps. Their weights are below ``t_stop`` but `nerf.render.render_rays`
-still evaluated and differentiated them, and the sample budget of a step
-(``config.batch_samples``) then bought 256 rays.
+`nerf.sampler.march` returns every sample in occupied cells along the whole ray; on an opaque
+scene most of them lie behind the first surface, where their weights are below ``t_stop`` but
+`nerf.render.render_rays` would still evaluate and differentiate them, and the step's sample
+budget (``config.batch_samples``) would buy few rays (figures: docs/decisions.md, "nerf").
 
 Here one compiled pass walks each ray exactly as ``march`` does (entry at the box or
 ``near``, segments of ``block / step_ratio`` steps kept by the dilated coarse occupancy at
@@ -21,12 +18,10 @@ distortion loss) is below ``t_stop`` (nerfacc's ``early_stop_eps``). The density
 without gradient, from the field as it is at this step; the differentiable pass runs on the
 kept samples only.
 
-The kernel runs in float64 from the float32 rays and grids; torch's ``march`` runs in
-float32, so a sample on an occupancy cell boundary can fall on the other side. One thread:
-training runs beside other work (two NeRFs train side by side in the matrix). The clamped
-floors and corners are written out here rather than inlined from `nerf.geometry_march`'s
-``_cell`` / ``_corner``: numba's disk cache keys a kernel on its own file only, so a change
-to another file's inlined helper would leave this kernel's cached build stale.
+The kernel runs in float64 from the float32 rays and grids (torch's ``march``: float32, so a
+sample on an occupancy cell boundary can fall on the other side), on one thread: training
+runs beside other work. The clamped floors and corners are written out here, not inlined from
+`nerf.geometry_march`: numba's disk cache keys a kernel on its own file only.
 """
 
 from __future__ import annotations

@@ -12,18 +12,16 @@ pixel-centre ray: ``depth`` (h, w) Euclidean distance (0 where nothing is hit), 
 spheres and then the meshes (`core.scene.Scene.objects`).
 
 How: one pass of `reference.integrator.ComponentIntegrator` with the ``stratified`` sampler
-(``jitter = false``, ``k * k`` samples per pixel, so spp = 1, 4, 16, 64 for k = 1, 2, 4, 8) and
-a ``box`` filter gives ``albedo``, ``diffuse``, ``specular``, ``shadow``; ambient is
-``albedo * A`` and composite the sum. For k > 1 the geometry comes from a second, 1 spp pass
-(the pixel-centre ray). Depth is Mitsuba's hit distance plus ``near_clip / cos`` (its rays
-start on the near plane).
+(``jitter = false``, ``k * k`` samples per pixel) and a ``box`` filter gives ``albedo``,
+``diffuse``, ``specular``, ``shadow``; ambient is ``albedo * A``, composite the sum. For k > 1
+the geometry comes from a second, 1 spp pass (the pixel-centre ray). Depth is Mitsuba's hit
+distance plus ``near_clip / cos`` (its rays start on the near plane).
 
 Kernels: the scene is built once per geometry. Light and colours change through
 `mitsuba.traverse` + ``update()`` on opaque parameters, and one sensor per image size is kept
 and moved with its ``to_world``, so renders after the first of a given size and k compile
-nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history). A new
-sphere centre or radius, or another set of objects, rebuilds the scene and compiles one kernel
-for it.
+nothing (``tests/test_reference_kernels.py`` checks it with Dr.Jit's kernel history). New
+shapes or another set of objects rebuild the scene and compile one kernel for it.
 """
 
 from __future__ import annotations

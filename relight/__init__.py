@@ -10,34 +10,18 @@
     >>> relight.relight(scene, o, d, depth=depth, prior="none", normal=n, labels=ids,
     ...                 visibility=transmittance)                # nothing from the shapes
 
-Scenes of several spheres or meshes: ``exact`` with analytic geometry runs
-`relight.shapes.exact.render_exact` (BVH ray casting; the single-sphere kernel stays for one
-sphere), with depth it takes prior ``none`` only (one material row per object id); ``approx``
-and ``stylized`` (sphere-only tricks) and priors ``shapes``/``centre`` refuse them
-(ValueError naming ``scene`` or ``prior``).
+Several spheres or meshes: ``exact`` runs `relight.shapes.exact.render_exact` (BVH ray
+casting) on analytic geometry, and prior ``none`` only on depth (a material row per object
+id); ``approx``, ``stylized`` and priors ``shapes``/``centre`` refuse them (ValueError).
 
-API: `relight.relight` (contract in `relight.api`), `relight.load_scene`
-(= `core.scene.load_scene`), `relight.methods` (registry: ``get``, ``names``, ``register``),
-`relight.geometry.parse_geometry` (``analytic``, ``oracle:DIR``, ``nerf:CKPT``; each source
-gives ``maps(camera, k, prior)`` once per camera and ``visibility(camera, k, maps, light)``
-per light) and the command ``python -m relight`` (`relight.cli`, ``--prior``).
+API: `relight.relight` (contract in `relight.api`), `relight.load_scene`, `relight.methods`
+(registry: ``get``, ``names``, ``register``), `relight.geometry.parse_geometry` (``analytic``,
+``oracle:DIR``, ``nerf:CKPT``) and the command ``python -m relight`` (`relight.cli`).
 
-Modules, one idea each: `params` (the scene packed for kernels, the material table by object
-id, the geometry modes), `intersect` (ray-sphere, ray-plane, shadow segment), `shading` (the
-contract's Lambert + normalised Phong), `tricks` (the 2022 report's view cone, terminator
-plane, shadow ellipse), `methods.base` (the one pixel loop, bound to each method's sample
-function), `methods.exact`, `methods.approx`, `methods.stylized` (one ``sample`` each),
-`methods.store` (accumulate and store a pixel), `geometry` (the sources), `arrays`
-(numpy/torch at the edge), `jit` (numba options, cache invalidation).
-
-Speed. Each method is one fused numba kernel over pixels (``prange`` over rows, float32 when
-the rays are float32): one read of the rays (and depth), one write of the 13 float32 + 1 byte
-of outputs per pixel, no temporaries. At 800 x 800 that is 15.4 MB read + 33.9 MB written,
-about 2.1-2.4 ms at this machine's single-thread copy bandwidth (`benchmarks/relight.py`
-prints it); the kernels are compute bound instead (about 100 flops and 3 square roots or
-divisions per ray, scalar: the branchy per-ray code does not vectorise, and a branch-free
-variant that would was slower), 18.7 ms (``exact``) / 18.0 ms (``approx``) of one core per
-800 x 800 image. Torch CPU tensors are viewed, not copied; CUDA tensors go through the CPU.
+Modules: `params` (the scene packed for kernels), `intersect`, `shading` (the contract's
+Lambert + normalised Phong), `tricks` (the 2022 report's), `methods` (the one pixel loop and
+each method's ``sample``), `geometry` (the sources), `arrays`, `jit` (numba options, caching).
+Each method is one fused, compute-bound numba kernel (evidence: ``python -m benchmarks.relight``).
 """
 
 from core.scene import load_scene

@@ -13,22 +13,15 @@ its depth, normals, labels and transmittance) under ``capture``, the scene the i
 taken under: its light, ambient term and materials, which the relit composite needs and
 nothing about shape (a scene recovered by ``python -m relight fit`` serves). The composite
 (sRGB, clipped to [0, 1]) is compared with the image on the pixels the image covers fully
-(alpha >= ``FULL``): silhouette pixels mix in the background, which the relit composite does
-not hold in the same way. A pixel's squared error, summed over RGB, counts up to ``CAP``
-(0.03: about 0.1 per channel), so the horizon and the silhouettes' last pixels, where a
-field's geometry ends, do not outweigh the rest; the share of capped pixels is reported. PSNR
-= 10 log10(3 n / sum min(e, CAP)), data range 1.
+(alpha >= ``FULL``; silhouette pixels mix in the background). A pixel's squared error,
+summed over RGB, counts up to ``CAP`` (0.03: about 0.1 per channel), so the horizon and the
+silhouettes' last pixels, where a field's geometry ends, do not outweigh the rest; the share
+of capped pixels is reported. PSNR = 10 log10(3 n / sum min(e, CAP)), data range 1.
 
 What it sees is the geometry the images fix: a plane standing up in front of the truth
-changes the shading the images show, so it costs here. What no training view sees, it
-cannot. Measured (2026-12-21; the truth's figures by `benchmarks/nerf_relight.py`): on seven
-NeRFs of the hidden scene (five seeds, 10000 steps, a 128-point grid) the check over the 48
-training views, 36.06 / 36.35 / 36.54 / 36.91 / 36.94 / 37.15 / 37.17 dB, ranks them as the
-unseen views' relit composite against Mitsuba does, 31.72 / 36.54 / 36.81 / 37.75 / 37.64 /
-38.05 / 38.54 dB, but for one pair 0.03 dB apart; on the hidden torus's three
-180 s NeRFs, 32.63 / 32.89 / 33.15 dB, as their unseen views do. On nerf_scene, whose worst
-error is a band of the near plane that no training view sees, it scores 36.1 for NeRFs of
-28.9 and 29.6 dB, and 34.5 for one of 23.9.
+changes the shading the images show, so it costs here; what no training view sees, it cannot.
+Over NeRFs of one scene it ranks them as their unseen views' relit composite against Mitsuba
+does (evidence: ``python -m benchmarks.nerf_relight --check``; figures: docs/decisions.md).
 """
 
 from __future__ import annotations

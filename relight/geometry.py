@@ -13,19 +13,14 @@
 
 Sources:
 - ``analytic``: ``{}``: the methods intersect the known shapes exactly; no prior applies.
-- ``oracle:DIR``: ``{"depth": ...}`` read from a reference render, ``DIR/<frame>/depth.exr``
-  (Euclidean distance along the unit ray, 0 where nothing is hit); with prior ``none`` also
-  ``normal`` (``normal.exr``) and ``labels`` (``mask.exr``, object ids). At supersample k the
-  maps must be at sub-sample resolution, (h*k, w*k): render ``DIR`` with the k-times camera
-  (``camera.scaled(k)``, i.e. ``w``, ``h`` times k in the cameras file, at supersample 1),
-  whose pixel centres are exactly the sub-samples (DESIGN.md). It has no density to march,
-  so it refuses ``visibility`` and so prior ``none`` (`check`).
-- ``nerf:CKPT``: ``{"depth", "opacity"}`` (and for prior ``none`` ``normal``, ``labels``) from
-  ``nerf.render_camera(model, camera, k)``; visibility from
-  ``nerf.visibility.transmittance(nerf.visibility.density_grid(model), points, light,
-  normals=normal)``
-  at the depth points. The checkpoint is loaded, and its density grid built, once, on first
-  use (``nerf`` is imported lazily). Prior ``none`` needs the model's label head.
+- ``oracle:DIR``: ``{"depth": ...}`` from a reference render, ``DIR/<frame>/depth.exr``
+  (Euclidean distance along the unit ray, 0 where nothing is hit), at sub-sample resolution
+  (h*k, w*k): render ``DIR`` with ``camera.scaled(k)`` at supersample 1, whose pixel centres
+  are the sub-samples (DESIGN.md). No density to march, so no ``visibility``, no prior ``none``.
+- ``nerf:CKPT``: ``{"depth", "opacity"}`` (and for prior ``none`` ``normal``, ``labels``: the
+  model's label head) from ``nerf.render_camera(model, camera, k)``; visibility from
+  `nerf.visibility.transmittance` of the model's density grid at the depth points. The
+  checkpoint is loaded, and its grid built, once, on first use (``nerf`` imported lazily).
 """
 
 from __future__ import annotations

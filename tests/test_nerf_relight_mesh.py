@@ -10,18 +10,8 @@ transmittance for the shadows; nothing from the scene's shapes) is held to a flo
 measured value; the negative twin lengthens the NeRF's depth by 5% (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured 2026-12-20 07:53 UTC with the normals read at the density's onset
-(`nerf.normals.onset_distance`; the same 800 steps, retrained in 57.4 s): 23.71 dB; depth x
-1.05: 16.54 dB. Before it, 07:18 UTC, with the normals blurring the solid opacity
-(`nerf.normals.SOLID_VOXELS`; the same 800 steps, retrained): 23.40 dB; depth x 1.05: 16.62 dB.
-Before, 2026-12-20 01:40 UTC, with the depth at the surface (`nerf.render.SURFACE_OPACITY`;
-the same checkpoint, re-scored): 23.04 dB; depth x 1.05: 16.81 dB. Before, with the expected
-distance as the depth, 2026-12-19 23:16 UTC (load 1, alone), with the NeRF's priors
-(`nerf.config.PRIORS`: the training cut, the view-dependence penalty and the density TV) and
-the ``labelled`` normals: 22.88 dB; depth x 1.05: 15.96 dB; training 800 steps in 72.7 s (the
-issue's limit is 90 s; 900 steps took 85.2-88.6 s, too close to it, for 24.02 and 15.62 dB;
-1500 steps 29.89 and 15.21 dB). With the ``smoothed`` normals at 1500 steps: 30.32 and 15.15
-dB; before the priors (2026-12-16): 23.90 and 15.03 dB.
+Measured: 23.71 dB (`MEASURED_DB`); depth x 1.05: 16.54 dB. `STEPS` = 800 trained in 57 s,
+inside the issue's 90 s limit. Earlier figures: docs/decisions.md, "tests".
 """
 
 from __future__ import annotations

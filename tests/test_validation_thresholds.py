@@ -4,9 +4,8 @@ The tiny matrix (`CONFIG`): 32x32 pixels, supersample 2, one view, two lights (t
 (0, 2.5, 1.5) and (0, 0, 5)) x three sphere colours, a small NeRF (grid 48) trained on 16
 views at 32x32 under the first light for a 10 s wall-clock budget, relit with prior
 ``shapes`` and, from its own normals, labels and shadow rays, ``none`` (so the restarts and
-the Dask run below are compared on prior ``none`` too). This field is too small to show the
-thread-count dependence of the normal grids that the medium preset showed (with the old
-torch sums this test still passed); `tests/test_nerf_normals.py` holds that one.
+the Dask run below are compared on prior ``none`` too). This field is too small to show a
+thread-count dependence of the normal grids; `tests/test_nerf_normals.py` tests that.
 
 SIGKILL: one run of ``validation/run_matrix.py`` is killed while its NeRF trains (a fresh
 cache: every entry left verifies, the partial build is no entry), started again and killed
@@ -16,7 +15,7 @@ the NeRF the first restart trained (the cache), so they agree bit for bit howeve
 steps the wall-clock budget allowed.
 
 Floors: the uninterrupted run's pooled PSNR (all pixels) per method x geometry x component
-must reach the measured value (`MEASURED`, the run of 2026-12-13 on the 2-core machine,
+must reach the measured value (`MEASURED`, one run on the 2-core machine,
 mitsuba 3.9.1 llvm_ad_rgb; capped at 100 dB, float precision) minus a margin: 3 dB for
 exact from analytic and oracle geometry (float precision and shadow-edge sub-samples), 5 dB
 for the rest. On failure the cell images (truth, relit, error heat map) are in the folder

@@ -29,12 +29,10 @@ from core.source_digest import source_digest as _code_digest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
 # A NeRF's geometry is relit in float32, the precision of its maps (and of the reference,
-# Mitsuba's llvm_ad_rgb): 20-30 % faster than float64 at 800x800, k = 3 (7 cases 1.26 -> 0.97 s,
-# interleaved, 2026-12-18), and the maps pass without a copy. On the full preset its pooled
-# composites are unchanged to 4 decimals, a component's region moves by at most 0.2 dB below
-# 60 dB. The controls (analytic geometry, oracle depth) stay float64, bit for bit: they agree
-# with the reference to 60-180 dB, where float32 shows (a shadow sub-sample flipped at the
-# terminator read 180.8 -> 67.0 dB on a sphere region; README, "The matrix's cost").
+# Mitsuba's llvm_ad_rgb): 20-30 % faster than float64 at 800x800, k = 3, and the maps pass
+# without a copy; the full preset's pooled composites are unchanged to 4 decimals. The controls
+# (analytic geometry, oracle depth) stay float64, bit for bit: they agree with the reference to
+# 60-180 dB, where float32 shows (docs/decisions.md; README, "The matrix's cost").
 NERF_DTYPE = np.dtype(np.float32)
 
 

@@ -2,25 +2,21 @@
 store.
 
 A `Spec` is the picklable recipe of an evaluation `Context` (backend settings, base scene,
-NeRF checkpoints, work folders, run key); each process builds its context once
-(`context`) and keeps it for every cell it runs. `run_cell` evaluates one cell, or loads it
-when a previous run saved it, and saves it (atomically) where it ran. `run_cells` runs a list
-in one of three ways with one progress bar:
+NeRF checkpoints, work folders, run key), built once per process (`context`). `run_cell`
+evaluates one cell, or loads it when a previous run saved it, and saves it (atomically) where
+it ran. `run_cells` runs a list in one of three ways with one progress bar:
 
 - serial (the default): in this process, in order;
-- ``workers = N``: a local Dask cluster of N single-threaded worker processes on 127.0.0.1,
-  stopped at the end;
+- ``workers = N``: a local Dask cluster of N one-thread workers (127.0.0.1), stopped at the end;
 - ``scheduler = ADDRESS``: an existing cluster (`dask scheduler` + `dask worker`, started
   from the repository root so that ``validation`` imports, and sharing this file system).
 
 On Dask the cells of one view and light (the matrix's colours) are one task (`cell_groups`:
-what a colour does not change is then measured once, as serially). Each view's geometry per
-source (a NeRF render, the run's costliest step) is its own task, run before the cells and
-spread over the workers, so it is built once, by one worker, and the workers share that work
-evenly; a cell waits for its view's geometry and loads it from the work folder (only small
-dicts travel). Each worker process takes its host's share
-of the cores for numba, Dr.Jit and torch (`host_threads`): the nanny's OMP_NUM_THREADS=1
-alone would leave numba and Dr.Jit one thread per core in every worker.
+what a colour does not change is measured once, as serially). Each view's geometry per source
+(a NeRF render, the run's costliest step) is its own task, built once by one worker before the
+cells, which load it from the work folder (only small dicts travel). Each worker takes its
+host's share of the cores for numba, Dr.Jit and torch (`host_threads`): the nanny's
+OMP_NUM_THREADS=1 alone would leave numba and Dr.Jit one thread per core in every worker.
 
 A worker killed mid-cell loses only the cells it had not saved: Dask runs their group again
 on another worker (the saved ones load), and what it saved before (geometry, cache entries)

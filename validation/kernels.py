@@ -4,13 +4,11 @@ The metrics' kernels (`validation.prepass`, `validation.ssim`, `validation.diges
 `validation.region_stats`) run threaded on big images and serially on small ones (threads
 cost more than they give there). numba names a function's disk cache after its module,
 qualified name and first line only, not its ``parallel`` flag, so two ``njit`` builds of one
-function share one cache file: whichever compiled first was loaded for both. Measured
-(2026-12-18): after a 16x16 image compiled the serial build first, every later process ran
-an 800x800 prepass on one thread (36.1 ms wall = 36.1 ms CPU, against 18.4 ms wall / 36.7 ms
-CPU threaded), and a full matrix spent 2.40 s a cell in metrics instead of about 1.5.
-`variants` gives each build a function object of its own over the same code, named
-``<body>_par`` and ``<body>_ser``, so each is cached and loaded apart (the way
-`relight.methods.base.bind` names each method's pixel loop).
+function share one cache file: whichever compiled first is loaded for both (a serial build
+cached from a small image runs every later 800x800 prepass on one thread, about 2x the wall
+time; docs/decisions.md). `variants` gives each build a function object of its own over the
+same code, named ``<body>_par`` and ``<body>_ser``, so each is cached and loaded apart (the
+way `relight.methods.base.bind` names each method's pixel loop).
 """
 
 from __future__ import annotations

@@ -190,7 +190,7 @@ def prepass(raw: np.ndarray, t_lin: np.ndarray, t_d: np.ndarray, shadow: bool,
     truth's ``t_lin`` and ``t_d`` (the same shape, float64); see the module docstring.
     ``x_d`` always has the channel axis (what `validation.ssim` takes). ``out``: arrays of
     `outputs` for this shape to write into (a caller measuring many images reuses them:
-    fresh 25 MB a call at 800x800 costs the page faults of new memory, 10-15 ms), else
+    fresh 25 MB a call at 800x800 costs the page faults of new memory, 10 to 15 ms), else
     new ones."""
     raw = np.asarray(raw)
     if raw.dtype not in (np.float32, np.float64):

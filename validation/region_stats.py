@@ -4,8 +4,8 @@ reports per region.
 For the maps of an image under test (all (h, w): the squared display error ``sq``, the SSIM
 map ``smap``, the largest linear error ``err`` and the non-finite flag ``bad``) and a region
 (flat pixel indices, or every pixel) one pass gives the mean of ``sq``, the mean of
-``smap``, the largest ``err`` and the count of ``bad``. Before, that was four gathers and
-four reductions a region.
+``smap``, the largest ``err`` and the count of ``bad``, instead of four gathers and four
+reductions a region.
 
 The sums are taken over fixed blocks of `BLOCK` pixels, in parallel, and the block sums then
 added in order, so the result is the same bits on any number of threads (a Dask worker has

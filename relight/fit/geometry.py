@@ -103,9 +103,8 @@ class NerfMaps:
         torch.set_num_threads(RENDER_THREADS)
         try:
             # the expected distance, not nerf.render's surface: the fit was built on it, and
-            # on the quick preset's RGBA NeRF its relit composite is 45.8 / 47.1 dB (worst /
-            # mean) from it against 40.8 / 42.7 from the surface and 41.1 / 43.3 from the
-            # median (python -m benchmarks.fit --scenes --data D --ckpt M, 2026-12-20)
+            # its relit composite is the best of the three depths (docs/decisions.md;
+            # evidence: python -m benchmarks.fit --scenes --data D --ckpt M)
             out = render_flat(fld, o[sel], d[sel], normals=not labelled, labels=labelled,
                               surface_opacity=0.0)
         finally:

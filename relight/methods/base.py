@@ -10,37 +10,18 @@ for one sub-sample ray (origin o, unit direction d) with its inputs: ``mode`` (t
 mode, `relight.params.ANALYTIC` or a depth prior), depth ``t``, opacity ``a`` (1 without an
 opacity map), and, for prior ``none`` only, the source's normal n, object id ``label`` and
 visibility ``vis`` in [0, 1] (otherwise 0, 0, 0, 0 and 1). ``prm`` is the method's packed scene
-(``params(scene, dtype, rays_d)``, `relight.params.pack` plus the method's own constants) as a
-tuple: its values are then plain registers to LLVM, never reloaded after the kernel's stores
-(an array could alias the outputs). ``domain_warnings(scene)`` says, one line each, where the
-scene leaves the method's validity domain (empty: valid); ``priors`` are the depth priors the
-method implements. Output is always finite, valid or not.
+(``params(scene, dtype, rays_d)``, `relight.params.pack` plus its own constants) as a tuple:
+plain registers to LLVM, never reloaded after the kernel's stores (an array could alias the
+outputs). ``domain_warnings(scene)`` says, one line each, where the scene leaves the method's
+validity domain (empty: valid); ``priors``, the depth priors it implements. Output is finite.
 
 The loop (`_pixels1` for k = 1, `_pixels` box-averaging k x k sub-samples) is written once
 here and compiled per method by binding its global ``sample`` to the method's: a new function
 object over the same code, with its own globals and a qualified name of its own
 (``pixels_<method>_<hash of the sample's source file>``), so numba inlines ``sample`` (it is
 ``inline="always"`` and resolved as a global) and caches each method's kernel in its own file.
-
-Measured alternatives (numba 0.68.1, 800x800 float32, analytic geometry, 2-core CPU, load
-about 1-2; ms = best of 15 calls, cold = first call in a new process):
-- a per-method copy of the loop (before): exact 10.9 ms, approx 9.5, stylized 21.7;
-  cold 0.24 s from the cache (4.3 s compiling).
-- the sample function as a first-class ``@njit`` dispatcher argument of one module-level
-  ``parallel=True, cache=True`` loop: not inlined, exact 31.8 ms, approx 30.4, stylized 35.1
-  (2.5-3x slower), and never cached: the dispatcher argument's type misses the index in every
-  new process (1.3-1.5 s compile each time).
-- a switch on a method id inside one loop: cached (0.3 s), but all methods compile together
-  (15.9 s cold), ``prm`` must be padded to the longest method's, and exact runs 21.8 ms, approx
-  19.6 (2x slower: the fused body no longer optimises as one).
-- this loop rebound per method (generated code without writing files): bit-identical output
-  to the copies, the same speed within noise (interleaved runs), cached per method (0.43 s
-  cold from the cache, 3.5-5.3 s compiling once).
-Adopted, with the priors' inputs added: ``benchmarks/relight.py --threads 1`` CPU ms (one
-thread's compute, robust to the other load; load average 11-12), best of two runs, before ->
-after: exact analytic 10.53 -> 10.51, exact depth 10.92 -> 11.28, approx 10.38 -> 9.76,
-stylized 25.68 -> 26.53; exact with prior centre 10.94, prior none 10.40. Every prior runs
-in the same compiled kernel (the mode is a runtime argument), so a prior compiles nothing.
+The mode is a runtime argument: every prior runs in the same kernel and compiles nothing
+(evidence: ``python -m benchmarks.relight``; the alternatives measured: docs/decisions.md).
 """
 
 from __future__ import annotations

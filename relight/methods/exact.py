@@ -5,29 +5,23 @@ Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Met
 - with depth (``oracle`` or ``nerf``), background where ``opacity < 0.5`` or ``depth <= 0``
   (and, prior ``none``, where the label is 0); otherwise, by prior:
   - ``SHAPES``: the depth point ``o + depth d`` picks the shape it is nearer to (distance to
-    the sphere's surface against distance to the square), and the point is snapped onto
-    that shape: the ray's own intersection with it, or where the ray misses it (a NeRF
-    silhouette a little too wide), the closest point of the shape to the depth point.
+    the sphere's surface against distance to the square) and is snapped onto it: the ray's
+    own hit, or where the ray misses it (a NeRF silhouette a little too wide), the closest
+    point of the shape to the depth point.
   - ``CENTRE``: the depth point itself, the nearer shape as above; normal from the known
     centre (sphere) or +z (plane); the shadow ray from the point tested against the sphere.
   - ``NONE``: the depth point, the source's normal (normalised; a zero normal shades as
-    ambient only), the material of the source's label (the packed table), and the source's
-    visibility in [0, 1] multiplying E; nothing from the scene's shapes. The visibility is a
-    transmittance to the light with the point's own object included (a field's, or exactly
-    0 behind a closed surface facing away), so a point the light reaches through it (above
-    ``VISIBLE_LIT``) counts as lit in ``shadow`` whatever the sign of its normal's n.l
-    (its E stays max(0, n.l)): a normal tilted away from a grazing light on a flat
-    surface does not shadow a point the light reaches. Measured (`benchmarks/nerf_relight`;
-    chosen on nerf_scene): shadow +0.01 / +0.02 / +0.02 dB on three nerf_scene NeRFs (0.5
-    lost 0.6 dB there: soft terminators); read on the hidden scene, +0.42 / +0.05 / +0.08 dB
-    on three seeds' 5000-step NeRFs and +0.10 on a 10000-step one.
-Scenes other than one sphere on the plane (several spheres, meshes): analytic geometry is
-`relight.shapes.exact.render_exact` (closed-form spheres with mutual shadows, meshes by ray
-casting through a BVH), prior ``none`` works as above with one material row per object
-(labels 3, 4, ... the other spheres, then the meshes); priors ``shapes`` and ``centre`` are
-refused (they snap onto, or take the normal and shadow from, the single known sphere).
-Shading: `relight.shading.shade` (a sphere point of ``ANALYTIC``/``SHAPES`` is lit exactly
-where n.l > 0, its self-shadow; plane points test the shadow segment against the sphere).
+    ambient only), the material of the source's label, and the source's visibility in
+    [0, 1] multiplying E; nothing from the scene's shapes. The visibility is a transmittance
+    to the light with the point's own object included, so a point the light reaches (above
+    ``VISIBLE_LIT``) counts as lit in ``shadow`` whatever its normal's n.l (its E stays
+    max(0, n.l)): a normal tilted away from a grazing light on a flat surface does not
+    shadow it (evidence: ``python -m benchmarks.nerf_relight``; docs/decisions.md).
+Other scenes (several spheres, meshes): analytic geometry is `relight.shapes.exact.render_exact`
+(closed-form spheres with mutual shadows, meshes through a BVH); prior ``none`` as above, one
+material row per object; priors ``shapes`` and ``centre``, which need the single known
+sphere, are refused. Shading: `relight.shading.shade` (a sphere point of ``ANALYTIC`` or
+``SHAPES`` is lit exactly where n.l > 0; plane points test the shadow segment).
 """
 
 from __future__ import annotations

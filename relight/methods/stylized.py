@@ -6,26 +6,21 @@ What the report computed, in display (sRGB) values, and what is kept:
   ``(1 - a) sigmoid(20 dist) + a``, a = 0.2, dist = signed distance to the terminator plane;
   plus a white highlight ``clip((l.r)^5, 0, 1)`` (r = the view direction mirrored about n)
   added in display space; the sum clipped to [0, 1].
-- sphere points from depth, with its quirk KEPT: it multiplied NeRF's z-depth (distance
-  along the optical axis) by the unit ray direction, so points off the image centre fall short
-  of the surface (inside the sphere), which bends its shading. Here z-depth = depth * (d.f),
-  f the optical axis, taken as the normalised mean ray direction (exact for a full pinhole
-  image, whose pixel grid is symmetric about the axis).
-- plane colour ``plane.albedo`` (the report's 0.8, the default), and ``0.2 * plane.albedo``
-  inside its shadow ellipse, with its quirks KEPT: the light's elevation measured from the
-  plane's centre (not from the sphere), the ellipse centred at c - n_L r/sin(elevation),
-  semi-axes r and r/sin(elevation); the plane point from intersecting the ray with the plane.
-- NOT kept: its background. Its plane filled the frame, so it filled every pixel with 0.8;
-  here pixels that hit nothing (from depth/opacity, or the exact intersection without depth)
-  stay black like the reference's.
+- sphere points from depth, with its quirk KEPT: it multiplied NeRF's z-depth by the unit
+  ray direction, so points off the image centre fall inside the sphere. Here z-depth =
+  depth * (d.f), f the optical axis, the normalised mean ray direction (exact for a full
+  pinhole image).
+- plane colour ``plane.albedo`` (the report's 0.8), and ``0.2 * plane.albedo`` inside its
+  shadow ellipse, with its quirks KEPT: the light's elevation measured from the plane's
+  centre, the ellipse centred at c - n_L r/sin(elevation), semi-axes r and r/sin(elevation).
+- NOT kept: its background (0.8 everywhere: its plane filled the frame); pixels that hit
+  nothing stay black like the reference's.
 Components (linear, so that the harness's sRGB encode gives back the report's display
 values): composite = decode(display); ambient = decode(0.2 x flat colour), the report's
 shadow floor; diffuse = decode(display without highlight) - ambient; specular = composite -
-decode(display without highlight); so ambient + diffuse + specular = composite. ``shadow`` is
-sigmoid(20 dist) on the sphere and 0/1 (inside/outside the ellipse) on the plane.
-Defined for one sphere on the plane only: the view cone, the terminator plane and the shadow
-ellipse are the single known sphere's, so any other scene (more spheres, meshes) is refused
-(ValueError naming ``scene``; the CLI exits 2), not shaded as if it held one sphere.
+decode(display without highlight). ``shadow`` is sigmoid(20 dist) on the sphere and 0/1
+(inside/outside the ellipse) on the plane. One sphere on the plane only: any other scene is
+refused (ValueError naming ``scene``; the CLI exits 2), not shaded as if it held one sphere.
 """
 
 from __future__ import annotations
