@@ -14,10 +14,11 @@ import numpy as np
 import pytest
 from test_validation_pipeline import FakeBackend, fake_config
 
+from core.conditions import recolour, resolve
 from core.scene import load_scene
 from validation import multi, scope
 from validation.config import ConfigError, config_from_dict, load_preset
-from validation.objects import materials, recolour, regions, resolve
+from validation.objects import materials, regions
 from validation.pipeline import preflight, run
 
 ROOT = Path(__file__).resolve().parent.parent

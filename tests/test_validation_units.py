@@ -430,7 +430,8 @@ def test_reference_geometry_is_reused_within_a_view_only():
 
 def test_matrix_views_keep_their_distance_from_training_views():
     from core.cameras import hemisphere_views
-    from validation.cases import matrix_cameras, view_angles
+    from core.views import view_angles
+    from validation.cases import matrix_cameras
 
     train = hemisphere_views(100, seed=0)
     cfg = config_from_dict({"matrix": {"views": 8, "resolution": 16}})

@@ -15,18 +15,15 @@ least ``min_view_angle_deg`` from every view of the NeRF's dataset (`matrix_came
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from core.cameras import Camera, hemisphere_views
+from core.cameras import Camera
 from core.scene import Scene
+from core.views import held_out_views
 from validation.config import NERF_SOURCES, MatrixConfig
-
-VIEW_SEED_OFFSET = 10_000  # matrix views are drawn from their own seeded stream
-CANDIDATES_PER_VIEW = 64
 
 
 @dataclass(frozen=True)
@@ -76,36 +73,13 @@ def variants(cfg: MatrixConfig) -> list[tuple[str, str, str]]:
     return out
 
 
-def _direction(c2w: np.ndarray, target=(0.0, 0.0, 0.0)) -> np.ndarray:
-    d = np.asarray(c2w)[:3, 3] - np.asarray(target)
-    return d / np.linalg.norm(d)
-
-
-def view_angles(cameras: list[Camera], training: list[np.ndarray]) -> list[float]:
-    """Degrees from each camera to its nearest training view (directions from the target)."""
-    if not training:
-        return [math.inf] * len(cameras)
-    t = np.stack([_direction(m) for m in training])
-    out = []
-    for c in cameras:
-        cos = np.clip(t @ _direction(c.c2w), -1.0, 1.0)
-        out.append(float(np.degrees(np.arccos(cos.max()))))
-    return out
-
-
 def matrix_cameras(cfg: MatrixConfig, training: list[np.ndarray] | None = None
                    ) -> list[Camera]:
-    """The matrix's held-out views (resolution x resolution): the first ``views`` of a
-    seeded stream that are at least ``min_view_angle_deg`` from every ``training`` c2w."""
-    n = cfg.views * CANDIDATES_PER_VIEW
-    mats = hemisphere_views(n, seed=VIEW_SEED_OFFSET + cfg.view_seed)
-    cands = [Camera(m, cfg.resolution, cfg.resolution) for m in mats]
-    angles = view_angles(cands, training or [])
-    kept = [c for c, a in zip(cands, angles, strict=True) if a >= cfg.min_view_angle_deg]
-    if len(kept) < cfg.views:
-        raise ValueError(f"matrix.views: only {len(kept)} of {n} candidate views are "
-                         f"{cfg.min_view_angle_deg:g} deg from every training view")
-    return [Camera(c.c2w, c.w, c.h, name=f"v{i:03d}") for i, c in enumerate(kept[:cfg.views])]
+    """The matrix's held-out views (resolution x resolution, ``v000``...): the first
+    ``views`` of a seeded stream at least ``min_view_angle_deg`` from every ``training``
+    c2w (`core.views.held_out_views`)."""
+    return held_out_views(cfg.views, cfg.resolution, training or [], cfg.min_view_angle_deg,
+                          cfg.view_seed, prefix="v", field="matrix.views")
 
 
 def grid_names(cfg: MatrixConfig) -> set[str]:
@@ -118,8 +92,8 @@ def grid_names(cfg: MatrixConfig) -> set[str]:
 
 def matrix_cells(cfg: MatrixConfig, base: Scene, cameras: list[Camera]) -> list[Cell]:
     """Every (light, colour, view), view-major, each with every variant the scene takes
-    (`validation.scope`); a colour recolours its ``object`` (`validation.objects`)."""
-    from validation.objects import recolour
+    (`validation.scope`); a colour recolours its ``object`` (`core.conditions.recolour`)."""
+    from core.conditions import recolour
     from validation.scope import scene_variants
 
     chosen = grid_names(cfg)

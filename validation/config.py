@@ -288,7 +288,7 @@ def _scenes(name: str, v: Any) -> tuple[str, ...]:
 def _object(name: str, v: Any) -> int | str:
     """An object id (>= 1) or a field name (``sphere``, ``plane``, ``sphere[1]``,
     ``mesh[0]``); whether the scene has it is checked against the scene
-    (`validation.objects.resolve`)."""
+    (`core.conditions.resolve`)."""
     if isinstance(v, bool) or not isinstance(v, (int, str)) or v in ("", 0):
         raise ConfigError(f"{name}: expected an object id >= 1 or a name such as sphere, "
                           f"plane, sphere[1], mesh[0], got {v!r}")

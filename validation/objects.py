@@ -16,47 +16,14 @@ scene has them (`validation.failure_regions`).
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from core.cameras import Camera
-from core.scene import Scene, SceneObject
+from core.scene import Scene
 from validation.failure_regions import CONTACT_DIST, failure_masks, footprint
 from validation.metrics import object_masks, region_masks
 
 Albedo = tuple[float, float, float]
-
-
-def resolve(scene: Scene, obj: int | str | None, field: str = "object") -> SceneObject:
-    """The object named by ``obj`` (an id, a field name, or None: the first sphere);
-    ValueError naming ``field`` if the scene has no such object."""
-    objs = scene.objects()
-    if obj is None:
-        return objs[0]
-    for o in objs:
-        if o.id == obj or o.name == obj:
-            return o
-    have = ", ".join(f"{o.id} ({o.name})" for o in objs)
-    raise ValueError(f"{field}: the scene has no object {obj!r}; it has {have}")
-
-
-def recolour(scene: Scene, obj: int | str | None, albedo: Albedo) -> Scene:
-    """``scene`` with the albedo of object ``obj`` (see `resolve`) set to ``albedo``."""
-    o = resolve(scene, obj)
-    if o.id == 1:
-        return scene.replace(sphere_albedo=albedo)
-    if o.kind == "plane":
-        return scene.replace(plane_albedo=albedo)
-    if o.kind == "sphere":
-        i = scene.more_spheres.index(o.shape)
-        more = list(scene.more_spheres)
-        more[i] = replace(o.shape, albedo=albedo)
-        return replace(scene, more_spheres=tuple(more))
-    i = [m.name for m in scene.meshes].index(o.name)
-    meshes = list(scene.meshes)
-    meshes[i] = replace(o.shape, albedo=albedo)
-    return replace(scene, meshes=tuple(meshes))
 
 
 def materials(scene: Scene) -> tuple[Albedo, ...]:

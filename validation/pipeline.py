@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from core.scene import load_scene
+from core.views import view_angles
 from validation.backend import Backend, RealBackend, start_warm_up, wait_warm_up
 from validation.cache import key_hash
-from validation.cases import matrix_cameras, matrix_cells, view_angles
+from validation.cases import matrix_cameras, matrix_cells
 from validation.config import NERF_SOURCES, RECOVERED, MatrixConfig
 from validation.executors import Spec, dask_client, run_cells, warm_workers
 from validation.objects import describe, materials

@@ -19,10 +19,10 @@ imports no renderer); ``tests/test_shapes_preset.py`` checks that it agrees with
 
 from __future__ import annotations
 
+from core.conditions import resolve
 from core.scene import Scene
 from validation.cases import variants
 from validation.config import NERF_SOURCES, MatrixConfig
-from validation.objects import resolve
 
 Variant = tuple[str, str, str]  # method, geometry, prior
 
