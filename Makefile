@@ -9,7 +9,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-run
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: setup report full screenshot test lint bench clean
+.PHONY: setup report full screenshot test lint bench results clean
 
 setup: $(DEV_STAMP)
 
@@ -47,6 +47,17 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.relight
 	$(PY) -m benchmarks.nerf
 	$(PY) -m benchmarks.visibility
+
+# The results pages docs/results/*.md, each written by what measures it and stamped (date,
+# commit, machine, load, the command), and README.md's headline table, from a fresh quick
+# matrix. A few minutes; not part of `make test`.
+results: $(STAMP)
+	$(MAKE) report
+	$(PY) -m scripts.readme_table --metrics out/quick/metrics.csv --readme README.md --page docs/results/matrix.md
+	$(PY) -m benchmarks.matrix out/quick --cells 12 --markdown docs/results/matrix_cost.md
+	$(PY) -m benchmarks.relight --markdown docs/results/relight.md
+	$(PY) -m benchmarks.shapes --markdown docs/results/shapes.md
+	$(PY) -m benchmarks.reference --accuracy --markdown docs/results/reference.md
 
 clean:
 	rm -rf $(VENV) out .cache

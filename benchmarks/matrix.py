@@ -2,7 +2,7 @@
 """The matrix's cost model, from a finished run: seconds per stage per cell, and what a bigger
 matrix would take.
 
-    python benchmarks/matrix.py out/full [--cells 256] [--workers 1 2 8 64]
+    python benchmarks/matrix.py out/full [--cells 256] [--workers 1 2 8 64] [--markdown OUT]
 
 Reads ``DIR/metrics.json`` (cells, their stage times and start/end, the per-view geometry
 times) and prints, per stage, the mean wall seconds and CPU seconds (this process, all
@@ -11,7 +11,9 @@ built it, report images, saving), then extrapolates: total = fixed + cells x a c
 start-to-end, on N workers the cells divided by N (the fixed part -- dataset, NeRF training,
 Mitsuba's speed series, the sweeps, the outputs -- stays serial). With one worker it gives
 back the run's own total. The CPU seconds are the better guide on a shared machine: wall time
-there counts other people's work too.
+there counts other people's work too. ``--markdown OUT`` also writes the tables as a results
+page (`benchmarks.results_page`; its machine and load are the run's, from ``metrics.json``,
+beside the stamp of the page's own writing).
 """
 
 from __future__ import annotations
@@ -90,6 +92,8 @@ def main(argv=None) -> int:
     p.add_argument("run", type=Path, help="a finished run's output folder")
     p.add_argument("--cells", type=int, default=256)
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2, 8, 64])
+    p.add_argument("--markdown", metavar="OUT", help="also write the results page OUT")
+    argv = sys.argv[1:] if argv is None else list(argv)
     a = p.parse_args(argv)
     try:
         doc = json.loads((a.run / "metrics.json").read_text())
@@ -118,7 +122,41 @@ def main(argv=None) -> int:
           "measured:")
     for n in a.workers:
         print(f"  {n:4d} workers: {estimate(model, 10_000, n, False) / 3600:8.2f} h")
+    if a.markdown:
+        write_page(a, argv, doc, model)
     return 0
+
+
+def write_page(a, argv: list[str], doc: dict, model: dict) -> None:
+    """The cost model as a results page at ``a.markdown``."""
+    from benchmarks import results_page
+
+    stamp = results_page.start("benchmarks.matrix", argv)
+    cfg, st = doc.get("config", {}), doc.get("stages", {})
+    m = doc.get("machine", {})
+    fmt = lambda x: "-" if x != x else f"{x:.2f}"  # noqa: E731 (NaN: not measured)
+    stages = [[k.strip(), v["per"], fmt(v["wall"]), fmt(v["cpu"])]
+              for k, v in model.items() if not k.startswith("_")]
+    runs = [[f"{a.cells} cells", n, f"{estimate(model, a.cells, n) / 60:.1f} min",
+             f"{estimate(model, 10_000, n, False) / 3600:.2f} h"] for n in a.workers]
+    body = "\n\n".join([
+        f"The run `{a.run}`: {len(doc['cells'])} cells, "
+        f"{model['_cases_per_cell']['wall']:g} cases a cell, {cfg.get('resolution')} px, "
+        f"k = {cfg.get('supersample')}; its machine {m.get('cpus')} CPUs, GPU "
+        f"{'present' if m.get('gpu') else 'none'}, load average at its end "
+        f"{m.get('load_average')}. Measured: the matrix {st.get('matrix_s', 0.0) / 60:.1f} min, "
+        f"the run {st.get('total_s', 0.0) / 60:.1f} min. One run: its seconds follow the "
+        "machine's load (CPU seconds less so).",
+        "Mean seconds per stage over the cells (`per` cell, a `view`'s geometry, or once a "
+        "`run`); `other` is the rest of a cell's start-to-end (its view's geometry where it "
+        "built it, images, saving), and the geometry rows lie inside it.",
+        results_page.md_table(["stage", "per", "wall s", "CPU s"], stages),
+        f"Extrapolated (the fixed part once, the cells divided over the workers); per-cell work "
+        f"{cpu_per_cell(model):.2f} CPU seconds:",
+        results_page.md_table(["matrix", "workers", "wall", "10,000 cells (cell work only)"],
+                              runs)])
+    path = results_page.write_page(a.markdown, "The matrix's cost", stamp, body)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -10,15 +10,21 @@ Prints three tables:
    a kernel is new if it missed the in-memory cache); should be 0 after the first render;
 
 and, with ``--accuracy``, the PSNR of every component against the closed form of
-``reference/closed_form.py`` for the scenes under ``scenes/``.
+``reference/closed_form.py`` for the scenes under ``scenes/`` (those without meshes: the
+closed form models spheres and the plane only).
 
     .venv/bin/python -m benchmarks.reference [--reps 3] [--accuracy] [--no-timing]
+                                             [--markdown OUT]
+
+``--markdown OUT`` also writes the tables as a results page (`benchmarks.results_page`); the
+seconds per view there are min / median / max over the ``--reps`` timed views.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -43,18 +49,22 @@ def new_kernels(dr) -> int:
                and (not k["cache_hit"] or k["cache_disk"]))
 
 
-def time_views(r, cams, k: int, fn: str = "render") -> tuple[float, float]:
-    """(first render's seconds, median seconds of the others) of ``r.<fn>(cam, k=k)``."""
+def time_views(r, cams, k: int, fn: str = "render",
+               times: list[float] | None = None) -> tuple[float, float]:
+    """(first render's seconds, median seconds of the others) of ``r.<fn>(cam, k=k)``; the
+    others' seconds are appended to ``times`` when given."""
     call = getattr(r, fn)
     t0 = time.perf_counter()
     call(cams[0], k=k)
     first = time.perf_counter() - t0
-    times = []
+    ts = []
     for cam in cams[1:]:
         t0 = time.perf_counter()
         call(cam, k=k)
-        times.append(time.perf_counter() - t0)
-    return first, statistics.median(times)
+        ts.append(time.perf_counter() - t0)
+    if times is not None:
+        times.extend(ts)
+    return first, statistics.median(ts)
 
 
 def accuracy_rows(res: int, k: int) -> list[list[str]]:
@@ -70,6 +80,8 @@ def accuracy_rows(res: int, k: int) -> list[list[str]]:
     r = None
     for path in sorted((ROOT / "scenes").glob("*.toml")):
         scene = load_scene(path)
+        if getattr(scene, "meshes", ()):  # the closed form has spheres and the plane only
+            continue
         r = r or ReferenceRenderer(scene)
         r.set_scene(scene)
         worst = dict.fromkeys(comps, float("inf"))
@@ -92,16 +104,29 @@ def accuracy_rows(res: int, k: int) -> list[list[str]]:
     return [["scene"] + list(comps) + ["depth max err", "normal max err", "mask wrong"]], rows
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=3, help="timed views per cell (default 3)")
     ap.add_argument("--accuracy", action="store_true", help="also print PSNR vs closed form")
     ap.add_argument("--no-timing", action="store_true", help="print only the accuracy table")
-    args = ap.parse_args()
+    ap.add_argument("--markdown", metavar="OUT", help="also write the results page OUT")
+    args = ap.parse_args(argv)
+    from benchmarks import results_page
+
+    stamp = results_page.start("benchmarks.reference", argv)
     mi, dr = import_mitsuba(), import_drjit()
+    sections: list[tuple[str, list[str], list[list]]] = []  # (caption, header, rows)
+    acc_caption = ("Worst PSNR (dB) over 3 views vs the closed form (`reference/closed_form.py`),"
+                   " 128x128, k = 3 (display values; shadow as it is); geometry errors off the "
+                   "silhouettes; every scene of `scenes/` but those with meshes, which the "
+                   "closed form does not model (`benchmarks.shapes` scores the torus against "
+                   "Mitsuba)")
     if args.no_timing:
         header, rows = accuracy_rows(128, 3)
         print(table(header[0], rows))
+        sections.append((acc_caption, header[0], rows))
+        write(args.markdown, stamp, mi, sections)
         return
     from reference.renderer import ReferenceRenderer
 
@@ -111,26 +136,37 @@ def main() -> None:
     r = ReferenceRenderer(scene)
     mats = hemisphere_views(args.reps + 1, seed=1)
 
-    rows = []
+    rows, md = [], []
     for res in (200, 400, 800):
         cams = [Camera(m, res, res) for m in mats]
         for k in (1, 3):
-            first, t = time_views(r, cams, k)
-            _, t_direct = time_views(r, cams, k, "render_direct")
+            ts, ts_direct = [], []
+            first, t = time_views(r, cams, k, times=ts)
+            _, t_direct = time_views(r, cams, k, "render_direct", ts_direct)
             rows.append([res, k, k * k, f"{first:.3f}", f"{t:.3f}", f"{t_direct:.3f}"])
-    print("\nSeconds per view, all components (ambient diffuse specular shadow composite "
-          "depth normal mask); beside it Mitsuba's own `direct` integrator (diffuse + "
-          "specular only, one pass) for scale")
+            md.append([res, k, k * k, f"{first:.3f}", results_page.spread(ts, "{:.3f}"),
+                       results_page.spread(ts_direct, "{:.3f}")])
+    caption = ("Seconds per view, all components (ambient diffuse specular shadow composite "
+               "depth normal mask); beside it Mitsuba's own `direct` integrator (diffuse + "
+               "specular only, one pass) for scale")
+    print(f"\n{caption}")
     print(table(["res", "k", "spp", "first (compiles)", "compiled", "direct only"], rows))
+    sections.append((caption + f"; min / median / max over {args.reps} views after the first",
+                     ["res", "k", "spp", "first (compiles)", "compiled", "direct only"], md))
 
-    rows = []
+    rows, md = [], []
     res = 400
     cams = [Camera(m, res, res) for m in mats]
     for k in (1, 2, 4, 8):
-        first, t = time_views(r, cams, k)
+        ts = []
+        first, t = time_views(r, cams, k, times=ts)
         rows.append([res, k, k * k, f"{first:.3f}", f"{t:.3f}"])
-    print(f"\nSeconds per view at {res}x{res} by samples per pixel (render(camera, k), spp = k*k)")
+        md.append([res, k, k * k, f"{first:.3f}", results_page.spread(ts, "{:.3f}")])
+    caption = f"Seconds per view at {res}x{res} by samples per pixel (render(camera, k), spp = k*k)"
+    print(f"\n{caption}")
     print(table(["res", "k", "spp", "first (compiles)", "compiled"], rows))
+    sections.append((caption + f"; min / median / max over {args.reps} views after the first",
+                     ["res", "k", "spp", "first (compiles)", "compiled"], md))
 
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
@@ -148,16 +184,34 @@ def main() -> None:
                 n_first = n
             rows.append([i, j, str(light), str(colour), n, f"{dt:.3f}"])
     dr.set_flag(dr.JitFlag.KernelHistory, False)
-    print("\nKernels compiled per render across 4 lights x 3 colours (200x200, k = 3); the "
-          "first row follows the timing runs above, so its kernels are already cached")
-    print(table(["light", "colour", "position", "albedo", "new kernels", "seconds"], rows))
-    print(f"total new kernels after the first render: {sum(r_[4] for r_ in rows[1:])}")
+    caption = ("Kernels compiled per render across 4 lights x 3 colours (200x200, k = 3); the "
+               "first row follows the timing runs above, so its kernels are already cached")
+    print(f"\n{caption}")
+    header = ["light", "colour", "position", "albedo", "new kernels", "seconds"]
+    print(table(header, rows))
+    total = f"total new kernels after the first render: {sum(r_[4] for r_ in rows[1:])}"
+    print(total)
+    sections.append((f"{caption} ({total})", header, rows))
 
     if args.accuracy:
         header, rows = accuracy_rows(128, 3)
-        print("\nWorst PSNR (dB) over 3 views vs the closed form, 128x128, k = 3 "
-              "(display values; shadow as it is); geometry errors off the silhouettes")
+        print(f"\n{acc_caption}")
         print(table(header[0], rows))
+        sections.append((acc_caption, header[0], rows))
+    write(args.markdown, stamp, mi, sections)
+
+
+def write(out: str | None, stamp, mi, sections: list[tuple[str, list[str], list[list]]]) -> None:
+    """The results page of ``sections`` at ``out`` (nothing when ``out`` is None)."""
+    if not out:
+        return
+    from benchmarks import results_page
+
+    body = f"Mitsuba {mi.__version__}, variant `{mi.variant()}`; wall-clock seconds.\n\n"
+    body += "\n\n".join(f"{caption}:\n\n{results_page.md_table(header, rows)}"
+                          for caption, header, rows in sections)
+    path = results_page.write_page(out, "The Mitsuba reference: speed and accuracy", stamp, body)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Speed of `relight.relight`: ms per image, every component, each method and input kind.
 
-    python -m benchmarks.relight [--repeats 15] [--sizes 800 400]
+    python -m benchmarks.relight [--repeats 15] [--sizes 800 400] [--markdown OUT]
 
 For each size (square images, k = 1, float32 rays of `core.cameras.Camera.rays`, analytic
 geometry and geometry from a depth map; for ``exact`` also the depth priors ``centre`` and
@@ -10,11 +10,14 @@ kernel). Each call allocates its outputs, as a user's call does. Also prints the
 floor: bytes read and written per image over a measured single-threaded copy bandwidth.
 Timings on a machine shared with other work are noisy; the table says how many threads, and
 a CPU column (process time summed over threads) that other load hardly moves.
+``--markdown OUT`` also writes the table as a results page (`benchmarks.results_page`), with
+the spread of the wall times over the repeats (min / median / max).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -25,8 +28,9 @@ from core.scene import Scene
 EYE = (2.8, -2.0, 2.2)
 
 
-def timed(fn, repeats: int) -> tuple[float, float, float]:
-    """(median wall ms, best wall ms, best process CPU ms summed over threads)."""
+def timed(fn, repeats: int, walls: list[float] | None = None) -> tuple[float, float, float]:
+    """(median wall ms, best wall ms, best process CPU ms summed over threads); every wall
+    time (ms) is appended to ``walls`` when given."""
     fn()
     fn()
     ts, cs = [], []
@@ -36,6 +40,8 @@ def timed(fn, repeats: int) -> tuple[float, float, float]:
         fn()
         ts.append(time.perf_counter() - t)
         cs.append(time.process_time() - c)
+    if walls is not None:
+        walls.extend(1e3 * t for t in ts)
     return float(np.median(ts) * 1e3), float(np.min(ts) * 1e3), float(np.min(cs) * 1e3)
 
 
@@ -47,17 +53,23 @@ def bandwidth_gbs() -> float:
     return 2 * a.nbytes / (best * 1e-3) / 1e9
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[800, 400])
+    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: all)")
+    ap.add_argument("--markdown", metavar="OUT", help="also write the results page OUT")
+    args = ap.parse_args(argv)
+    from benchmarks import results_page
+
+    stamp = results_page.start("benchmarks.relight", argv)
     import numba
     import torch
 
     import relight
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=15)
-    ap.add_argument("--sizes", type=int, nargs="+", default=[800, 400])
-    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: all)")
-    args = ap.parse_args()
+    rows = []
     if args.threads:
         numba.set_num_threads(args.threads)
     scene = Scene()
@@ -82,18 +94,39 @@ def main() -> None:
                               for k, v in kw.items()}
                     else:
                         oo, dd, kk = o, d, kw
+                    walls: list[float] = []
                     med, best, cpu = timed(lambda oo=oo, dd=dd, kk=kk, m=method:
                                       relight.relight(scene, oo, dd, method=m, **kk),
-                                      args.repeats)
+                                      args.repeats, walls)
                     print(f"{n:5d} {method:8} {geo:8} {kind:6} {med:10.2f} {best:8.2f} "
                           f"{cpu:7.2f}")
+                    rows.append([f"{n}x{n}", f"`{method}`", geo, kind,
+                                 results_page.spread(walls), f"{cpu:.2f}"])
     bw = bandwidth_gbs()
+    floors = []
     for n in args.sizes:
         px = n * n
         read, write = px * 24, px * (13 * 4 + 1)
-        print(f"# floor {n}x{n}: {read / 1e6:.1f} MB read (rays) + {write / 1e6:.1f} MB written "
-              f"(13 float32 + 1 byte per pixel) at {bw:.1f} GB/s copy bandwidth "
-              f"= {(read + write) / (bw * 1e9) * 1e3:.2f} ms single-threaded")
+        floors.append(f"floor {n}x{n}: {read / 1e6:.1f} MB read (rays) + {write / 1e6:.1f} MB "
+                      f"written (13 float32 + 1 byte per pixel) at {bw:.1f} GB/s copy bandwidth "
+                      f"= {(read + write) / (bw * 1e9) * 1e3:.2f} ms single-threaded")
+        print(f"# {floors[-1]}")
+    if args.markdown:
+        body = "\n\n".join([
+            f"`relight.relight` on the default scene (`core.scene.Scene()`), square images, "
+            f"k = 1, float32 camera rays, every component; numba threads "
+            f"{numba.get_num_threads()}, torch {torch.__version__} (CPU). Geometry `analytic` "
+            f"is the closed form on the shapes, `depth` a closed-form depth map with prior "
+            f"`shapes`, `centre` and `none` the depth priors (`none` fed normal, label and "
+            f"visibility maps). Wall ms over {args.repeats} calls after two warm-up calls "
+            f"(min / median / max); CPU ms is the best call's process time summed over "
+            f"threads, which other load moves least.",
+            results_page.md_table(["size", "method", "geometry", "input",
+                                   "wall ms (min / median / max)", "CPU ms (best)"], rows),
+            "The memory floor, what the image's bytes cost at the measured copy bandwidth:\n\n"
+            + "\n".join(f"- {f}" for f in floors)])
+        path = results_page.write_page(args.markdown, "Relighting speed", stamp, body)
+        print(f"# wrote {path}")
 
 
 def _prior_maps(scene: Scene, o: np.ndarray, d: np.ndarray, depth: np.ndarray) -> dict:

@@ -1,6 +1,7 @@
 """Accuracy and speed of ``exact`` on any scene (`relight.shapes.exact.render_exact`).
 
     python -m benchmarks.shapes [--res 128] [--speed-res 800] [--repeats 7] [--no-mitsuba]
+                                [--markdown OUT]
 
 Accuracy (PSNR, display values, ``shadow`` as it is): on ``scenes/two_spheres.toml`` against
 the independent closed form (``reference/closed_form.py``), and on ``scenes/torus.toml`` against
@@ -13,13 +14,15 @@ Speed at ``speed-res`` square, k = 1, float32 camera rays, analytic geometry: th
 load average and numba's thread count (timings on a shared machine are noisy); and the
 library's entry point ``relight.relight(scene, o, d, method="exact")``, which runs the
 single-sphere kernel (`relight.methods.exact`) on ``default`` and ``render_exact`` into its
-own outputs on the others.
+own outputs on the others. ``--markdown OUT`` also writes both tables as a results page
+(`benchmarks.results_page`), the timings as min / median / max over the repeats.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -52,13 +55,17 @@ def psnr(ref: np.ndarray, test: np.ndarray, component: str) -> float:
     return float(peak_signal_noise_ratio(a, b, data_range=1.0))
 
 
-def timed(fn, repeats: int) -> tuple[float, float]:
+def timed(fn, repeats: int, walls: list[float] | None = None) -> tuple[float, float]:
+    """(median ms, best ms) of ``repeats`` calls after a warm-up; every call's ms is
+    appended to ``walls`` when given."""
     fn()
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
+    if walls is not None:
+        walls.extend(1e3 * t for t in ts)
     return 1e3 * float(np.median(ts)), 1e3 * min(ts)
 
 
@@ -98,13 +105,18 @@ def ref_render(cache, scene, cam):
     return cache[key].render(cam, k=3)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--res", type=int, default=128)
     p.add_argument("--speed-res", type=int, default=800)
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--no-mitsuba", action="store_true")
-    a = p.parse_args()
+    p.add_argument("--markdown", metavar="OUT", help="also write the results page OUT")
+    a = p.parse_args(argv)
+    from benchmarks import results_page
+
+    stamp = results_page.start("benchmarks.shapes", argv)
     import numba
 
     from relight import relight
@@ -116,7 +128,8 @@ def main() -> int:
     print(f"\nworst PSNR (dB) over 3 views, {a.res}x{a.res}, k = 3")
     print("| scene | compared | " + " | ".join(COMPONENTS) + " |")
     print("|---|---|" + "---|" * len(COMPONENTS))
-    for row in accuracy_rows(a.res, not a.no_mitsuba):
+    acc = accuracy_rows(a.res, not a.no_mitsuba)
+    for row in acc:
         print(row, flush=True)
     cam = Camera(look_at((2.8, -2.0, 2.2), (0.0, 0.0, 0.3), up=(0.0, 0.0, 1.0)),
                  a.speed_res, a.speed_res, name="speed")
@@ -124,18 +137,45 @@ def main() -> int:
     print(f"\nspeed, {a.speed_res}x{a.speed_res}, k = 1, ms (median / best of {a.repeats})")
     print("| scene | exact, all components | ray casting only | BVH build | relight.relight |")
     print("|---|---|---|---|---|")
+    speed = []
     for name in ("default", "two_spheres", "torus"):
         scene = load_scene(ROOT / "scenes" / f"{name}.toml")
-        full = timed(lambda s=scene: render_exact(s, o, d, 1), a.repeats)
-        only = timed(lambda s=scene: cast(s, o, d), a.repeats)
-        api = timed(lambda s=scene: relight(s, o, d, method="exact"), a.repeats)
+        w_full, w_only, w_api = [], [], []
+        full = timed(lambda s=scene: render_exact(s, o, d, 1), a.repeats, w_full)
+        only = timed(lambda s=scene: cast(s, o, d), a.repeats, w_only)
+        api = timed(lambda s=scene: relight(s, o, d, method="exact"), a.repeats, w_api)
         _BVH_CACHE.clear()
         t = time.perf_counter()
         pack_scene(scene)
         build = 1e3 * (time.perf_counter() - t)
         print(f"| {name} | {full[0]:.1f} / {full[1]:.1f} | {only[0]:.1f} / {only[1]:.1f} | "
               f"{build:.1f} | {api[0]:.1f} / {api[1]:.1f} |", flush=True)
+        speed.append([name] + [results_page.spread(w, "{:.1f}") for w in (w_full, w_only)]
+                     + [f"{build:.1f}", results_page.spread(w_api, "{:.1f}")])
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
+    if a.markdown:
+        acc_head = "| scene | compared | " + " | ".join(COMPONENTS) + " |\n|---|---|" \
+            + "---|" * len(COMPONENTS)
+        body = "\n\n".join([
+            "## Accuracy", f"Worst PSNR (dB) over 3 views ({a.res}x{a.res}, k = 3; two seeded "
+            "hemisphere views and one from nearly straight above), display values, `shadow` "
+            "as it is. `exact` is `relight.shapes.exact.render_exact`; the closed form is "
+            "`reference/closed_form.py`; Mitsuba is `reference.renderer`."
+            + (" Run with `--no-mitsuba`: the rows against Mitsuba are left out."
+               if a.no_mitsuba else ""),
+            acc_head + "\n" + "\n".join(acc),
+            "## Speed", f"{a.speed_res}x{a.speed_res}, k = 1, float32 camera rays, analytic "
+            f"geometry, {numba.get_num_threads()} numba threads; ms over {a.repeats} calls "
+            "after a warm-up (min / median / max). `exact, all components` is `render_exact` "
+            "(shadow rays included), `ray casting only` its first hits (`cast`), `BVH build` "
+            "one `relight.shapes.pack.pack_scene` from an empty cache (once per mesh "
+            "geometry), `relight.relight` the library's entry point (the single-sphere kernel "
+            "on `default`).",
+            results_page.md_table(["scene", "exact, all components", "ray casting only",
+                                   "BVH build (one call)", "relight.relight"], speed)])
+        path = results_page.write_page(a.markdown, "Any shape: accuracy and speed of exact",
+                                       stamp, body)
+        print(f"wrote {path}")
     return 0
 
 
