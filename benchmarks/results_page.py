@@ -147,17 +147,8 @@ def render(title: str, stamp: Stamp, body: str) -> str:
 
 
 def write_text(path: str | Path, text: str) -> None:
-    """``text`` to ``path`` atomically (`core.atomic`), keeping the file's mode, or for a new
-    file the mode the umask gives (the temporary file `core.atomic` renames is 0600)."""
-    path = Path(path)
-    try:
-        mode = path.stat().st_mode & 0o777
-    except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        mode = 0o666 & ~umask
+    """``text`` to ``path`` atomically (`core.atomic`: an existing file's mode kept)."""
     atomic_write_text(path, text)
-    os.chmod(path, mode)
 
 
 def write_page(path: str | Path, title: str, stamp: Stamp, body: str) -> Path:

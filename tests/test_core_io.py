@@ -49,3 +49,26 @@ def test_staged_dir_creates_new_output(tmp_path):
     with staged_dir(tmp_path / "fresh") as stage:
         (stage / "f").write_text("1")
     assert (tmp_path / "fresh" / "f").read_text() == "1"
+
+
+def test_atomic_writes_get_the_umask_mode_and_keep_an_existing_one(tmp_path):
+    """mkstemp / mkdtemp make 0600 / 0700; what lands is what open() / mkdir() would give."""
+    import os
+
+    from core.atomic import DIR_MODE, FILE_MODE, atomic_write_text
+
+    atomic_write_text(tmp_path / "new.txt", "x")
+    assert (tmp_path / "new.txt").stat().st_mode & 0o777 == FILE_MODE
+    (tmp_path / "old.sh").write_text("")
+    os.chmod(tmp_path / "old.sh", 0o750)
+    atomic_write_text(tmp_path / "old.sh", "y")
+    assert (tmp_path / "old.sh").stat().st_mode & 0o777 == 0o750
+    with staged_dir(tmp_path / "out") as stage:
+        (stage / "f").write_text("1")
+    assert (tmp_path / "out").stat().st_mode & 0o777 == DIR_MODE
+    # the twin: the temporary file as mkstemp makes it (what landed before) is private
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=tmp_path)
+    os.close(fd)
+    assert os.stat(tmp).st_mode & 0o777 == 0o600 != FILE_MODE
