@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from core.ply import PlyError, read_ply
+from core.scene_values import SceneError, _num, _vec3
 
 MESH_KEYS = ("file", "translate", "rotate_z_deg", "scale", "albedo", "specular", "shininess")
 
@@ -72,8 +73,6 @@ class Mesh:
     normals: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        from core.scene import _num, _vec3
-
         s, n = object.__setattr__, self.name
         s(self, "translate", _vec3(f"{n}.translate", self.translate))
         s(self, "rotate_z_deg", _num(f"{n}.rotate_z_deg", self.rotate_z_deg))
@@ -116,9 +115,7 @@ class Mesh:
 
 def load_mesh(spec: dict[str, Any], base: Path, name: str = "mesh[0]") -> Mesh:
     """A `Mesh` from one ``[[mesh]]`` table; ``file`` is relative to ``base`` (the scene
-    file's folder). Raises `core.scene.SceneError` naming ``<name>.<key>``."""
-    from core.scene import SceneError
-
+    file's folder). Raises `core.scene_values.SceneError` naming ``<name>.<key>``."""
     if not isinstance(spec, dict):
         raise SceneError(f"{name}: expected a table, got {spec!r}")
     for k in spec:

@@ -19,42 +19,22 @@ sphere, 2 the plane, then 3, 4, ... the other spheres and then the meshes, in fi
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from core.mesh import Mesh, load_mesh
+from core.scene_values import SceneError, Vec3, _num, _vec3
 from core.tomlfile import read_toml
 
-Vec3 = tuple[float, float, float]
-
-
-class SceneError(ValueError):
-    """An invalid scene; the message names the field and what was expected."""
-
-
-def _vec3(name: str, value: Any, *, lo: float | None = None, hi: float | None = None) -> Vec3:
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise SceneError(f"{name}: expected a list of 3 numbers, got {value!r}")
-    if len(value) != 3:
-        raise SceneError(f"{name}: expected a list of 3 numbers, got {len(value)} values")
-    return tuple(_num(f"{name}[{i}]", v, lo=lo, hi=hi) for i, v in enumerate(value))  # type: ignore[return-value]
-
-
-def _num(name: str, value: Any, *, lo: float | None = None, hi: float | None = None,
-         lo_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SceneError(f"{name}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise SceneError(f"{name}: expected a finite number, got {v}")
-    if lo is not None and (v < lo or (lo_open and v == lo)):
-        op = ">" if lo_open else ">="
-        raise SceneError(f"{name}: expected a number {op} {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise SceneError(f"{name}: expected a number <= {hi:g}, got {v:g}")
-    return v
+CONTACT_TOL = 1e-5
+"""How far below the plane an object's lowest point may reach and still rest on it: this
+fraction of the size of the numbers its lowest z and the plane's height are made from (a
+sphere: |center.z| + radius + |height|; a mesh: |translate.z| + scale max |vertex z| +
+|height|). A sphere resting on the plane, center.z = height + radius as ``relight fit``
+writes it, moves by at most 5e-6 of that size when its numbers are rounded to 6 significant
+digits, and float32 PLY coordinates by about 6e-8: both rest on it. A sphere or a mesh
+sinking further is refused."""
 
 
 @dataclass(frozen=True)
@@ -114,13 +94,19 @@ def sphere_name(i: int) -> str:
     return "sphere" if i == 0 else f"sphere[{i}]"
 
 
+def _sinks(low: float, height: float, size: float) -> bool:
+    """Whether a lowest point at z = ``low`` lies below the plane at ``height`` by more than
+    `CONTACT_TOL` x ``size`` (the magnitudes the two are made from, summed)."""
+    return low < height - CONTACT_TOL * size
+
+
 def _sphere_above_plane(name: str, sp: Sphere, pl: Plane) -> None:
-    """Refuse a sphere (field ``name``) that reaches below the plane."""
+    """Refuse a sphere (field ``name``) that reaches below the plane (`CONTACT_TOL`)."""
     bottom = sp.center[2] - sp.radius
-    if bottom < pl.height - 1e-12:
+    if _sinks(bottom, pl.height, abs(sp.center[2]) + sp.radius + abs(pl.height)):
         raise SceneError(
-            f"{name}.center: sphere below the plane (center.z - radius = {bottom:g} < "
-            f"plane.height = {pl.height:g}); expected center.z >= height + radius")
+            f"{name}.center: sphere below the plane (center.z - radius = {bottom:.10g} < "
+            f"plane.height = {pl.height:.10g}); expected center.z >= height + radius")
 
 
 def _light_outside_sphere(label: str, sp: Sphere, li: Light) -> None:
@@ -151,8 +137,9 @@ class Scene:
     ``sphere`` is the first sphere, ``more_spheres`` the others (``spheres`` gives all),
     ``meshes`` the `core.mesh.Mesh` objects. Raises `SceneError` (a `ValueError`) naming the
     field for: wrong types or lengths, non-finite or negative values, a sphere below the
-    plane (``center.z - radius < height``) or a mesh below it (its lowest vertex), a light
-    not above the plane, inside a sphere or inside a mesh's bounding box.
+    plane (``center.z - radius < height``) or a mesh below it (its lowest vertex), each
+    beyond `CONTACT_TOL`, a light not above the plane, inside a sphere or inside a mesh's
+    bounding box.
     """
 
     sphere: Sphere = field(default_factory=Sphere)
@@ -186,10 +173,12 @@ class Scene:
             _light_outside_sphere(sphere_name(i), other, li)
         for i, m in enumerate(self.meshes):
             lo, hi = m.bounds
-            if lo[2] < pl.height - 1e-6:  # float32 PLY coordinates resting on it
+            tz = m.translate[2]
+            size = abs(tz) + max(abs(lo[2] - tz), abs(hi[2] - tz)) + abs(pl.height)
+            if _sinks(float(lo[2]), pl.height, size):
                 raise SceneError(
-                    f"mesh[{i}].translate: mesh below the plane (lowest z = {lo[2]:g} < "
-                    f"plane.height = {pl.height:g}); expected every vertex at z >= height")
+                    f"mesh[{i}].translate: mesh below the plane (lowest z = {lo[2]:.10g} < "
+                    f"plane.height = {pl.height:.10g}); expected every vertex at z >= height")
             if all(lo[j] <= li.position[j] <= hi[j] for j in range(3)):
                 box = ", ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo, hi, strict=True))
                 raise SceneError(

@@ -102,5 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     return _train(args) if args.cmd == "train" else _render(args)
 
 
+def entry(argv: Sequence[str] | None = None) -> int:
+    """The ``relight-nerf`` console script: `main` with bad input as one line, exit 2."""
+    return run(main, argv, prog=PROG)
+
+
 if __name__ == "__main__":
-    sys.exit(run(main, prog=PROG))
+    sys.exit(entry())

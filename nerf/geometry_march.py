@@ -33,15 +33,7 @@ import torch
 from numba import njit, prange
 
 from nerf.field import MAX_LOG, RadianceField
-from nerf.normals import (
-    DEFAULT_METHOD,
-    ONSET_FROM,
-    ONSET_STEP,
-    ONSET_TO,
-    gradient_grids,
-    onset_log_sigma,
-)
-from nerf.render import (
+from nerf.inference import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
     MEDIAN_OPACITY,
@@ -52,6 +44,14 @@ from nerf.render import (
     TERMINATE_T,
     WINDOW_SEGMENTS,
     surface_tau,
+)
+from nerf.normals import (
+    DEFAULT_METHOD,
+    ONSET_FROM,
+    ONSET_STEP,
+    ONSET_TO,
+    gradient_grids,
+    onset_log_sigma,
 )
 from nerf.sh import C0, C1, C2, C3
 

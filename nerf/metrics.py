@@ -1,19 +1,19 @@
-"""PSNR on display values, as the project measures it (``docs/DESIGN.md``, Metrics)."""
+"""PSNR on display values, as the project measures it (``docs/DESIGN.md``, Metrics): the
+held-out score of training. The PSNR itself is `core.metrics.psnr` (scikit-image's)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from core.imageio import srgb_encode
+from core.metrics import psnr
 
 
 def psnr_display(pred: np.ndarray, target: np.ndarray) -> float:
-    """PSNR of sRGB-encoded, [0, 1]-clipped linear images (scikit-image, data_range 1)."""
-    from skimage.metrics import peak_signal_noise_ratio
-
+    """PSNR of sRGB-encoded, [0, 1]-clipped linear images (data_range 1)."""
     if pred.shape != target.shape:
         raise ValueError(f"psnr: shapes differ, {pred.shape} vs {target.shape}")
-    return float(peak_signal_noise_ratio(srgb_encode(target), srgb_encode(pred), data_range=1.0))
+    return psnr(srgb_encode(target), srgb_encode(pred), data_range=1.0)
 
 
 def depth_error(pred: np.ndarray, target: np.ndarray) -> float:

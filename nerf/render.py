@@ -19,14 +19,14 @@ Outputs per ray:
 
 Samples lighter than ``weight_threshold`` get no colour (most of the speed); inference is
 stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``, ``WINDOW_SEGMENTS``),
-and `render_camera` serves every map from `nerf.geometry_march`'s numba kernel. Training
-renders each ray up to where its transmittance falls below ``config.train_t_stop``.
+and `render_camera` serves every map from `nerf.geometry_march`'s numba kernel. These
+settings, the opacities above and `surface_tau` live in `nerf.inference`, which the kernel
+shares; they are importable from here too. Training renders each ray up to where its
+transmittance falls below ``config.train_t_stop``.
 Evidence: ``python -m benchmarks.nerf_relight``; the figures: docs/decisions.md.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import torch
@@ -34,21 +34,24 @@ from torch import Tensor
 
 from core.cameras import Camera
 from nerf.field import RadianceField
+from nerf.inference import (
+    DEPTH_MIN_OPACITY,
+    LABEL_MIN_OPACITY,
+    MEDIAN_OPACITY,
+    NORMAL_WEIGHT_THRESHOLD,
+    RENDER_OCC_BLOCK,
+    RENDER_OCC_THRESHOLD,
+    RENDER_WEIGHT_THRESHOLD,
+    SURFACE_OPACITY,
+    TERMINATE_T,
+    WINDOW_SEGMENTS,
+    surface_tau,
+)
 from nerf.normals import DEFAULT_METHOD, normals_at, onset_distance, raw_gradient_normals
 from nerf.sampler import Samples, march
 from nerf.volrend import accumulate, distortion, render_weights, surface_distance
 
-DEPTH_MIN_OPACITY = 0.01
-SURFACE_OPACITY = 0.3  # inference: depth is where a ray's opacity reaches this (see above)
-MEDIAN_OPACITY = 0.5   # inference: median_depth is where it reaches this (see above)
 CHUNK = 1 << 16
-RENDER_WEIGHT_THRESHOLD = 1e-3  # inference: lighter samples get no colour
-RENDER_OCC_THRESHOLD = 3e-2     # inference: occupied above this one-step opacity
-RENDER_OCC_BLOCK = 2            # inference: fine cells per coarse skipping cell, per axis
-NORMAL_WEIGHT_THRESHOLD = 1e-2  # inference: lighter samples get no normal
-TERMINATE_T = 1e-3    # early ray termination: stop where transmittance falls below this
-WINDOW_SEGMENTS = 4   # coarse segments marched per front-to-back window
-LABEL_MIN_OPACITY = 0.5  # render_camera: label 0 (nothing) below this opacity
 RENDER_THREADS = 2    # torch CPU threads for render_camera (the project machine has 2 cores)
 
 
@@ -202,15 +205,6 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
         nrm = nsum / nsum.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         out["normal"] = torch.where(fg[:, None], nrm, torch.zeros_like(nrm))
     return out
-
-
-def surface_tau(surface_opacity) -> float:
-    """The optical depth -ln(1 - q) at which a ray's opacity reaches ``surface_opacity`` q
-    in [0, 1) (0: none, the expected distance). Raises ValueError naming it."""
-    q = surface_opacity
-    if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 <= q < 1.0:
-        raise ValueError(f"surface_opacity: expected a number in [0, 1), got {q!r}")
-    return -math.log1p(-float(q))
 
 
 def label_ids(label_probs: Tensor, opacity: Tensor) -> Tensor:

@@ -16,7 +16,8 @@ nothing about shape (a scene recovered by ``python -m relight fit`` serves). The
 (alpha >= ``FULL``; silhouette pixels mix in the background). A pixel's squared error,
 summed over RGB, counts up to ``CAP`` (0.03: about 0.1 per channel), so the horizon and the
 silhouettes' last pixels, where a field's geometry ends, do not outweigh the rest; the share
-of capped pixels is reported. PSNR = 10 log10(3 n / sum min(e, CAP)), data range 1.
+of capped pixels is reported. PSNR = 10 log10(3 n / sum min(e, CAP)), data range 1
+(`core.metrics.psnr_from_sse`; NaN for a view with no fully covered pixel).
 
 What it sees is the geometry the images fix: a plane standing up in front of the truth
 changes the shading the images show, so it costs here; what no training view sees, it cannot.
@@ -32,6 +33,7 @@ import numpy as np
 
 from core.cameras import Camera
 from core.imageio import srgb_encode
+from core.metrics import psnr_from_sse
 from core.scene import Scene
 
 FULL = 0.999   # the alpha of a fully covered pixel
@@ -46,10 +48,6 @@ class CaptureCheck:
     psnr: float
     views: list[tuple[str, float, float]]
     pixels: int
-
-
-def _psnr(se: float, n: int) -> float:
-    return float("inf") if se <= 0.0 else float(10.0 * np.log10(3.0 * n / se))
 
 
 def view_error(composite: np.ndarray, display: np.ndarray, alpha: np.ndarray,
@@ -90,10 +88,10 @@ def capture_check(source, capture: Scene, cameras: list[Camera], display: np.nda
                       visibility=vis, **{n: maps[n] for n in ("depth", "opacity", "normal",
                                                               "labels")})
         se, n, capped = view_error(out["composite"], img, a)
-        views.append((cam.name, _psnr(se, n), capped / max(n, 1)))
+        views.append((cam.name, psnr_from_sse(se, 3 * n, data_range=1.0), capped / max(n, 1)))
         se_all += se
         n_all += n
-    return CaptureCheck(_psnr(se_all, n_all), views, n_all)
+    return CaptureCheck(psnr_from_sse(se_all, 3 * n_all, data_range=1.0), views, n_all)
 
 
 PROG = "python -m relight check"

@@ -43,9 +43,10 @@ def test_console_script_answers_help(name):
 
 
 def test_console_script_bad_input_is_one_line_exit_2():
+    module, func = SCRIPTS["relight-score"].split(":")
     r = py("-c", "import sys; sys.argv = ['relight-score', '--truth', '/nonexistent', "
            "'--pred', '/nonexistent', '--out', '/nonexistent/o']; "
-           "from core.console import score; sys.exit(score())")
+           f"from {module} import {func}; sys.exit({func}())")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "--truth" in r.stderr
 

@@ -2,9 +2,10 @@
 
 import math
 
+import numpy as np
 import pytest
 
-from core.scene import Scene, SceneError, load_scene
+from core.scene import CONTACT_TOL, Scene, SceneError, load_scene
 
 
 def write(tmp_path, text):
@@ -86,3 +87,49 @@ def test_missing_file(tmp_path):
 def test_resting_sphere_and_light_just_outside_are_valid():
     s = Scene().replace(sphere_center=(0.0, 0.0, 0.5), light_position=(0.0, 0.0, 1.0 + 1e-6))
     assert math.isclose(s.sphere.center[2] - s.sphere.radius, s.plane.height)
+
+
+def _resting(radius: float, height: float) -> str:
+    """A sphere resting on the plane as ``relight fit`` writes it (center.z = height +
+    radius), every number rounded to 6 significant digits as a user might."""
+    cz = height + radius
+    return (f"[sphere]\ncenter = [0.1, -0.2, {cz:.6g}]\nradius = {radius:.6g}\n"
+            f"[plane]\nheight = {height:.6g}\n[light]\nposition = [0, 30, 30]\n")
+
+
+def test_a_resting_sphere_rounded_to_6_digits_still_loads(tmp_path):
+    rng = np.random.default_rng(0)
+    cases = [(0.5, -0.00108426), (0.4987654321, -0.001084263), (0.123456789, 0.987654321),
+             (2.0, -1.2345678), (0.25, 0.0)]
+    cases += [(float(r), float(h)) for r, h in zip(10 ** rng.uniform(-2, 1, 300),
+                                                   rng.uniform(-2, 2, 300), strict=True)]
+    old_rule_refuses = 0
+    for r, h in cases:
+        s = load_scene(write(tmp_path, _resting(r, h)))
+        bottom = s.sphere.center[2] - s.sphere.radius
+        old_rule_refuses += bottom < s.plane.height - 1e-12
+        assert s.plane.height - bottom <= CONTACT_TOL * (abs(s.sphere.center[2])
+                                                         + s.sphere.radius + abs(s.plane.height))
+    assert old_rule_refuses > 0  # the cases reach the tolerance, which 1e-12 did not allow
+
+
+def test_a_sinking_sphere_is_refused_and_the_message_shows_the_difference(tmp_path):
+    text = ("[sphere]\ncenter = [0, 0, 0.6234]\nradius = 0.5\n"
+            "[plane]\nheight = 0.123456789\n")
+    with pytest.raises(SceneError) as e:
+        load_scene(write(tmp_path, text))
+    assert str(e.value) == (
+        "sphere.center: sphere below the plane (center.z - radius = 0.1234 < plane.height = "
+        "0.123456789); expected center.z >= height + radius")
+    # just within the tolerance loads, just beyond it is refused
+    h, r = 0.123456789, 0.5
+    size = (h + r) + r + h
+    for gap, ok in ((0.99 * CONTACT_TOL * size, True), (1.01 * CONTACT_TOL * size, False)):
+        def make(gap=gap):
+            return Scene().replace(plane_height=h, sphere_radius=r,
+                                   sphere_center=(0.0, 0.0, h + r - gap))
+        if ok:
+            assert make().sphere.center[2] == h + r - gap
+        else:
+            with pytest.raises(SceneError, match=r"^sphere\.center: sphere below the plane"):
+                make()

@@ -466,7 +466,7 @@ def test_geometry_errors_closed_forms():
 
 
 def test_variants_and_nerf_options():
-    from validation.cases import variants
+    from validation.scope import variants
 
     cfg = config_from_dict({"matrix": {"priors": ["shapes", "centre", "none"]},
                             "training": {"steps": 500, "depth_weight": 0.2}})

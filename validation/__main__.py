@@ -2,7 +2,6 @@
 
 import sys
 
-from core.cli import run
-from validation.run_matrix import PROG, main
+from validation.run_matrix import entry
 
-sys.exit(run(main, prog=PROG))
+sys.exit(entry())

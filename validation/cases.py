@@ -6,8 +6,9 @@ colour (of the first sphere, or of the colour's ``object``) are applied to the b
 here and nowhere else (`Cell.scene`).
 
 Matrix cells are (light, colour, view), view-major (a view's geometry is loaded once); each
-holds every method x geometry x prior the configuration asks for (`variants`). Sweep cells
-are one swept scene or camera each (`sweep_cells`, see `validation.sweeps` for the grids).
+holds every method x geometry x prior the configuration asks for and the scene takes
+(`validation.scope`). Sweep cells are one swept scene or camera each (`sweep_cells`, see
+`validation.sweeps` for the grids).
 
 The matrix's views are drawn on the upper hemisphere (seeded) and kept only if they are at
 least ``min_view_angle_deg`` from every view of the NeRF's dataset (`matrix_cameras`).
@@ -23,7 +24,8 @@ import numpy as np
 from core.cameras import Camera
 from core.scene import Scene
 from core.views import held_out_views
-from validation.config import NERF_SOURCES, MatrixConfig
+from validation.config import MatrixConfig
+from validation.scope import scene_variants
 
 
 @dataclass(frozen=True)
@@ -55,24 +57,6 @@ class Cell:
     grid: bool = False  # its images go into the report
 
 
-def variants(cfg: MatrixConfig) -> list[tuple[str, str, str]]:
-    """(method, geometry, prior) triples of one matrix cell, in report order. A prior other
-    than ``shapes`` applies to depth-based geometry and the exact method; ``none`` needs a
-    field to march (a NeRF)."""
-    out = []
-    for m in cfg.methods:
-        for g in cfg.geometries:
-            for p in cfg.priors:
-                if p != "shapes" and (g == "analytic" or m != "exact"):
-                    continue
-                if p == "none" and g not in NERF_SOURCES:
-                    continue
-                out.append((m, g, p))
-    if not out:
-        raise ValueError("matrix.priors: no method x geometry takes these priors")
-    return out
-
-
 def matrix_cameras(cfg: MatrixConfig, training: list[np.ndarray] | None = None
                    ) -> list[Camera]:
     """The matrix's held-out views (resolution x resolution, ``v000``...): the first
@@ -94,7 +78,6 @@ def matrix_cells(cfg: MatrixConfig, base: Scene, cameras: list[Camera]) -> list[
     """Every (light, colour, view), view-major, each with every variant the scene takes
     (`validation.scope`); a colour recolours its ``object`` (`core.conditions.recolour`)."""
     from core.conditions import recolour
-    from validation.scope import scene_variants
 
     chosen = grid_names(cfg)
     cells = []

@@ -1,7 +1,8 @@
 """Image metrics per shading component and region, as the contract defines them.
 
-PSNR and SSIM are scikit-image's (SSIM computed by `validation.ssim`, equal to it) on
-display values: linear radiance sRGB-encoded and clipped to [0, 1], ``data_range = 1``;
+PSNR and SSIM are scikit-image's (PSNR computed by `core.metrics`, SSIM by `validation.ssim`,
+each equal to it) on display values: linear radiance sRGB-encoded and clipped to [0, 1],
+``data_range = 1``;
 ``shadow`` is compared as it is. A region is a boolean pixel mask from the reference's
 ``mask`` AOV (``all``, ``sphere`` = 1, ``plane`` = 2). PSNR is taken over the region's
 pixels; SSIM is the mean of the full-image SSIM map over the region.
@@ -18,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.metrics import psnr_from_mse
 from validation.digest import digest
 from validation.prepass import encode, outputs, prepass
 from validation.region_stats import region_stats
-from validation.ssim import TruthStats
-from validation.ssim import ssim_map as fast_ssim_map
+from validation.ssim import TruthStats, ssim_map
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 REGIONS = ("all", "sphere", "plane")
@@ -73,32 +74,6 @@ def display(img: np.ndarray, component: str) -> np.ndarray:
         return img
     rows = img.shape[0] if img.ndim >= 2 else 1  # rows in parallel, each one SIMD loop
     return encode(img.reshape(rows, -1, 1), False).reshape(img.shape)
-
-
-def psnr(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
-    """PSNR (dB, data_range 1) over the pixels of ``region`` ((h, w) bool); inf if equal.
-
-    NaN if the region is empty.
-    """
-    return _psnr(mse(truth, test, region))
-
-
-def _psnr(m: float) -> float:
-    if math.isnan(m):
-        return math.nan
-    return math.inf if m == 0.0 else 10.0 * math.log10(1.0 / m)
-
-
-def mse(truth: np.ndarray, test: np.ndarray, region: np.ndarray) -> float:
-    if not region.any():
-        return math.nan
-    return float(np.mean((truth[region] - test[region]) ** 2))
-
-
-def ssim_map(truth: np.ndarray, test: np.ndarray) -> np.ndarray:
-    """scikit-image's SSIM map (h, w), averaged over channels; images (h, w[, 3]) >= 7x7
-    (`validation.ssim`: the same numbers, fused, float64)."""
-    return fast_ssim_map(truth, test)
 
 
 @dataclass(frozen=True)
@@ -210,12 +185,12 @@ def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats
     h, w = raw.shape[:2]
     pre, smap = _workspace(h, w, 1 if raw.ndim == 2 else raw.shape[2])
     x_d, sq, err, bad_px = prepass(raw, t_lin, t_d, c == "shadow", pre)
-    fast_ssim_map(t_stats, x_d, smap)
+    ssim_map(t_stats, x_d, smap)
     out = []
     for r, idx, nonempty in rix:
         if nonempty:
             e, s, mx, nb = region_stats(sq, smap, err, bad_px, idx)
-            out.append(Measurement(c, r, _psnr(e), s, e, mx, nb))
+            out.append(Measurement(c, r, psnr_from_mse(e, data_range=1.0), s, e, mx, nb))
         else:
             out.append(Measurement(c, r, math.nan, math.nan, math.nan, math.nan, 0))
     return out
@@ -226,5 +201,4 @@ def pooled_psnr(mses: list[float]) -> float:
     vals = [m for m in mses if not math.isnan(m)]
     if not vals:
         return math.nan
-    m = sum(vals) / len(vals)
-    return math.inf if m == 0.0 else 10.0 * math.log10(1.0 / m)
+    return psnr_from_mse(sum(vals) / len(vals), data_range=1.0)

@@ -105,10 +105,16 @@ def _reach(address: str) -> None:
                         f"({type(e).__name__})") from None
 
 
+def entry(argv=None) -> int:
+    """The matrix command (``python -m validation``, the ``relight-matrix`` console script):
+    `main` with bad input as one line and exit code 2."""
+    from core.cli import run
+
+    return run(main, argv, prog=PROG)
+
+
 if __name__ == "__main__":
     if not __package__:  # run as a file: become the module (same process id, same argv)
         os.execv(sys.executable, [sys.executable, "-m", "validation.run_matrix",
                                   *sys.argv[1:]])
-    from core.cli import run
-
-    sys.exit(run(main, prog=PROG))
+    sys.exit(entry())

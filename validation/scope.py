@@ -1,9 +1,10 @@
 """What of a configuration a scene supports: variants kept, variants left out (with why).
 
-One sphere on the plane takes every variant of `validation.cases.variants`. Other scenes
-(more spheres, meshes) take what `relight` defines for them (DESIGN.md "Methods"): ``exact``
-with analytic geometry, and ``exact`` with prior ``none`` from a NeRF. The rest is left out
-of the matrix with the reason the report states:
+`variants` are the (method, geometry, prior) triples a configuration asks for; one sphere on
+the plane takes every one of them. Other scenes (more spheres, meshes) take what `relight`
+defines for them (DESIGN.md "Methods"): ``exact`` with analytic geometry, and ``exact`` with
+prior ``none`` from a NeRF. The rest is left out of the matrix with the reason the report
+states:
 
 - ``approx`` and ``stylized``: their view cone, terminator plane and shadow ellipse are the
   one sphere's;
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 from core.conditions import resolve
 from core.scene import Scene
-from validation.cases import variants
 from validation.config import NERF_SOURCES, MatrixConfig
 
 Variant = tuple[str, str, str]  # method, geometry, prior
@@ -30,6 +30,24 @@ WHY_METHOD = ("defined for one sphere on the plane only (its view cone, terminat
               "and shadow ellipse are the sphere's)")
 WHY_PRIOR = ("takes the scene file's single sphere (it snaps depth onto the known shapes or "
              "takes normals and shadows from the sphere's centre)")
+
+
+def variants(cfg: MatrixConfig) -> list[Variant]:
+    """(method, geometry, prior) triples of one matrix cell, in report order. A prior other
+    than ``shapes`` applies to depth-based geometry and the exact method; ``none`` needs a
+    field to march (a NeRF)."""
+    out = []
+    for m in cfg.methods:
+        for g in cfg.geometries:
+            for p in cfg.priors:
+                if p != "shapes" and (g == "analytic" or m != "exact"):
+                    continue
+                if p == "none" and g not in NERF_SOURCES:
+                    continue
+                out.append((m, g, p))
+    if not out:
+        raise ValueError("matrix.priors: no method x geometry takes these priors")
+    return out
 
 
 def why_not(scene: Scene, method: str, geometry: str, prior: str) -> str | None:

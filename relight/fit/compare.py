@@ -4,8 +4,9 @@
 Euclidean distance; radius; plane height; extent) and the light position, the largest
 per-channel absolute error of each albedo, and relative errors (largest over channels) of the
 ambient, k_s and N. `relit_psnr(fit, truth, cameras, edit)`: composite PSNR (dB, display
-values: sRGB-encoded, clipped, data range 1) per camera of the edited fitted scene, relit in
-closed form from analytic geometry, against Mitsuba's render of the edited true scene.
+values: sRGB-encoded, clipped, data range 1; `core.metrics.psnr`, inf where equal) per camera
+of the edited fitted scene, relit in closed form from analytic geometry, against Mitsuba's
+render of the edited true scene.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.imageio import srgb_encode
+from core.metrics import psnr
 from core.scene import Scene
 
 
@@ -53,6 +55,5 @@ def relit_psnr(fit: Scene, truth: Scene, cameras, edit: dict, k: int = 3,
         ref = r.render(cam, k=k, components=("composite",))["composite"]
         o, d = cam.rays(k)
         got = relight.relight(fit.replace(**edit), o, d, supersample=k)["composite"]
-        mse = float(np.mean((srgb_encode(got) - srgb_encode(ref)) ** 2))
-        out.append(10.0 * np.log10(1.0 / max(mse, 1e-20)))
+        out.append(psnr(srgb_encode(ref), srgb_encode(got), data_range=1.0))
     return out
