@@ -96,6 +96,11 @@ def summary_of(meta: dict) -> dict[tuple[str, str, str], dict]:
 
 
 def seed_run(seed: int, args, bench: Path, work: Path) -> dict:
+    done = work / f"seed{seed}.json"
+    if args.reuse and done.is_file():
+        got = json.loads(done.read_text())
+        got["summary"] = {tuple(k.split("|")): v for k, v in got["summary"].items()}
+        return got
     log = work / f"seed{seed}.log"
     log.write_text("")
     cap = capture_view(bench, work)
@@ -112,8 +117,12 @@ def seed_run(seed: int, args, bench: Path, work: Path) -> dict:
     pred = work / f"pred{seed}"
     t_relight = relight_all(fit, f"nerf:{ckpt}", "none", bench, pred, work, args.supersample, log)
     t_score, meta = score(bench, pred, work / f"score{seed}", args.erode, log)
-    return {"seed": seed, "train_s": t_train, "fit_s": t_fit, "relight_s": t_relight,
-            "score_s": t_score, "summary": summary_of(meta), "missing": meta["missing"]}
+    out = {"seed": seed, "train_s": t_train, "fit_s": t_fit, "relight_s": t_relight,
+           "score_s": t_score, "summary": summary_of(meta), "missing": meta["missing"],
+           "load": results_page.loadavg()}
+    done.write_text(json.dumps({**out, "summary": {"|".join(k): v for k, v in
+                                                   out["summary"].items()}}, default=float))
+    return out
 
 
 def fmt(x: float) -> str:
@@ -162,10 +171,11 @@ def page(runs: list[dict], control: dict, args, n_cond: int, n_views: int) -> st
         + [fmt(cs[("composite", "fg", "none")]["psnr_min"])])
     lines.append(results_page.md_table(
         ["path", *(f"{a} (gain)" for a in ALIGNS), "worst image, raw"], rows))
-    lines += ["", "Gain: the aligned PSNR minus the raw one (dB). The NeRF's error is in its "
-              "geometry (normals, shadow edges), which no global scale undoes, so the "
-              "alignments add little; a method with the wrong exposure or colour balance "
-              "would gain much more.", "",
+    gains = [r["summary"][("composite", "fg", a)]["gain_db"] for r in runs for a in ALIGNS[1:]]
+    lines += ["", f"Gain: the aligned PSNR minus the raw one (dB); over these seeds and "
+              f"alignments it lies in [{min(gains):+.2f}, {max(gains):+.2f}] dB. An alignment "
+              "undoes a global exposure or colour balance, not an error of geometry "
+              "(normals, shadow edges).", "",
               "## Per component, raw and channel-aligned (foreground, pooled)", ""]
     rows = []
     for c in comps:
@@ -185,7 +195,9 @@ def page(runs: list[dict], control: dict, args, n_cond: int, n_views: int) -> st
         [[r["seed"], f"{r['train_s']:.0f}", f"{r['fit_s']:.0f}", f"{r['relight_s']:.0f}",
           f"{r['score_s']:.1f}"] for r in runs]))
     lines += ["", f"Trainings ran {args.jobs} at a time on this machine; the load averages "
-              "above include them."]
+              "above include them. The entry as a whole (train, fit, relight, score): "
+              + results_page.spread((r["train_s"] + r["fit_s"] + r["relight_s"] + r["score_s"]
+                                     for r in runs), "{:.0f}") + " s over the seeds."]
     return "\n".join(lines)
 
 
@@ -208,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--erode", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
     p.add_argument("--markdown", metavar="PAGE", help="write the results page here")
+    p.add_argument("--reuse", action="store_true", help="take a seed's figures from an "
+                   "earlier run's WORK/seed<S>.json instead of training it again")
     args = p.parse_args(argv)
     stamp = results_page.start("benchmarks.benchmark_nerf", sys.argv[1:] if argv is None
                                else argv)

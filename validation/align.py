@@ -41,19 +41,27 @@ def _channels(img: np.ndarray) -> np.ndarray:
     return img[..., None] if img.ndim == 2 else img
 
 
-def fit(kind: str, truth: np.ndarray, pred: np.ndarray, fg: np.ndarray) -> np.ndarray:
-    """The factors (c,) that align ``pred`` to ``truth`` (both (h, w) or (h, w, c), linear)
-    over ``fg`` (h, w) bool."""
-    t, p = _channels(truth)[fg], _channels(pred)[fg]  # (n, c)
+def foreground(truth: np.ndarray, pred: np.ndarray, fg: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(t, p): the foreground pixels (n, c) float64 of ``truth`` and ``pred`` ((h, w) or
+    (h, w, c)), taken once for every alignment of one image."""
+    return _channels(truth)[fg], _channels(pred)[fg]
+
+
+def fit_pixels(kind: str, t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The factors (c,) that align the pixels ``p`` (n, c) to ``t`` (n, c)."""
     c = t.shape[-1]
     if kind == "none" or t.shape[0] == 0:
+        if kind not in ALIGNMENTS:
+            raise ValueError(f"--align: unknown alignment {kind!r}; expected one of "
+                             f"{', '.join(ALIGNMENTS)}")
         return np.ones(c)
     if kind == "scale":
-        den = float(np.sum(p * p))
-        return np.full(c, float(np.sum(t * p)) / den if den > 0 else 1.0)
+        den = float(np.einsum("ij,ij->", p, p))
+        return np.full(c, float(np.einsum("ij,ij->", t, p)) / den if den > 0 else 1.0)
     if kind == "channel":
-        den = np.sum(p * p, axis=0)
-        num = np.sum(t * p, axis=0)
+        den = np.einsum("ij,ij->j", p, p)
+        num = np.einsum("ij,ij->j", t, p)
         return np.where(den > 0, num / np.where(den > 0, den, 1.0), 1.0)
     if kind == "median":
         out = np.ones(c)
@@ -64,6 +72,14 @@ def fit(kind: str, truth: np.ndarray, pred: np.ndarray, fg: np.ndarray) -> np.nd
         return out
     raise ValueError(f"--align: unknown alignment {kind!r}; expected one of "
                      f"{', '.join(ALIGNMENTS)}")
+
+
+def fit(kind: str, truth: np.ndarray, pred: np.ndarray, fg: np.ndarray) -> np.ndarray:
+    """The factors (c,) that align ``pred`` to ``truth`` (both (h, w) or (h, w, c), linear)
+    over ``fg`` (h, w) bool."""
+    if kind == "none":
+        return np.ones(1 if np.ndim(pred) == 2 else np.shape(pred)[2])
+    return fit_pixels(kind, *foreground(truth, pred, fg))
 
 
 def apply(pred: np.ndarray, factors: np.ndarray) -> np.ndarray:

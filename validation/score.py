@@ -155,11 +155,13 @@ def score_view(truth: dict[str, np.ndarray], pred: dict[str, np.ndarray], mask: 
     cache: dict = {"regions": regs}
     rows, scales, aligned_imgs = [], {c: {} for c in comps}, {}
     base: dict[tuple[str, str], float] = {}
+    pixels = {c: align.foreground(truth[c], pred[c], regs["fg"]) for c in comps
+              if c != "shadow" and len(aligns) > 1}
     for a in aligns:
         aligned = {}
         for c in comps:
-            f = (np.ones(1 if pred[c].ndim == 2 else pred[c].shape[2]) if c == "shadow"
-                 else align.fit(a, truth[c], pred[c], regs["fg"]))
+            f = (np.ones(1 if pred[c].ndim == 2 else pred[c].shape[2])
+                 if c == "shadow" or a == "none" else align.fit_pixels(a, *pixels[c]))
             scales[c][a] = [float(x) for x in f]
             aligned[c] = align.apply(pred[c], f)
         aligned_imgs[a] = aligned
