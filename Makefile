@@ -58,6 +58,8 @@ results: $(STAMP)
 	$(PY) -m benchmarks.relight --markdown docs/results/relight.md
 	$(PY) -m benchmarks.shapes --markdown docs/results/shapes.md
 	$(PY) -m benchmarks.reference --accuracy --markdown docs/results/reference.md
+	$(PY) -m benchmarks.score --markdown docs/results/score.md
+	$(PY) -m benchmarks.benchmark_nerf --markdown docs/results/benchmark.md
 
 clean:
 	rm -rf $(VENV) out .cache
