@@ -1,13 +1,17 @@
 """The reports in a real browser: Debian's chromium through playwright (no browser download).
 
-Two fresh reports, opened via file://: the matrix's (the tiny configuration of
-test_validation_thresholds.py: 32x32, six cells, a 10 s NeRF, run here with
+Two fresh reports, opened via file:// in a 1300x800 window: the matrix's (the tiny
+configuration of test_validation_thresholds.py: 32x32, six cells, a 10 s NeRF, run here with
 ``python -m validation``) and the scorer's (``python -m reference render`` of two 32x32
 views as the truth, ``python -m relight --method approx`` as the prediction). For each page:
 every <img> has loaded (naturalWidth > 0), the browser logged no console error or page error,
-and the key tables are there with rows. ``scripts/screenshot.py`` (``make screenshot``) is
-run on the matrix report. Negative twin: a page with one broken image and one
-script error is caught by the same checks.
+and the key tables are there with rows. The matrix report also: a picture in the first
+screen (the first 1300x800 viewport), nothing wider than 1300 px (the page's scroll width,
+and every element's right edge, with every <details> opened too), no absolute path on the
+page, and its picker switching the images (another light, another component: the sources
+change, and the new images load). ``scripts/screenshot.py`` (``make screenshot``) is run on
+the matrix report. Negative twins: a page with one broken image and one script error, and a
+page with a 2000 px wide element, are caught by the same checks.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from core.cameras import Camera, look_at, write_cameras
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = "/usr/bin/chromium"
+VIEWPORT = {"width": 1300, "height": 800}
 
 
 def py(*args: str) -> None:
@@ -47,7 +52,7 @@ def browser():
 
 def open_page(browser, path: Path):
     """(page, problems): the page loaded from ``path``, and its console/page errors."""
-    page = browser.new_page()
+    page = browser.new_page(viewport=VIEWPORT)
     problems: list[str] = []
     page.on("console", lambda m: problems.append(f"console: {m.text}")
             if m.type == "error" else None)
@@ -65,17 +70,42 @@ def broken_images(page) -> tuple[int, list[str]]:
 
 
 def table_after(page, heading: str):
-    """Header cells and row count of the first table after the heading that contains it."""
+    """Header cells and row count of the first table after (in document order) the first
+    heading that contains ``heading``; a heading inside a <details>' <summary> counts."""
     return page.evaluate("""(text) => {
         const h = [...document.querySelectorAll('h1, h2, h3')]
             .find(e => e.textContent.includes(text));
         if (!h) return null;
-        let t = h.nextElementSibling;
-        while (t && t.tagName !== 'TABLE') t = t.nextElementSibling;
+        const t = [...document.querySelectorAll('table')].find(
+            t => h.compareDocumentPosition(t) & Node.DOCUMENT_POSITION_FOLLOWING);
         if (!t) return null;
         return {head: [...t.querySelectorAll('th')].map(e => e.textContent.trim()),
                 rows: t.querySelectorAll('tr').length - 1};
     }""", heading)
+
+
+def overflow(page, width: int = VIEWPORT["width"]) -> tuple[int, list[str]]:
+    """(the page's scroll width, the elements whose right edge is beyond ``width``)."""
+    width, wide = page.evaluate("""(w) => [document.documentElement.scrollWidth,
+        [...document.querySelectorAll('body *')]
+            .filter(e => e.getBoundingClientRect().right > w + 0.5)
+            .map(e => e.tagName + '.' + e.className + ' ' +
+                 Math.round(e.getBoundingClientRect().right)).slice(0, 10)]""", width)
+    return width, wide
+
+
+def first_screen_pictures(page) -> list[str]:
+    """Sources of the loaded, displayed <img> and <canvas> that show in the first viewport."""
+    return page.evaluate("""() => [...document.querySelectorAll('img, canvas')].filter(e => {
+        const r = e.getBoundingClientRect();
+        return r.width > 0 && r.height > 0 && r.top < innerHeight && r.bottom > 0 &&
+            r.left < innerWidth && r.right > 0 && (e.tagName === 'CANVAS' ||
+            (e.complete && e.naturalWidth > 0));
+    }).map(e => e.getAttribute('src') || 'canvas')""")
+
+
+def wait_images(page) -> None:
+    page.wait_for_function("[...document.images].every(i => i.complete)", timeout=10_000)
 
 
 @pytest.fixture(scope="module")
@@ -123,6 +153,64 @@ def test_matrix_report_in_the_browser(browser, matrix_report):
 
 
 @pytest.mark.slow
+def test_matrix_report_opens_on_pictures_within_1300_px(browser, matrix_report):
+    page, problems = open_page(browser, matrix_report)
+    first = first_screen_pictures(page)
+    assert any("truth_composite" in s for s in first), first[:5]
+    assert any(s.endswith("_composite_err.png") for s in first), first[:5]
+    width, wide = overflow(page)
+    assert width <= VIEWPORT["width"] and not wide, (width, wide)
+    page.evaluate("document.querySelectorAll('details').forEach(d => d.open = true)")
+    width, wide = overflow(page)
+    assert width <= VIEWPORT["width"] and not wide, ("details opened", width, wide)
+    # no absolute path: not the repository's, not the run's folder, no file:// link
+    html = page.content()
+    for absolute in (str(ROOT), str(matrix_report.parent.parent), "file://"):
+        assert absolute not in html, absolute
+    links = page.evaluate("[...document.querySelectorAll('[src], [href]')]"
+                          ".map(e => e.getAttribute('src') || e.getAttribute('href'))")
+    assert all(not (u.startswith("/") or ":" in u.split("/")[0]) for u in links), \
+        [u for u in links if u.startswith("/") or ":" in u.split("/")[0]][:5]
+    assert not problems, problems
+
+
+@pytest.mark.slow
+def test_matrix_report_picker_switches_the_images(browser, matrix_report):
+    page, problems = open_page(browser, matrix_report)
+
+    def sources():
+        return page.evaluate("[...document.querySelectorAll('#grid img')]"
+                             ".map(i => i.getAttribute('src'))")
+
+    def options(key):
+        return page.evaluate("(k) => [...document.getElementById('pick-' + k).options]"
+                             ".map(o => o.value)", key)
+
+    before = sources()
+    assert len(before) >= 10
+    light = page.input_value("#pick-light")
+    other = next(v for v in options("light") if v != light)
+    page.select_option("#pick-light", other)
+    after_light = sources()
+    assert page.input_value("#pick-light") == other
+    assert after_light != before and all("/" + light + "__" not in s for s in after_light
+                                         if "/cells/" in s)
+    page.select_option("#pick-component", "shadow")
+    after_comp = sources()
+    assert after_comp != after_light
+    assert any(s.endswith("_shadow.png") for s in after_comp)
+    assert any(s.endswith("_shadow_err.png") for s in after_comp)
+    wait_images(page)
+    n, bad = broken_images(page)
+    assert not bad, bad[:5]
+    # the before/after slider moves the truth's edge over the relit image
+    cmp = page.locator("#grid .cmp").first
+    cmp.locator("input").fill("20")
+    assert cmp.evaluate("e => e.style.getPropertyValue('--pos')") == "20%"
+    assert not problems, problems
+
+
+@pytest.mark.slow
 def test_score_report_in_the_browser(browser, score_report):
     page, problems = open_page(browser, score_report)
     n, bad = broken_images(page)
@@ -151,6 +239,22 @@ def test_the_checks_catch_a_broken_page(browser, tmp_path):
     assert any("undefinedFunction" in p for p in problems), problems
     assert table_after(page, "Summary") == {"head": ["a"], "rows": 0}
     assert table_after(page, "by region") is None
+    assert first_screen_pictures(page) == ["ok.png"]  # only the image that loaded
+
+
+def test_the_checks_catch_an_overflowing_page(browser, tmp_path):
+    """Negative twin of the width check: a 2000 px wide element is caught, both by the
+    page's scroll width and by its right edge; the same page without it passes."""
+    page_file = tmp_path / "wide.html"
+    page_file.write_text('<!DOCTYPE html><html><body style="margin: 0"><p>text</p>'
+                         '<div id="w" style="width: 2000px; height: 10px"></div></body></html>')
+    page, problems = open_page(browser, page_file)
+    width, wide = overflow(page)
+    assert width >= 2000 and any(w.startswith("DIV") for w in wide), (width, wide)
+    page.evaluate("document.getElementById('w').remove()")
+    width, wide = overflow(page)
+    assert width <= VIEWPORT["width"] and wide == [], (width, wide)
+    assert not problems, problems
 
 
 @pytest.mark.slow

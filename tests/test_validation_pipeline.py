@@ -407,7 +407,9 @@ def test_shadow_rays_once_per_view_light_and_source(tmp_path):
             calls.append((camera.name, tuple(scene.light.position)))
             return np.ones(np.shape(geometry["depth"]))
 
-    cfg = fake_config(tmp_path, sweeps=False, priors=["shapes", "none"])
+    # no cell images: the report's pass, which evaluates the median and worst cell again
+    # to keep theirs, does not run (it would add their shadow rays)
+    cfg = fake_config(tmp_path, sweeps=False, priors=["shapes", "none"], grid_cells=0)
     cfg = replace(cfg, colours=(*cfg.colours, NamedColour("white", (0.9, 0.9, 0.9))))
     run(cfg, tmp_path / "out", backend=Counting(), progress=False, log=lambda m: None)
     with open(tmp_path / "out" / "metrics.csv") as f:

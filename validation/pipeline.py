@@ -79,6 +79,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
          backend: Backend | None, progress: bool, log, workers: int,
          scheduler: str | None) -> dict[str, Any]:
     from validation.outputs import write_outputs
+    from validation.outputs.gallery import picks
     from validation.scope import scene_variants
     from validation.speed import mitsuba_series
     from validation.sweeps import sweep_cells
@@ -174,6 +175,20 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
                       "seconds": time.perf_counter() - t0}
             stages["sweeps_s"] = sweeps["seconds"]
 
+        # the report opens on the median and the worst cell (`validation.outputs.gallery`),
+        # known only now: those the matrix kept no images of are evaluated again to keep
+        # them, into a folder of their own (the matrix's documents stay the results);
+        # grid_cells = 0 keeps no cell's images
+        t0 = time.perf_counter()
+        shown = picks(docs) or {}
+        again = [replace(c, grid=True) for c in cells if not c.grid and c.name in
+                 (shown.get("median"), shown.get("worst"))] if cfg.grid_cells else []
+        if again:
+            run_cells(again, spec, out / "report_cells", client, progress, "report images")
+        first_screen = {**{k: v for k, v in shown.items() if k != "psnr"},
+                        "images": [c.name for c in again]}
+        stages["report_images_s"] = time.perf_counter() - t0
+
     stages["total_s"] = time.perf_counter() - t_run
     stages.update(_cell_stages(docs))
     results = {"config": cfg.to_dict(), "config_source": cfg.source, "run_key": key,
@@ -182,7 +197,8 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
                "budget_nerfs": {name: t.summary() for name, t in budgets.items()},
                "stages": stages, "recovery": recovery,
                "executor": {"workers": workers, "scheduler": scheduler},
-               "objects": describe(base), "skipped": scene_variants(cfg, base)[1]}
+               "objects": describe(base), "skipped": scene_variants(cfg, base)[1],
+               "first_screen": first_screen}
     t0 = time.perf_counter()
     write_outputs(results, cfg, out)
     stages["outputs_s"] = time.perf_counter() - t0

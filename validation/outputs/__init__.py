@@ -1,6 +1,7 @@
 """What a run writes: tables (``metrics.csv``, ``sweeps.csv``, ``metrics.json``), figures,
 report images and ``report.html``. Imports run one way: ``report`` -> ``figures``,
-``images``, ``summary``, ``tables`` -> ``provenance``; nothing here imports the pipeline."""
+``gallery``, ``images``, ``summary``, ``tables`` -> ``provenance``; nothing here imports the
+pipeline (the pipeline asks ``gallery.picks`` which cells the report opens on)."""
 
 from __future__ import annotations
 

@@ -1,22 +1,28 @@
-"""``report.html``: a self-contained folder (the page and its PNGs under ``images/``).
+"""``report.html``: a self-contained folder (the page and its PNGs under ``images/``) that
+opens from disk, offline: no script or style is fetched, and the page names no absolute path.
 
-Tables: method x geometry x component (PSNR / SSIM), composite by region, the error split
-between geometry and shading model, the scene recovered from each NeRF
-(`validation.outputs.recovery`); charts: speed against accuracy, NeRF training curve,
-failure maps and sweep charts; image grids (truth, relit, error) for the chosen cells.
+Pictures first: the median and the worst cell (`validation.outputs.gallery`), the truth
+beside each path's relit composite and error map; the speed-against-accuracy chart as a
+Pareto front; an image explorer (light, colour, view, component; truth against relit under
+a slider). Then the tables, the long ones collapsed: method x geometry x component (PSNR /
+SSIM), composite by region, the error split between geometry and shading model, the scene
+recovered from each NeRF (`validation.outputs.recovery`); the NeRF training curves, failure
+maps and sweep charts.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import statistics
 from pathlib import Path
 from typing import Any
 
 from core.atomic import atomic_write_text
-from validation.config import MatrixConfig, fitted_source
+from validation.config import MatrixConfig
 from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
 from validation.outputs import figures, objects
+from validation.outputs.gallery import gallery
 from validation.outputs.images import ERR_SCALE
 from validation.outputs.provenance import machine, versions
 from validation.outputs.recovery import given, recovery_context
@@ -24,10 +30,10 @@ from validation.outputs.summary import aggregate, fmt, fmt_db, per_image_seconds
 from validation.outputs.tables import all_rows
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+REPO_ROOT = Path(__file__).resolve().parents[2]
 # exact is at float precision (> 100 dB), so "more than 3 dB below exact" is measured against
 # exact capped here: a practical accuracy target for the NeRF path (40 dB).
 CEILING_DB = 40.0
-GRID_COMPONENTS = ("composite", "shadow", "diffuse", "specular")
 
 # Why each method's failure region is where it is (the boundary, in one sentence each).
 WHY = {
@@ -205,33 +211,41 @@ def geometry_table(results: dict[str, Any]) -> list[dict[str, str]]:
     return out
 
 
-def speed_points(rows: list[dict[str, Any]], agg: dict, variants) -> dict:
-    """{(label, geometry): (ms, PSNR)}: the first light of a view costs its geometry (NeRF
-    render or oracle depth) + shadow rays + relight; each further light, geometry cached,
-    shadow rays + relight."""
-    med: dict[tuple, dict[str, list[float]]] = {}
+def speed_points(rows: list[dict[str, Any]], agg: dict, variants) -> list[dict[str, Any]]:
+    """[{"method", "geometry", "prior", "psnr", "cold_ms", "warm_ms"}], one per path. Cold:
+    the first cell the run evaluated for it (its view's geometry, a NeRF render or the oracle
+    depth, its shadow rays and the relight, compile included); warm: the median over its
+    other cells of the shadow rays and the relight (the view's geometry cached)."""
+    per: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
-        if r["component"] != "composite" or r["region"] != "all":
-            continue
-        d = med.setdefault((r["method"], r["geometry"], r["prior"]), {"g": [], "v": [],
-                                                                       "s": []})
-        d["g"].append(r["geometry_seconds"])
-        d["v"].append(r.get("visibility_seconds", 0.0))
-        d["s"].append(r["seconds"])
-    pts = {}
+        if r["component"] == "composite" and r["region"] == "all":
+            per.setdefault((r["method"], r["geometry"], r["prior"]), []).append(r)
+    pts = []
     for m, g, pr in variants:
-        d = med.get((m, g, pr))
-        if not d:
+        rs = per.get((m, g, pr))
+        if not rs:
             continue
-        psnr = agg[(m, g, pr, "composite", "all")]["psnr"]
-        gs, vs, ss = (statistics.median(d[k]) for k in ("g", "v", "s"))
-        label = f"{m} / {g}" + ("" if pr == "shapes" else f" / {pr}")
-        if g == "analytic" or (fitted_source(g) and pr == "shapes"):  # no depth
-            pts[(label, g)] = (1e3 * ss, psnr)
-        else:
-            pts[(label + " (first light)", g)] = (1e3 * (gs + vs + ss), psnr)
-            pts[(label + " (further light)", g)] = (1e3 * (vs + ss), psnr)
+        first = rs[0]
+        cold = first["geometry_seconds"] + first.get("visibility_seconds", 0.0) + \
+            first["seconds"]
+        warm = statistics.median(r.get("visibility_seconds", 0.0) + r["seconds"]
+                                 for r in (rs[1:] or rs))
+        pts.append({"method": m, "geometry": g, "prior": pr,
+                    "psnr": agg[(m, g, pr, "composite", "all")]["psnr"],
+                    "cold_ms": 1e3 * cold, "warm_ms": 1e3 * warm})
     return pts
+
+
+def display_path(path: str | Path | None, out: Path) -> str:
+    """``path`` as the page shows it: relative to the repository when inside it, else to
+    the report's folder (the page names no absolute path)."""
+    if not path:
+        return ""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return Path(os.path.relpath(p, out.resolve())).as_posix()
 
 
 def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
@@ -271,16 +285,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
     vis = [r["visibility_seconds"] for r in rows if r.get("visibility_seconds")]
     vis_ms = f"{1e3 * statistics.median(vis):.0f}" if vis else "-"
 
-    grids = []
-    for doc in results["cells"]:
-        if doc.get("grid"):
-            d = f"images/cells/{doc['cell']}"
-            grids.append({"name": doc["cell"].replace("__", " / "), "dir": d,
-                          "components": GRID_COMPONENTS,
-                          "rows": [(f"{m} / {g} / {pr}", f"{m}_{g}_{pr}".replace("+", "_"))
-                                   for m, g, pr in vs],
-                          "nerf_rgb": [s for s in ("nerf", "nerf+depth") if
-                                       (out / d / f"{s.replace('+', '_')}_rgb.png").is_file()]})
+    gal = gallery(results, vs, out)
 
     trainings = []
     for tr in results.get("training") or []:
@@ -290,7 +295,8 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         if curve:
             png = f"images/training_{tr['source'].replace('+', '_')}.png"
             figures.training_curve(out / png, curve)
-        note = ", ".join(f"{k} {v}" for k, v in st.items()
+        note = ", ".join(f"{k} {display_path(v, out) if _is_path(v) else v}"
+                         for k, v in st.items()
                          if isinstance(v, (int, float, str)) and k != "curve")
         asked = tr.get("steps_asked")
         cap = ("the time cap stopped training before the asked "
@@ -309,7 +315,8 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
                    f"{fmt(sum(v[r]['ssim'] for v in nv) / len(nv))}" for r in REGIONS}})
 
     ctx = {
-        "source": results["config_source"], "cfg": cfg, "run_key": results["run_key"],
+        "source": display_path(results["config_source"], out), "cfg": cfg,
+        "run_key": results["run_key"],
         "n_lights": len(cfg.lights), "n_colours": len(cfg.colours),
         "n_cells": len(results["cells"]), "machine": machine(), "versions": versions(),
         "components": COMPONENTS, "regions": REGIONS, "geometries": cfg.geometries,
@@ -322,7 +329,7 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
                    "ssim": fmt(s["ssim"])} for s in series],
         "nerf_render_ms": geo_ms["nerf"], "nerf_depth_render_ms": geo_ms["nerf+depth"],
         "oracle_ms": geo_ms["oracle"], "visibility_ms": vis_ms,
-        "grids": grids, "err_scale": ERR_SCALE, "trainings": trainings,
+        "gallery": gal, "err_scale": ERR_SCALE, "trainings": trainings,
         "nerf_view": nerf_view, "recovery": recovery_context(results, agg),
         "sweeps": _sweep_context(results, cfg, out, CEILING_DB),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
@@ -330,6 +337,10 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
     }
     html = _env().get_template("report.html.j2").render(**ctx)
     atomic_write_text(out / "report.html", html)
+
+
+def _is_path(v: Any) -> bool:
+    return isinstance(v, str) and os.path.isabs(v)
 
 
 def _curve(stats: dict[str, Any]) -> list[dict[str, Any]]:
