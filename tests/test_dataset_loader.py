@@ -7,13 +7,12 @@ camera (y up, looking along -z), directions rotated by the ``transform_matrix`` 
 normalised, and colour composited as ``rgb * alpha + background * (1 - alpha)``.
 
 Checks: its rays equal `core.cameras` rays to 1e-5, and compositing over black equals the
-sRGB-encoded render to 1/255. Each floor has a twin that shows it bites.
+sRGB-encoded render to 1/255. Each floor has a twin that shows it bites. The loader lives in
+`blender_loader` (shared with tests/test_benchmark.py).
 """
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+from blender_loader import blender_load, composite
 
 from core.cameras import load_cameras
 from core.imageio import read_exr, srgb_encode
@@ -29,38 +29,6 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "benchmarks" / "nerf_scene.toml"
 RAY_TOL = 1e-5
 COLOUR_TOL = 1.0 / 255.0
-
-
-def blender_load(root: Path, split: str, *, pixel_offset: float = 0.5) -> dict:
-    """images (n, h, w, 4) uint8, c2w (n, 4, 4), focal, and rays (n, h, w, 3) float32
-    origins and unit directions, as the Blender loaders compute them."""
-    meta = json.loads((root / f"transforms_{split}.json").read_text())
-    images, c2ws = [], []
-    for frame in meta["frames"]:
-        rgba = imageio.imread(os.path.join(root, frame["file_path"] + ".png"))
-        h, w = rgba.shape[:2]
-        # the loaders view every pixel as 4 values (nerfacc reshapes to [h, w, 4])
-        images.append(np.asarray(rgba).reshape(h, w, 4))
-        c2ws.append(frame["transform_matrix"])
-    images = np.stack(images)
-    c2w = np.asarray(c2ws, dtype=np.float32)
-    h, w = images.shape[1:3]
-    focal = 0.5 * w / np.tan(0.5 * float(meta["camera_angle_x"]))
-    x, y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32),
-                       indexing="xy")
-    cam = np.stack([(x - 0.5 * w + pixel_offset) / focal,
-                    -(y - 0.5 * h + pixel_offset) / focal, -np.ones_like(x)], -1)
-    dirs = (cam[None, :, :, None, :] * c2w[:, None, None, :3, :3]).sum(-1)
-    dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
-    origins = np.broadcast_to(c2w[:, None, None, :3, 3], dirs.shape)
-    return {"images": images, "c2w": c2w, "focal": focal, "origins": origins,
-            "viewdirs": dirs.astype(np.float32)}
-
-
-def composite(images: np.ndarray, background) -> np.ndarray:
-    """The loaders' ``rgb * alpha + bg * (1 - alpha)`` on [0, 1] values: (..., 3)."""
-    rgba = images.astype(np.float32) / 255.0
-    return rgba[..., :3] * rgba[..., 3:] + np.asarray(background) * (1.0 - rgba[..., 3:])
 
 
 @pytest.fixture(scope="module")
