@@ -6,8 +6,6 @@ images it was trained on. A figure that needs no truth.
     ...                   split.alpha)
     >>> r.psnr, r.views            # pooled dB; [(name, dB, outlier share)]
 
-    python -m relight check --ckpt M.pt --data D --capture CAPTURE.toml [--split train]
-
 Each view is relit with ``exact`` + prior ``none`` from the field's maps (`relight.geometry`:
 its depth, normals, labels and transmittance) under ``capture``, the scene the images were
 taken under: its light, ambient term and materials, which the relit composite needs and
