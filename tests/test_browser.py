@@ -223,6 +223,43 @@ def test_score_report_in_the_browser(browser, score_report):
     assert per_view and per_view["rows"] == 2 * 5 * 3
 
 
+@pytest.fixture(scope="module")
+def benchmark_report(tmp_path_factory) -> Path:
+    """A 2-condition, 2-view benchmark at 32 px scored with the analytic relight of one
+    condition (the other is missing): raw and aligned."""
+    tmp = tmp_path_factory.mktemp("bench")
+    (tmp / "c.toml").write_text('[[lights]]\nname = "a"\nposition = [0.0, 2.5, 1.5]\n'
+                                '[[lights]]\nname = "b"\nposition = [2.5, -1.0, 2.0]\n'
+                                '[[colours]]\nname = "blue"\nalbedo = [0.1, 0.25, 0.8]\n')
+    scene = ROOT / "scenes" / "default.toml"
+    py("-m", "reference", "benchmark", "--scene", str(scene), "--conditions", str(tmp / "c.toml"),
+       "--train-views", "4", "--test-views", "2", "--res", "32", "--out", str(tmp / "B"),
+       "--supersample", "1")
+    edited = tmp / "s.toml"
+    edited.write_text(scene.read_text().replace("[0.8, 0.7, 0.05]", "[0.1, 0.25, 0.8]"))
+    py("-m", "relight", "--scene", str(edited), "--cameras",
+       str(tmp / "B" / "transforms_test.json"), "--method", "approx", "--geometry", "analytic",
+       "--out", str(tmp / "P" / "a_blue"))
+    py("-m", "validation.score", "--benchmark", str(tmp / "B"), "--pred", str(tmp / "P"),
+       "--out", str(tmp / "O"), "--erode", "1")
+    return tmp / "O" / "report.html"
+
+
+@pytest.mark.slow
+def test_benchmark_report_in_the_browser(browser, benchmark_report):
+    page, problems = open_page(browser, benchmark_report)
+    n, bad = broken_images(page)
+    assert n == 2 * (1 + 2 * 4 + 1) and not bad, (n, bad[:5])  # truth, 4 aligned + errors, mask
+    assert not problems, problems
+    summary = table_after(page, "Raw and aligned")
+    assert summary and {"none", "channel", "median", "gain"} <= set(summary["head"])
+    # a second header row, then 5 components x (all, fg, fg_eroded, sphere, plane)
+    assert summary["rows"] == 1 + 5 * 5
+    assert "b_blue" in page.inner_text("#missing")
+    width, wide = overflow(page)
+    assert width <= VIEWPORT["width"] and not wide, (width, wide)
+
+
 def test_the_checks_catch_a_broken_page(browser, tmp_path):
     """Negative twin: a missing image and a script error are both reported."""
     (tmp_path / "ok.png").write_bytes(subprocess.run(
