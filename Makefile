@@ -9,7 +9,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-run
 DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: setup report full screenshot test lint bench results clean
+.PHONY: setup report full screenshot test check lint bench results clean
 
 setup: $(DEV_STAMP)
 
@@ -38,6 +38,12 @@ TEST_WORKERS ?= 2
 test: $(DEV_STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+
+# The fast tests (`-m "not slow"`: no NeRF training, no Mitsuba render above 64 px, no
+# pipeline run, no browser) for the edit-and-test loop: under a minute with numba's kernels
+# cached (a kernel whose sources changed compiles once, then is cached again).
+check: $(DEV_STAMP)
+	$(PY) -m pytest -q -m "not slow" $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile) --durations=10
 
 lint: $(DEV_STAMP)
 	$(PY) -m ruff check .

@@ -161,12 +161,14 @@ def _inputs(tmp: Path, scene_text: str = GOOD_SCENE, cameras_text: str | None = 
 @pytest.mark.parametrize("cli", list(SCENE_CLIS))
 @pytest.mark.parametrize(("text", "message"), [b[1:] for b in BAD_SCENES],
                          ids=[b[0] for b in BAD_SCENES])
+@pytest.mark.slow
 def test_cli_refuses_bad_scene(tmp_path, cli, text, message):
     scene, cameras, out = _inputs(tmp_path, text)
     check_refused(SCENE_CLIS[cli](tmp_path, scene, cameras, out), tmp_path, out, message)
 
 
 @pytest.mark.parametrize("cli", list(SCENE_CLIS))
+@pytest.mark.slow
 def test_cli_refuses_missing_scene(tmp_path, cli):
     _, cameras, out = _inputs(tmp_path)
     missing = tmp_path / "nope.toml"
@@ -177,12 +179,14 @@ def test_cli_refuses_missing_scene(tmp_path, cli):
 @pytest.mark.parametrize("cli", list(CAMERA_CLIS))
 @pytest.mark.parametrize(("text", "message"), [b[1:] for b in BAD_CAMERAS],
                          ids=[b[0] for b in BAD_CAMERAS])
+@pytest.mark.slow
 def test_cli_refuses_bad_cameras(tmp_path, cli, text, message):
     scene, cameras, out = _inputs(tmp_path, cameras_text=text)
     check_refused(CAMERA_CLIS[cli](tmp_path, scene, cameras, out), tmp_path, out, message)
 
 
 @pytest.mark.parametrize("cli", list(CAMERA_CLIS))
+@pytest.mark.slow
 def test_cli_refuses_missing_cameras(tmp_path, cli):
     scene, _, out = _inputs(tmp_path)
     check_refused(CAMERA_CLIS[cli](tmp_path, scene, tmp_path / "nope.json", out), tmp_path,
@@ -194,11 +198,13 @@ def test_cli_refuses_missing_cameras(tmp_path, cli):
     (lambda t, s, c, o: matrix_cmd(t, s, c, o, methods='["exact", "magic"]'),
      "matrix.methods[1]: unknown value 'magic'; expected one of exact, approx, stylized"),
 ], ids=["relight", "run_matrix"])
+@pytest.mark.slow
 def test_cli_refuses_unknown_method(tmp_path, cmd, message):
     scene, cameras, out = _inputs(tmp_path)
     check_refused(cmd(tmp_path, scene, cameras, out), tmp_path, out, message)
 
 
+@pytest.mark.slow
 def test_run_matrix_refuses_bad_config(tmp_path):
     scene, cameras, out = _inputs(tmp_path)
     check_refused(matrix_cmd(tmp_path, scene, cameras, out, resolutoin="100"), tmp_path, out,
@@ -231,6 +237,7 @@ def _nerf_dataset(tmp: Path, transforms: str) -> Path:
     ("nan-budget", "budget_s: expected a finite number of seconds > 0, got nan"),
     ("negative-budget", "budget_s: expected a finite number of seconds > 0, got -5.0"),
 ])
+@pytest.mark.slow
 def test_nerf_cli_refuses(tmp_path, case, message):
     out = tmp_path / "out"
     ckpt = out / "model.ckpt"

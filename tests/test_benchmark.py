@@ -236,6 +236,7 @@ def _refused(bench: Path, pred: Path, out: Path, *extra: str, match: str) -> Non
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_writes_nothing(bench: Path, tmp_path: Path):
     good = _truth_copy(bench, tmp_path / "P", components=("composite",))
     _refused(bench, good, tmp_path / "O1", "--align", "none,exposure", match="--align: unknown")

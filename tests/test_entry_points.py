@@ -35,6 +35,7 @@ def tracked(*suffixes: str) -> list[Path]:
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
+@pytest.mark.slow
 def test_console_script_answers_help(name):
     module, func = SCRIPTS[name].split(":")
     r = py("-c", f"import sys; sys.argv = [{name!r}, '--help']; from {module} import {func}; "

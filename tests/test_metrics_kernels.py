@@ -18,6 +18,7 @@ def _ulps(got: np.ndarray, want) -> np.ndarray:
     return np.abs(got.astype(np.longdouble) - want) / np.spacing(got).astype(np.longdouble)
 
 
+@pytest.mark.slow
 def test_srgb_power_is_within_two_ulps_of_the_true_value():
     from validation.prepass import pow_5_12
 

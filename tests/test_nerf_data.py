@@ -10,7 +10,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 import torch
-from test_nerf_toyscene import write_toy_dataset
+from toy_dataset import write_toy_dataset
 
 from core.cli import run
 from nerf.__main__ import PROG, main

@@ -15,10 +15,10 @@ fixture: docs/decisions.md, "tests".
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from nerf_relit import relit_psnr
 
-from benchmarks.nerf_relight import LIGHTS, pooled_psnr, unseen_cameras
+from benchmarks.nerf_relight import LIGHTS, unseen_cameras
 from core.cameras import load_cameras
 from core.scene import Scene
 from nerf.config import PRIORS
@@ -31,17 +31,13 @@ FLOOR_DB = 21.4      # 1.86 dB under it
 
 
 @pytest.fixture(scope="module")
-def relit(tmp_path_factory):
-    import nerf
-    from reference.dataset import write_dataset
+def relit(trained_nerf):
     from reference.renderer import ReferenceRenderer
     from relight.geometry import parse_geometry
 
-    root = tmp_path_factory.mktemp("nerf_relight")
     scene = Scene()
-    write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
-    stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
-                       config=PRIORS, progress=False)
+    root, stats = trained_nerf(scene, views=36, res=64, k=2, seed=0, steps=STEPS,
+                               config=PRIORS)
     print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
     assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
     train = load_cameras(root / "data" / "transforms_train.json")
@@ -52,39 +48,6 @@ def relit(tmp_path_factory):
     src = parse_geometry(f"nerf:{root / 'm.pt'}")
     maps = [src.maps(c, K, "none") for c in cams]
     return lit, cams, truths, src, maps
-
-
-def _turn(n: np.ndarray, deg: float) -> np.ndarray:
-    """(..., 3) unit normals each turned by ``deg`` degrees (about an axis normal to it)."""
-    a = np.cross(n, np.array([0.3, -0.5, 0.81]))
-    a /= np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
-    t = np.radians(deg)
-    out = n * np.cos(t) + np.cross(a, n) * np.sin(t)
-    return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
-
-
-def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None) -> float:
-    """Pooled composite PSNR of ``relit`` (scene, cameras, truths, source, maps) relit with
-    ``exact`` + prior ``none`` at supersampling ``k``, the maps perturbed as ``perturb`` says
-    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed; with
-    ``capture`` (a scene) the normals refined by the capture's shading (`relight.refine`)."""
-    import relight
-
-    scene, cams, truths, src, maps = relit
-    if capture is not None:
-        maps = [src.maps(c, k, "none", capture=capture) for c in cams]
-    pairs = []
-    for cam, truth, m in zip(cams, truths, maps, strict=True):
-        m = dict(m)
-        if perturb == "depth":
-            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
-        elif perturb == "normal":
-            m["normal"] = _turn(m["normal"], 10.0)
-        m["visibility"] = src.visibility(cam, k, m, scene.light.position)
-        o, d = cam.rays(k, dtype=np.float32)
-        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=k, **m)
-        pairs.append((truth, out["composite"]))
-    return pooled_psnr(pairs, "composite")
 
 
 @pytest.mark.slow

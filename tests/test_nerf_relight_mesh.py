@@ -20,7 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from test_nerf_relight_floor import relit_psnr
+from nerf_relit import relit_psnr
 
 from benchmarks.nerf_relight import unseen_cameras
 from core.cameras import load_cameras
@@ -37,17 +37,13 @@ FLOOR_DB = 21.8      # 1.91 dB under it
 
 
 @pytest.fixture(scope="module")
-def relit(tmp_path_factory):
-    import nerf
-    from reference.dataset import write_dataset
+def relit(trained_nerf):
     from reference.renderer import ReferenceRenderer
     from relight.geometry import parse_geometry
 
-    root = tmp_path_factory.mktemp("nerf_relight_mesh")
     scene = load_scene(SCENE)
-    write_dataset(scene, root / "data", views=36, res=64, seed=0, k=2)
-    stats = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=STEPS, seed=0,
-                       config=PRIORS, progress=False)
+    root, stats = trained_nerf(scene, views=36, res=64, k=2, seed=0, steps=STEPS,
+                               config=PRIORS)
     print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
     assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
     train = load_cameras(root / "data" / "transforms_train.json")

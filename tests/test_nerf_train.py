@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_nerf_toyscene import write_toy_dataset
+from toy_dataset import write_toy_dataset
 
 import nerf
 from core.cameras import load_cameras

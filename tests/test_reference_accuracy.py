@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from skimage.metrics import peak_signal_noise_ratio
+from reference_views import cameras, display, psnr  # noqa: F401 (importable from here too)
 
-from core.cameras import Camera, hemisphere_views, look_at
-from core.imageio import srgb_encode, write_exr
+from core.imageio import write_exr
 from core.scene import load_scene
 from reference import closed_form as cf
 
@@ -30,27 +29,6 @@ RES, K = 128, 3
 RGB = ("ambient", "diffuse", "specular", "composite")
 THRESHOLD_DB = {"composite": 60.0, "ambient": 50.0, "diffuse": 50.0, "specular": 50.0,
                 "shadow": 50.0}
-
-
-def cameras(res: int = RES) -> list[Camera]:
-    """Two views of the hemisphere (seeded) and one from nearly straight above, wider than
-    high (``fov_axis = 'x'``)."""
-    views = [Camera(m, res, res, name=f"h{i}") for i, m in enumerate(hemisphere_views(2,
-                                                                                       seed=7))]
-    top = Camera(look_at((0.3, -0.2, 4.03), (0.0, 0.0, 0.3), up=(0.0, 1.0, 0.0)), res,
-                 res * 3 // 4, name="top")
-    return views + [top]
-
-
-def display(img: np.ndarray, component: str) -> np.ndarray:
-    return img.astype(np.float64) if component == "shadow" else srgb_encode(img)
-
-
-def psnr(ref: np.ndarray, test: np.ndarray, component: str) -> float:
-    a, b = display(ref, component), display(test, component)
-    if np.array_equal(a, b):
-        return float("inf")
-    return float(peak_signal_noise_ratio(a, b, data_range=1.0))
 
 
 def dump(folder: Path, name: str, ours: np.ndarray, truth: np.ndarray) -> None:

@@ -8,30 +8,17 @@ kernel run so far).
 
 from __future__ import annotations
 
+import drjit_history
 import pytest
+from drjit_history import new_kernels
 
 from core.cameras import Camera, hemisphere_views
-from core.mitsuba_env import import_drjit
 from core.scene import Scene
 
 LIGHTS = [(0.0, 2.5, 1.5), (1.25, -0.5, 3.0), (-2.0, 0.75, 0.875), (0.3, 0.2, 6.0)]
 COLOURS = [(0.8, 0.7, 0.05), (0.1, 0.2, 0.9), (0.33, 0.66, 0.99)]
 
-
-def new_kernels(dr) -> list[dict]:
-    """JIT kernels launched since the last call that were not in the in-memory cache."""
-    return [k for k in dr.kernel_history() if k["type"] == dr.KernelType.JIT
-            and (not k["cache_hit"] or k["cache_disk"])]
-
-
-@pytest.fixture
-def kernel_history():
-    dr = import_drjit()
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    dr.kernel_history()  # clear
-    yield dr
-    dr.kernel_history()
-    dr.set_flag(dr.JitFlag.KernelHistory, False)
+kernel_history = drjit_history.kernel_history  # the fixture (tests/conftest.py offers it too)
 
 
 @pytest.mark.slow

@@ -20,6 +20,8 @@ from core.imageio import read_exr, write_exr
 from core.scene import Scene
 from reference import closed_form as cf
 
+# every test runs `python -m relight` in a subprocess (1-12 s each): `make test`, not `make check`
+pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "default.toml"
 

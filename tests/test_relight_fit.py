@@ -173,6 +173,7 @@ def _small_dataset(tmp_path: Path, scene: Scene, eyes, res: int = 64) -> Path:
     return write_rgba_dataset(scene, tmp_path / "data", {"train": cams})
 
 
+@pytest.mark.slow
 def test_light_behind_the_camera_is_refused(tmp_path):
     u = np.array([0.2, 1.0, 0.55]) / np.linalg.norm([0.2, 1.0, 0.55])
     rng = np.random.default_rng(1)
@@ -186,6 +187,7 @@ def test_light_behind_the_camera_is_refused(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_highlight_too_small_is_refused(tmp_path):
     from relight.fit import FitError, fit_scene, provider
 

@@ -87,6 +87,7 @@ def region(mask: np.ndarray, name: str) -> np.ndarray:
     return np.ones(mask.shape, bool) if name == "all" else mask == ids[name]
 
 
+@pytest.mark.slow
 def test_psnr_equals_an_independent_computation(trees, tmp_path):
     t_dir, p_dir, truth, pred = trees
     r = cli("--truth", str(t_dir), "--pred", str(p_dir), "--out", str(tmp_path / "s"))
@@ -116,6 +117,7 @@ def test_psnr_equals_an_independent_computation(trees, tmp_path):
     assert html.count('src="data:image/png;base64,') == 2 * (5 * 3 + 1)
 
 
+@pytest.mark.slow
 def test_a_perturbed_prediction_scores_lower(trees, tmp_path):
     t_dir, p_dir, truth, pred = trees
     worse = {v: {c: (img + np.float32(0.05)).astype(np.float32) for c, img in imgs.items()}
@@ -136,6 +138,7 @@ def test_a_perturbed_prediction_scores_lower(trees, tmp_path):
                for r in read_rows(tmp_path / "c").values())
 
 
+@pytest.mark.slow
 def test_png_prediction_is_decoded_from_srgb(trees, tmp_path):
     """A subset of components, as 8-bit sRGB PNG: scored against the decoded linear values."""
     import imageio.v3 as iio
@@ -235,6 +238,7 @@ def png16(path: Path, a: np.ndarray) -> None:
                      + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
+@pytest.mark.slow
 def test_rgba_png_and_16_bit_grey_shadow(trees, tmp_path):
     """RGBA PNG: straight colour composited over black (rgb * alpha) before decoding, as the
     dataset PNGs are; a 16-bit grey shadow PNG is taken as it is (no transfer function)."""

@@ -144,6 +144,7 @@ def _config(tmp_path, **matrix):
     return config_from_dict(data)
 
 
+@pytest.mark.slow
 def test_several_scenes_give_object_rows_a_by_object_table_and_an_index(tmp_path):
     cfg = _config(tmp_path, scenes=[str(TWO), str(TORUS)])
     out = tmp_path / "out"

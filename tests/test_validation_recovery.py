@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 
 import pytest
-from test_validation_pipeline import FakeBackend
+from fake_pipeline import FakeBackend
 
 from core.scene import load_scene
 from validation.config import ConfigError, config_from_dict
@@ -209,13 +209,14 @@ def test_real_backend_fit_refuses_a_bad_dataset_in_one_line(tmp_path):
     assert doc == {"error": f"data: folder not found: {tmp_path / 'none'}"}
 
 
+@pytest.mark.slow
 def test_dask_workers_give_the_serial_recovered_rows(tmp_path):
     """The recovered cases (their fitted scenes travel with the cells) on two local Dask
     workers give the serial metrics, timing apart."""
     import sys
 
     import cloudpickle
-    from test_validation_pipeline import _without_timing
+    from fake_pipeline import _without_timing
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     cloudpickle.register_pickle_by_value(sys.modules[FakeBackend.__module__])

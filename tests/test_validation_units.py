@@ -254,6 +254,7 @@ def _build_slowly(root: str, log: str, lock: bool = True) -> str:
         return f"failed: {e}"
 
 
+@pytest.mark.slow
 def test_concurrent_builds_of_one_key_build_once(tmp_path):
     """Four processes ask for one entry at once: one builds it, the others wait for it."""
     import multiprocessing as mp
@@ -482,6 +483,7 @@ def test_variants_and_nerf_options():
     (["--workers", "-1"], "--workers: expected an integer >= 0"),
     (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler: cannot reach a Dask scheduler"),
 ])
+@pytest.mark.slow
 def test_bad_executor_arguments_exit_2_and_write_nothing(tmp_path, capsys, argv, message):
     from core.cli import run
     from validation.run_matrix import PROG, main

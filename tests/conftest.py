@@ -1,0 +1,91 @@
+"""What the whole test run shares: how idle threads wait, the ``slow`` marker's rule for the
+browser tests, and one trained NeRF per scene and recipe, built once per run.
+
+Idle threads: OpenMP (torch's and numba's ``omp`` threading layer) spins a waiting thread for
+a while by default. With two xdist workers on two cores, each with two threads, and the
+subprocesses the tests start, the spinning threads take the cores from the ones with work:
+two concurrent runs of ``test_nerf_geometry_march.py`` and ``test_nerf_visibility.py``
+(numba kernels cached) took 23.3 s of CPU and 41.5 s each, against 2.7 s and 6.1 s with
+``OMP_WAIT_POLICY=PASSIVE`` (load 4 from other jobs). It only changes how a thread waits,
+not what is computed. Set here, before any worker or subprocess loads an OpenMP runtime (they
+inherit it); a value already in the environment wins.
+
+Shared NeRFs: `trained_nerf` renders a Mitsuba dataset and trains a NeRF on it once per run
+for each (scene, recipe), in a folder of the run's temporary directory that every xdist
+worker of the run sees, under a file lock (the first worker to need it builds it, the
+others wait for it and load it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import pytest  # noqa: E402 (after the environment above)
+from drjit_history import kernel_history  # noqa: E402, F401 (a fixture for every test)
+
+# Module fixtures whose tests are all `slow` by the marker's definition (pyproject.toml):
+# the browser (tests/test_browser.py, whose own marks miss three of its tests), Mitsuba
+# datasets above 64 px (test_relight_fit's truth_data: 30 views at 100 px), a pipeline run or
+# a benchmark built through the command line (about 10 s each with numba's kernels cached).
+SLOW_FIXTURES = {"browser", "matrix_report", "score_report", "benchmark_report",
+                 "truth_data", "one_run", "fit_run", "bench"}
+# Slow tests in files that do not import pytest: two fresh processes that relight (5 s).
+SLOW_TESTS = {"tests/test_relight_cache.py::test_every_method_kernel_loads_from_the_cache"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if (SLOW_FIXTURES & set(getattr(item, "fixturenames", ()))
+                or item.nodeid.split("[")[0] in SLOW_TESTS):
+            item.add_marker(pytest.mark.slow)
+
+
+def run_shared_dir(tmp_path_factory) -> Path:
+    """A folder of this run that every xdist worker shares (each worker's own base temp is
+    ``<run>/popen-gwN``; without xdist, the run's base temp)."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    return root / "shared"
+
+
+def _build_nerf(folder: Path, scene, views: int, res: int, k: int, seed: int, steps: int,
+                config: dict, extras: bool) -> None:
+    import nerf
+    from reference.dataset import write_dataset
+
+    write_dataset(scene, folder / "data", views=views, res=res, seed=seed, k=k, extras=extras)
+    stats = nerf.train(folder / "data", folder / "m.pt", budget_s=None, steps=steps,
+                       seed=seed, config=config, progress=False)
+    (folder / "stats.json").write_text(json.dumps(stats, default=str))
+
+
+@pytest.fixture(scope="session")
+def trained_nerf(tmp_path_factory):
+    """``get(scene, *, views, res, steps, config, seed=0, k=2, extras=True)`` ->
+    ``(folder, stats)``: the folder holds ``data/`` (the Mitsuba dataset,
+    `reference.dataset.write_dataset`) and ``m.pt`` (`nerf.train` for ``steps`` steps, no
+    time budget); ``stats`` is what training returned (JSON round trip). Built once per run
+    for each scene and recipe."""
+    from validation.cache import key_hash
+    from validation.store import locked
+
+    shared = run_shared_dir(tmp_path_factory) / "nerf"
+
+    def get(scene, *, views: int, res: int, steps: int, config: dict, seed: int = 0,
+            k: int = 2, extras: bool = True) -> tuple[Path, dict]:
+        recipe = {"scene": scene.to_dict(), "views": views, "res": res, "k": k, "seed": seed,
+                  "steps": steps, "config": config, "extras": extras}
+        folder = shared / key_hash(recipe)
+        done = folder / "stats.json"
+        with locked(shared / f".{folder.name}.lock"):
+            if not done.exists():
+                shutil.rmtree(folder, ignore_errors=True)  # a build that failed half-way
+                _build_nerf(folder, scene, views, res, k, seed, steps, config, extras)
+        return folder, json.loads(done.read_text())
+
+    return get

@@ -1,0 +1,43 @@
+"""The relit composite of a trained NeRF against Mitsuba, shared by the NeRF-path floors
+(tests/test_nerf_relight_floor.py, tests/test_nerf_relight_mesh.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.nerf_relight import pooled_psnr
+
+K = 2  # supersampling of the floors' renders
+
+
+def turn(n: np.ndarray, deg: float) -> np.ndarray:
+    """(..., 3) unit normals each turned by ``deg`` degrees (about an axis normal to it)."""
+    a = np.cross(n, np.array([0.3, -0.5, 0.81]))
+    a /= np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    t = np.radians(deg)
+    out = n * np.cos(t) + np.cross(a, n) * np.sin(t)
+    return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
+
+
+def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None) -> float:
+    """Pooled composite PSNR of ``relit`` (scene, cameras, truths, source, maps) relit with
+    ``exact`` + prior ``none`` at supersampling ``k``, the maps perturbed as ``perturb`` says
+    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed; with
+    ``capture`` (a scene) the normals refined by the capture's shading (`relight.refine`)."""
+    import relight
+
+    scene, cams, truths, src, maps = relit
+    if capture is not None:
+        maps = [src.maps(c, k, "none", capture=capture) for c in cams]
+    pairs = []
+    for cam, truth, m in zip(cams, truths, maps, strict=True):
+        m = dict(m)
+        if perturb == "depth":
+            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
+        elif perturb == "normal":
+            m["normal"] = turn(m["normal"], 10.0)
+        m["visibility"] = src.visibility(cam, k, m, scene.light.position)
+        o, d = cam.rays(k, dtype=np.float32)
+        out = relight.relight(scene, o, d, method="exact", prior="none", supersample=k, **m)
+        pairs.append((truth, out["composite"]))
+    return pooled_psnr(pairs, "composite")
