@@ -1,7 +1,7 @@
 """The reports in a real browser: Debian's chromium through playwright (no browser download).
 
 Two fresh reports, opened via file:// in a 1300x800 window: the matrix's (the tiny
-configuration of test_validation_thresholds.py: 32x32, six cells, a 10 s NeRF, run here with
+configuration of tests/tiny_matrix.py: 32x32, six cells, a 10 s NeRF, run here with
 ``python -m validation``) and the scorer's (``python -m reference render`` of two 32x32
 views as the truth, ``python -m relight --method approx`` as the prediction). For each page:
 every <img> has loaded (naturalWidth > 0), the browser logged no console error or page error,
@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_validation_thresholds import CONFIG
+from tiny_matrix import CONFIG
 
 from core.cameras import Camera, look_at, write_cameras
 
@@ -260,6 +260,7 @@ def test_benchmark_report_in_the_browser(browser, benchmark_report):
     assert width <= VIEWPORT["width"] and not wide, (width, wide)
 
 
+@pytest.mark.slow
 def test_the_checks_catch_a_broken_page(browser, tmp_path):
     """Negative twin: a missing image and a script error are both reported."""
     (tmp_path / "ok.png").write_bytes(subprocess.run(
@@ -279,6 +280,7 @@ def test_the_checks_catch_a_broken_page(browser, tmp_path):
     assert first_screen_pictures(page) == ["ok.png"]  # only the image that loaded
 
 
+@pytest.mark.slow
 def test_the_checks_catch_an_overflowing_page(browser, tmp_path):
     """Negative twin of the width check: a 2000 px wide element is caught, both by the
     page's scroll width and by its right edge; the same page without it passes."""
