@@ -5,6 +5,7 @@
     python -m benchmarks.nerf --steps 3000          # a fixed step count (budget = cap)
     python -m benchmarks.nerf --ckpt M.pt           # score an existing checkpoint only
     python -m benchmarks.nerf --sweep               # + grid resolution x feature width sweep
+    python -m benchmarks.nerf --compare-step BASE   # training step: this tree vs BASE's
 
 The dataset is ``python -m reference dataset --scene benchmarks/nerf_scene.toml --views 60
 --res 100`` (a scene the NeRF was not tuned on), cached under ``.cache/benchmarks/nerf``.
@@ -22,11 +23,14 @@ Training reads the RGBA PNGs and the label PNGs (and the depth EXRs only with
 - render seconds of one 800 x 800 view (a test camera at 8x; `nerf.render_camera` with its
   default normals, so the numba kernel of `nerf.geometry_march`, colour included).
 Times are wall clock on whatever else the machine is doing: quote the load average with them.
+``--compare-step BASE_TREE``: the priors recipe's training step here and in another checkout,
+side by side (`compare_step`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -42,6 +46,7 @@ import nerf
 from core.cameras import load_cameras
 from core.imageio import read_exr
 from core.scene import load_scene
+from nerf.config import PRIORS
 from nerf.metrics import depth_error, psnr_display
 from nerf.normals import normals_at
 
@@ -148,6 +153,114 @@ def report(r: dict) -> None:
         print(f"| {m} | {b} | {cells[0]} | {cells[1]} |")
 
 
+STEP_SCRIPT = r"""
+import importlib, json, sys, time
+import torch
+from nerf.checkpoint import load_checkpoint
+from nerf.config import PRIORS, NerfConfig
+from nerf.data import load_dataset
+
+T = importlib.import_module("nerf.train")  # the module (nerf.train is also the function)
+ckpt, data_dir, steps, warm, seed = sys.argv[1], sys.argv[2], *map(int, sys.argv[3:6])
+threads = T.set_threads()
+field = load_checkpoint(ckpt, "cpu").train()
+config = field.config = NerfConfig.from_dict(field.config.to_dict() | PRIORS)
+data = load_dataset(data_dir, box=config.box, margin=config.margin,
+                    near_fraction=config.near_fraction)
+labels = bool(config.labels and data.has_labels and config.label_weight > 0
+              and field.has_labels)
+pix = T._pixels(data, torch.device("cpu"), labels, False)
+n_pix = pix["o"].shape[0]
+new = hasattr(T, "train_step")
+opt = T.make_optimizer(field, config, True) if new else T.make_optimizer(field, config)
+gen = torch.Generator().manual_seed(seed)
+
+
+def old_step(idx, offset):  # the loop body of a nerf/train.py without train_step
+    out = T.render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
+                        distortion_loss=config.distortion_weight > 0, labels=labels,
+                        t_stop=config.train_t_stop, view_residual=config.view_weight > 0,
+                        tv=(config.tv_density > 0, config.tv_features > 0))
+    loss = torch.mean((T.srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
+    loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
+    loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["alpha"][idx]) ** 2)
+    if labels:
+        probs = out["label_probs"]
+        p_true = probs.gather(1, pix["labels"][idx, None])[:, 0] / probs.sum(-1).clamp(
+            min=T.LABEL_EPS)
+        loss = loss - config.label_weight * torch.log(p_true.clamp(min=T.LABEL_EPS)).mean()
+    loss = loss + config.distortion_weight * out["distortion"].mean()
+    loss = loss + config.tv_density * out["tv_density"]
+    loss = loss + config.view_weight * out["view_residual"].mean()
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return out["n_samples"]
+
+
+n_rays, times, samples = config.batch_rays, [], []
+for i in range(warm + steps):
+    t0 = time.perf_counter()
+    for g in opt.param_groups:
+        g["lr"] = g["base"] * config.lr_decay ** 0.5
+    idx = torch.randint(0, n_pix, (n_rays,), generator=gen)
+    offset = torch.rand(n_rays, generator=gen)
+    if new:
+        n_s = T.train_step(field, opt, pix, idx, offset, config, labels=labels, depth=False,
+                           fused=True)[1]
+    else:
+        n_s = old_step(idx, offset)
+    n_rays = int(min(max(config.batch_samples / (max(n_s, 1) / n_rays),
+                         config.min_batch_rays), config.batch_rays))
+    if (i + 1) % config.occ_every == 0:
+        field.update_occupancy()
+    if i >= warm:
+        times.append(time.perf_counter() - t0)
+        samples.append(n_s)
+print(json.dumps({"times": times, "samples": samples, "threads": threads, "fused": new}))
+"""
+
+
+def compare_step(base: Path, data_dir: Path, ckpt: Path, steps: int, repeats: int,
+                 warm: int = 20) -> dict:
+    """Per-step seconds of the priors recipe's (`nerf.config.PRIORS`) training step in this
+    tree and in ``base`` (e.g. ``git worktree add /tmp/nbase HEAD``): from the checkpoint
+    ``ckpt`` (final resolution), each tree's step (march, forward, loss, backward, optimizer,
+    the occupancy update every ``occ_every`` steps) runs ``steps`` times after ``warm``, in a
+    fresh process per tree and repeat, the trees alternating, one seed (so the same first
+    batch). A tree without `nerf.train.train_step` runs `STEP_SCRIPT`'s copy of the loop body
+    it had. Returns {tree: {"times": [...], "samples": [...], "median_ms": [per repeat]}}."""
+    trees = {"base": Path(base).resolve(), "new": ROOT}
+    res = {k: {"times": [], "samples": [], "median_ms": []} for k in trees}
+    for _ in range(repeats):
+        for name, tree in trees.items():
+            env = os.environ | {"PYTHONPATH": str(tree)}
+            r = subprocess.run([sys.executable, "-c", STEP_SCRIPT, str(ckpt), str(data_dir),
+                                str(steps), str(warm), "0"], cwd=tree, env=env, check=True,
+                               stdout=subprocess.PIPE, text=True)
+            got = json.loads(r.stdout.strip().splitlines()[-1])
+            res[name]["times"] += got["times"]
+            res[name]["samples"] += got["samples"]
+            res[name]["median_ms"].append(1e3 * float(np.median(got["times"])))
+    return res
+
+
+def report_compare(res: dict, load: tuple[float, float]) -> None:
+    print(f"\ntraining step, priors recipe (load average {load[0]:.2f} before, "
+          f"{load[1]:.2f} after)")
+    print("\n| tree | steps | samples / step | min ms | median ms | median ms per repeat |")
+    print("|---|--:|--:|--:|--:|---|")
+    stat = {}
+    for name, r in res.items():
+        t = 1e3 * np.asarray(r["times"])
+        stat[name] = (float(t.min()), float(np.median(t)))
+        reps = ", ".join(f"{m:.1f}" for m in r["median_ms"])
+        print(f"| {name} | {len(t)} | {np.mean(r['samples']):.0f} | {stat[name][0]:.2f} | "
+              f"{stat[name][1]:.2f} | {reps} |")
+    print(f"\nspeed-up (base / new): min {stat['base'][0] / stat['new'][0]:.2f}x, "
+          f"median {stat['base'][1] / stat['new'][1]:.2f}x")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, help="dataset folder (default: the benchmark scene)")
@@ -160,9 +273,25 @@ def main(argv=None) -> int:
     ap.add_argument("--sweep", action="store_true", help="also sweep grid size x features")
     ap.add_argument("--sweep-budget-s", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=ROOT / ".cache" / "benchmarks" / "nerf")
+    ap.add_argument("--compare-step", type=Path, metavar="BASE_TREE",
+                    help="time the priors training step here and in BASE_TREE, side by side")
+    ap.add_argument("--compare-steps", type=int, default=200, help="timed steps per run")
+    ap.add_argument("--compare-repeats", type=int, default=3, help="runs per tree")
     args = ap.parse_args(argv)
     data_dir = args.data or dataset(60, 100)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.compare_step is not None:
+        ckpt = args.ckpt
+        if ckpt is None:
+            ckpt = args.out / "compare_state.pt"
+            nerf.train(data_dir, ckpt, budget_s=None, steps=1000, seed=0, progress=False,
+                       config=PRIORS)
+        load0 = os.getloadavg()[0]
+        res = compare_step(args.compare_step, data_dir, ckpt, args.compare_steps,
+                           args.compare_repeats)
+        print(f"dataset: {data_dir}; state: {ckpt}")
+        report_compare(res, (load0, os.getloadavg()[0]))
+        return 0
     print(f"dataset: {data_dir}; load average {os.getloadavg()[0]:.2f} at the start")
     ckpt = args.ckpt
     curve = None

@@ -6,7 +6,8 @@
     >>> grid = nerf.density_grid(field)   # nerf.visibility.DensityGrid: sigma, lo, voxel
 
 Dense density + feature grids (coarse to fine), a tiny view-dependent colour head and
-occupancy-based empty-space skipping, trained in pure torch. ``render_camera(field, camera,
+occupancy-based empty-space skipping, trained in torch (on the CPU through the fused numba
+kernels of `nerf.fused`). ``render_camera(field, camera,
 k)`` returns maps at sub-sample resolution (h*k, w*k): the same as rendering
 ``camera.scaled(k)``; with the default normals it marches in one numba kernel
 (`nerf.geometry_march`, colour and labels included).

@@ -21,7 +21,8 @@ them about the scene's shapes (evidence: ``python -m benchmarks.nerf_relight``, 
 - ``tv_density`` = 1e-4: the total variation of the raw density where the batch samples, a
   minimal-surface prior against the bumps a textureless plane leaves.
 
-They stay opt in: a step with the cut does about 3x the work. Figures: docs/decisions.md.
+A torch step with them does about 3x the work (docs/decisions.md); `nerf.fused`'s CPU step
+takes a third of its time (``python -m benchmarks.nerf --compare-step BASE_TREE``).
 """
 
 from __future__ import annotations

@@ -141,13 +141,33 @@ class RadianceField(nn.Module):
         interpolated features: one gather serves both)."""
         corner = self.features[idx]
         f = (corner * w[..., None]).sum(1)
+        rgb, *rest = self.shade(f, dirs, labels=labels, view=view)
+        return (rgb, cell_tv(corner) if tv else f[:0, 0], *rest)
+
+    def shade(self, f: Tensor, dirs: Tensor, labels: bool = False,
+              view: bool = False) -> tuple[Tensor, ...]:
+        """The heads on interpolated features ``f`` [S, F] along ``dirs`` [S, 3]: linear
+        radiance [S, 3], with ``labels`` the object probabilities [S, n_labels - 1], with
+        ``view`` last the `view_residual` [S]. With ``view`` the first layer is split: the
+        features' and the SH degree-0 part (the view-independent colour's input) once, the
+        view part added (the same values as `view_residual`'s, to float rounding)."""
         sh = sh_encode(dirs, self.config.sh_degree)
-        rgb = F.softplus(self.head(torch.cat([f, sh], -1)))
-        out = [rgb, cell_tv(corner) if tv else f[:0, 0]]
-        if labels:
-            out.append(torch.softmax(self.label_head(f), -1))
         if view:
-            out.append(self.view_residual(f, sh, rgb))
+            lin1, lin2 = self.head[0], self.head[2]
+            nf = f.shape[1]
+            h0 = F.linear(f, lin1.weight[:, :nf], lin1.bias) + sh[:, :1] * lin1.weight[:, nf]
+            h = h0 + F.linear(sh[:, 1:], lin1.weight[:, nf + 1:])
+            rgb = F.softplus(lin2(torch.relu(h)))
+            rgb0 = F.softplus(lin2(torch.relu(h0)))
+        else:
+            rgb = F.softplus(self.head(torch.cat([f, sh], -1)))
+        out = [rgb]
+        if labels:
+            logits = self.label_head(f)  # softmax by hand: torch's is slow over 2 ids
+            e = torch.exp(logits - logits.amax(-1, keepdim=True))
+            out.append(e / e.sum(-1, keepdim=True))
+        if view:
+            out.append((rgb - rgb0).abs().sum(-1))
         return tuple(out)
 
     # -- occupancy and coarse-to-fine ------------------------------------------------------
@@ -165,8 +185,13 @@ class RadianceField(nn.Module):
         """Fine and dilated coarse occupancy grids for ``threshold`` (default
         ``config.occ_threshold``) on the largest one-step opacity of each cell's corners;
         the coarse grid groups ``block`` cells per axis (the march reads ``occ_block``)."""
-        raw = self.density.detach().view(1, 1, *self.shape)
-        corner_max = F.max_pool3d(raw, 2, stride=1)[0, 0]  # [nx-1, ny-1, nz-1]
+        raw = self.density.detach().view(*self.shape)
+        if raw.device.type == "cpu":  # one numba pass, the same values
+            from nerf.fused import corner_max as cell_max
+
+            corner_max = cell_max(raw)  # [nx-1, ny-1, nz-1]
+        else:
+            corner_max = F.max_pool3d(raw[None, None], 2, stride=1)[0, 0]
         alpha = -torch.expm1(-activate(corner_max + self.shift) * self.config.step_ratio)
         # never prune everything: below the threshold as a whole, keep the denser half
         thr = threshold if threshold is not None else self.config.occ_threshold

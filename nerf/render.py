@@ -33,7 +33,7 @@ import torch
 from torch import Tensor
 
 from core.cameras import Camera
-from nerf.field import RadianceField
+from nerf.field import RadianceField, activate
 from nerf.inference import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
@@ -114,6 +114,50 @@ def render_rays(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3],
         out["distortion"] = distortion(w, s.t, s.delta, s.ray_idx, n)
     if normals:
         out["normal"] = _normals(field, uh.detach(), wh.detach(), ri, n, fg)
+    return out
+
+
+def render_rays_fused(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] CPU
+                      *, sink, offset: Tensor | None = None, distortion_loss: bool = False,
+                      labels: bool = False, t_stop: float = 0.0, view_residual: bool = False,
+                      tv: tuple[bool, bool] = (True, True)) -> dict[str, Tensor]:
+    """`render_rays`' training outputs through the fused kernels of `nerf.fused` (CPU): the
+    same samples, values to float rounding (`nerf.fused.composite` sums each ray's optical
+    depth in float64 directly, not a packed cumsum). The grids' gradients go to ``sink``
+    (`nerf.fused.RowGrads` of ``field.density`` and ``field.features``), not to ``.grad``;
+    the heads' go to their ``.grad`` as usual. Outputs of `render_rays` (no normals)."""
+    from nerf.fused import composite, grid_gather, shade
+
+    n = rays_o.shape[0]
+    if t_stop > 0:
+        from nerf.train_march import march_visible
+
+        s = march_visible(field, rays_o, rays_d, offset=offset, t_stop=t_stop)
+    else:
+        s = march(field, rays_o, rays_d, offset=offset)
+    raw, f, tv_density, tv_features = grid_gather(field.density, field.features, field.shape,
+                                                  s.u, sink, tv=tv)
+    w, opacity, dsum, dist = composite(raw, field.shift, s.delta / field.voxel, s.t, s.delta,
+                                       s.ray_idx, n, distortion=distortion_loss)
+    heavy = torch.nonzero(w.detach() > field.config.weight_threshold)[:, 0]
+    labels = labels and field.has_labels
+    rgb, objects, resid = shade(field, f, w, heavy, s.ray_idx, rays_d, labels=labels,
+                                view=view_residual)
+    if tv[1]:  # over the colour's samples
+        tv_features = tv_features[heavy]
+    fg = opacity > DEPTH_MIN_OPACITY
+    depth = torch.where(fg, dsum / opacity.clamp(min=DEPTH_MIN_OPACITY), torch.zeros_like(dsum))
+    tau = activate(raw + field.shift) * (s.delta / field.voxel)
+    out = {"rgb": rgb, "opacity": opacity, "depth": depth, "n_samples": s.t.numel(),
+           "alpha_sum": -torch.expm1(-tau).sum(),
+           "tv_density": tv_density.mean() if tv_density.numel() else raw.new_zeros(()),
+           "tv_features": tv_features.mean() if tv_features.numel() else raw.new_zeros(())}
+    if labels:
+        out["label_probs"] = torch.cat([(1.0 - opacity).clamp(min=0.0)[:, None], objects], -1)
+    if view_residual:
+        out["view_residual"] = resid
+    if distortion_loss:
+        out["distortion"] = dist
     return out
 
 

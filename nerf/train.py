@@ -18,6 +18,7 @@ sparsity (the per-ray sum of sample opacities), the view-dependent part of the c
 (`nerf.field.RadianceField.view_residual`), the mip-NeRF 360 distortion loss; plus
 ``tv_density`` and ``tv_features`` x the total variation of the grids over the sampled cells.
 
+A step (`train_step`) runs through `nerf.fused`'s kernels on the CPU (``fused``), else torch's.
 Snapshots (``snapshots``: {seconds: path}): from this one run, the model a run capped at that
 budget would have saved (both take the same steps until the cap), so one run gives a whole
 budget sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give
@@ -43,7 +44,7 @@ from nerf.config import NerfConfig
 from nerf.data import Dataset, load_dataset
 from nerf.field import RadianceField
 from nerf.metrics import psnr_display
-from nerf.render import render_flat, render_rays
+from nerf.render import render_flat, render_rays, render_rays_fused
 
 LABEL_EPS = 1e-6  # floor of the probability in the label cross-entropy
 
@@ -84,17 +85,74 @@ def level_res(config: NerfConfig, level: int) -> int:
     return int(round((config.res - 1) / down)) + 1
 
 
-def make_optimizer(field: RadianceField, config: NerfConfig) -> torch.optim.Optimizer:
-    groups = [{"params": [field.density], "lr": config.lr_density, "base": config.lr_density},
-              {"params": [field.features], "lr": config.lr_features,
-               "base": config.lr_features},
-              {"params": list(field.head.parameters()), "lr": config.lr_head,
-               "base": config.lr_head}]
+def make_optimizer(field: RadianceField, config: NerfConfig, fused: bool = False):
+    """Adam over the field: torch's on every parameter, or (``fused``, CPU) `nerf.fused`'s
+    `GridAdam` on the grids (the rows a step sampled) chained with torch's on the heads.
+    Groups in order density, features, head, label head, each with its ``base`` lr."""
+    grids = [{"params": [field.density], "lr": config.lr_density, "base": config.lr_density},
+             {"params": [field.features], "lr": config.lr_features,
+              "base": config.lr_features}]
+    heads = [{"params": list(field.head.parameters()), "lr": config.lr_head,
+              "base": config.lr_head}]
     if field.label_head is not None:
-        groups.append({"params": list(field.label_head.parameters()), "lr": config.lr_head,
-                       "base": config.lr_head})
+        heads.append({"params": list(field.label_head.parameters()), "lr": config.lr_head,
+                      "base": config.lr_head})
     kw = {"fused": True} if field.lo.device.type in ("cpu", "cuda") else {}
-    return torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15 if kw else 1e-8, **kw)
+    eps = 1e-15 if kw else 1e-8
+    if fused:
+        from nerf.fused import ChainedOptimizer, GridAdam
+
+        grid = GridAdam(field.density, field.features, (config.lr_density, config.lr_features),
+                        betas=(0.9, 0.99), eps=eps)
+        return ChainedOptimizer(grid, torch.optim.Adam(heads, betas=(0.9, 0.99), eps=eps,
+                                                       **kw))
+    return torch.optim.Adam(grids + heads, betas=(0.9, 0.99), eps=eps, **kw)
+
+
+def train_step(field: RadianceField, opt, pix: dict[str, Tensor], idx: Tensor,
+               offset: Tensor, config: NerfConfig, *, labels: bool, depth: bool,
+               fused: bool) -> tuple[Tensor, int]:
+    """One optimisation step on the pixels ``idx`` [N] of ``pix`` (`_pixels`) with per-ray
+    sample offsets ``offset`` [N]: render, the loss of the module docstring, backward, the
+    optimizer's step. ``fused``: `nerf.render.render_rays_fused` with ``opt`` from
+    `make_optimizer` (fused), else `nerf.render.render_rays`. Returns the loss (a 0-d
+    tensor) and the batch's sample count."""
+    n_rays = idx.shape[0]
+    kw = {"offset": offset, "distortion_loss": config.distortion_weight > 0, "labels": labels,
+          "t_stop": config.train_t_stop, "view_residual": config.view_weight > 0,
+          "tv": (config.tv_density > 0, config.tv_features > 0)}
+    if fused:
+        out = render_rays_fused(field, pix["o"][idx], pix["d"][idx],
+                                sink=opt.optimizers[0].sink, **kw)
+    else:
+        out = render_rays(field, pix["o"][idx], pix["d"][idx], **kw)
+    loss = torch.mean((srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
+    if config.linear_weight:
+        loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
+    if config.mask_weight:
+        loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["alpha"][idx]) ** 2)
+    if labels:
+        probs = out["label_probs"]
+        p_true = probs.gather(1, pix["labels"][idx, None])[:, 0] / probs.sum(-1).clamp(
+            min=LABEL_EPS)
+        loss = loss - config.label_weight * torch.log(p_true.clamp(min=LABEL_EPS)).mean()
+    if depth:
+        loss = loss + config.depth_weight * depth_loss(out["depth"], pix["depth"][idx],
+                                                       config.depth_huber)
+    if config.distortion_weight:
+        loss = loss + config.distortion_weight * out["distortion"].mean()
+    if config.tv_density:
+        loss = loss + config.tv_density * out["tv_density"]
+    if config.tv_features:
+        loss = loss + config.tv_features * out["tv_features"]
+    if config.view_weight:
+        loss = loss + config.view_weight * out["view_residual"].mean()
+    if config.sparsity_weight:
+        loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss.detach(), out["n_samples"]
 
 
 def evaluate(field: RadianceField, data: Dataset, n_views: int) -> float:
@@ -164,7 +222,8 @@ def _snapshot_plan(snapshots, steps: int) -> list[tuple[float, Path]]:
 def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None = 180.0,
           steps: int | None = None, depth_weight: float | None = None, seed: int = 0,
           config: NerfConfig | dict | None = None, progress: bool = True,
-          snapshots: Mapping[float, str | Path] | None = None) -> dict:
+          snapshots: Mapping[float, str | Path] | None = None,
+          fused: bool | None = None) -> dict:
     """Train on the dataset in ``data_dir`` and write the checkpoint ``out_path``.
 
     ``steps``: a fixed step count (overrides ``config.steps``; None: the config's, where 0
@@ -182,6 +241,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
     plan = _snapshot_plan(snapshots, config.steps)
     threads = set_threads()
     device = best_device()
+    fused = device.type == "cpu" if fused is None else bool(fused)
     use_depth = config.depth_weight > 0
     data = load_dataset(data_dir, depth=use_depth, box=config.box, margin=config.margin,
                         near_fraction=config.near_fraction)
@@ -194,7 +254,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
     n_pix = pix["o"].shape[0]
     field = RadianceField(data.bounds, config, res=level_res(config, 0),
                           n_labels=n_labels).to(device)
-    opt = make_optimizer(field, config)
+    opt = make_optimizer(field, config, fused)
     level, curve, step = 0, [], 0
     next_eval = 1
     bar = tqdm(total=100, disable=not progress, desc="nerf train", unit="%")
@@ -236,43 +296,15 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         while level < config.coarse_levels and p >= config.upsample_at[level]:
             level += 1
             field.upsample(level_res(config, level))
-            opt = make_optimizer(field, config)
+            opt = make_optimizer(field, config, fused)
         for g in opt.param_groups:
             g["lr"] = g["base"] * config.lr_decay ** p
         idx = torch.randint(0, n_pix, (n_rays,), generator=gen, device=device)
         offset = torch.rand(n_rays, generator=gen, device=device)
-        out = render_rays(field, pix["o"][idx], pix["d"][idx], offset=offset,
-                          distortion_loss=config.distortion_weight > 0, labels=use_labels,
-                          t_stop=config.train_t_stop, view_residual=config.view_weight > 0,
-                          tv=(config.tv_density > 0, config.tv_features > 0))
-        loss = torch.mean((srgb_torch(out["rgb"]) - pix["display"][idx]) ** 2)
-        if config.linear_weight:
-            loss = loss + config.linear_weight * torch.mean((out["rgb"] - pix["rgb"][idx]) ** 2)
-        if config.mask_weight:
-            loss = loss + config.mask_weight * torch.mean((out["opacity"] - pix["alpha"][idx]) ** 2)
-        if use_labels:
-            probs = out["label_probs"]
-            p_true = probs.gather(1, pix["labels"][idx, None])[:, 0] / probs.sum(-1).clamp(
-                min=LABEL_EPS)
-            loss = loss - config.label_weight * torch.log(p_true.clamp(min=LABEL_EPS)).mean()
-        if use_depth:
-            loss = loss + config.depth_weight * depth_loss(out["depth"], pix["depth"][idx],
-                                                           config.depth_huber)
-        if config.distortion_weight:
-            loss = loss + config.distortion_weight * out["distortion"].mean()
-        if config.tv_density:
-            loss = loss + config.tv_density * out["tv_density"]
-        if config.tv_features:
-            loss = loss + config.tv_features * out["tv_features"]
-        if config.view_weight:
-            loss = loss + config.view_weight * out["view_residual"].mean()
-        if config.sparsity_weight:
-            loss = loss + config.sparsity_weight * out["alpha_sum"] / n_rays
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        loss, n_samples = train_step(field, opt, pix, idx, offset, config, labels=use_labels,
+                                     depth=use_depth, fused=fused)
         step += 1
-        spr = max(out["n_samples"], 1) / n_rays  # samples per ray: size the next batch
+        spr = max(n_samples, 1) / n_rays  # samples per ray: size the next batch
         n_rays = int(min(max(config.batch_samples / spr, config.min_batch_rays),
                          config.batch_rays))
         pruning = level > 0 if config.coarse_levels else step >= config.occ_warmup

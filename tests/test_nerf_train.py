@@ -170,18 +170,21 @@ def test_train_rejects_a_bad_budget_and_no_schedule(tmp_path):
 
 
 def _step_clock(monkeypatch):
-    """nerf.train's clock reads one second per training step (render_rays calls), nothing
-    else: where a time budget cuts a run no longer depends on the machine."""
+    """nerf.train's clock reads one second per training step (render_rays or
+    render_rays_fused calls), nothing else: where a time budget cuts a run no longer depends
+    on the machine."""
     import importlib
 
     nt = importlib.import_module("nerf.train")  # the module (nerf.train is the function)
     ticks = [0]
-    real = nt.render_rays
 
-    def counted(*a, **kw):
-        ticks[0] += 1
-        return real(*a, **kw)
-    monkeypatch.setattr(nt, "render_rays", counted)
+    def counted(real):
+        def call(*a, **kw):
+            ticks[0] += 1
+            return real(*a, **kw)
+        return call
+    for name in ("render_rays", "render_rays_fused"):
+        monkeypatch.setattr(nt, name, counted(getattr(nt, name)))
     monkeypatch.setattr(nt.time, "perf_counter", lambda: float(ticks[0]))
 
 
