@@ -5,8 +5,8 @@
 1. the benchmark (`reference.benchmark`) of a scene nobody tuned on (default
    benchmarks/hidden_scene.toml, the quick preset's 3 lights x 2 colours, 60 training and 8
    evaluation views at 100 px), written once into ``--bench``;
-2. per seed, a NeRF trained on ``BENCH/train`` alone (RGBA + labels; ``--config``, default
-   the recipe of nerf/priors.toml), the scene recovered from it (``relight fit``, the
+2. per seed, a NeRF trained on ``BENCH/train`` alone (RGBA + labels; the default recipe, or
+   ``--config``), the scene recovered from it (``relight fit``, the
    capture light's intensity given, as transforms_train.json states it), and each condition
    of conditions.json relit from the NeRF's own geometry (``exact``, prior ``none``) with the
    recovered specular and shininess and the condition's light, ambient and albedos;
@@ -216,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=5000)
     p.add_argument("--budget-s", type=float, default=3600.0, help="a cap on each training")
-    p.add_argument("--config", default="nerf/priors.toml", help="NeRF config ('' for none)")
+    p.add_argument("--config", default="", help="a NeRF config file (default: none, the "
+                   "default recipe)")
     p.add_argument("--erode", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
     p.add_argument("--markdown", metavar="PAGE", help="write the results page here")

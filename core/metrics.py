@@ -8,11 +8,12 @@
 It is scikit-image's `peak_signal_noise_ratio` on float64 images, 10 log10(data_range**2 /
 mse) with the mean taken in float64, to the last bit or two: the logarithm is ``math.log10``
 (the matrix's metrics have always used it, so they stay bit-identical), where scikit-image
-takes numpy's, which rounds differently in a few percent of inputs (by 1-2 ulp). Inputs are converted to float64 before they are subtracted. ``data_range``
-is keyword-only and required, as scikit-image requires it for float images: the PSNR of
-display values (sRGB-encoded, clipped to [0, 1]; ``docs/DESIGN.md``, Metrics) takes 1, and a
-PSNR taken with the wrong range is off by 20 log10 of the ratio without any other sign, so
-there is no default. Missing, non-finite or non-positive, it is a ValueError naming it.
+takes numpy's, which rounds differently in a few percent of inputs (by 1-2 ulp). Inputs
+are converted to float64 before they are subtracted. ``data_range`` is keyword-only and
+required, as scikit-image requires it for float images: the PSNR of display values
+(sRGB-encoded, clipped to [0, 1]; ``docs/DESIGN.md``, Metrics) takes 1, and a PSNR taken
+with the wrong range is off by 20 log10 of the ratio without any other sign, so there is
+no default. Missing, non-finite or non-positive, it is a ValueError naming it.
 Equal images give inf; no pixels (an empty mask, ``n = 0``) give NaN.
 
 It lives in core, the ground floor, so that every package shares it without importing

@@ -9,9 +9,9 @@ score worse on held-out views for the same seconds: the images do not constrain 
 
 Inputs: the RGBA PNGs (colour, alpha), label PNGs when present; depth maps if ``depth_weight`` > 0.
 
-Three generic priors, opt in together as `PRIORS` (``--config nerf/priors.toml``), nothing in
-them about the scene's shapes (evidence: ``python -m benchmarks.nerf_relight``, prior
-``none``, tuned on ``benchmarks/nerf_scene.toml`` only):
+Three generic priors, on by default (`PRIORS`; `PLAIN` turns them off, ``--config
+nerf/plain.toml``), nothing in them about the scene's shapes (evidence: ``python -m
+benchmarks.nerf_relight``, prior ``none``, tuned on ``benchmarks/nerf_scene.toml`` only):
 
 - ``train_t_stop`` = 1e-4: samples behind the point where a ray's transmittance falls below
   it are dropped before the differentiable pass (`nerf.train_march`), so a step's sample
@@ -21,8 +21,9 @@ them about the scene's shapes (evidence: ``python -m benchmarks.nerf_relight``, 
 - ``tv_density`` = 1e-4: the total variation of the raw density where the batch samples, a
   minimal-surface prior against the bumps a textureless plane leaves.
 
-A torch step with them does about 3x the work (docs/decisions.md); `nerf.fused`'s CPU step
-takes a third of its time (``python -m benchmarks.nerf --compare-step BASE_TREE``).
+A torch step with them does about 3x the work of one without; `nerf.fused`'s CPU step takes
+a third of its time (``python -m benchmarks.nerf --compare-step BASE_TREE``), which makes
+them affordable by default.
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ import numbers
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-# The three priors of the module docstring, opt in: ``NerfConfig.from_dict(PRIORS)``, or
-# ``python -m nerf train --config nerf/priors.toml`` (the same values).
+# The three priors of the module docstring: the defaults (``nerf/priors.toml`` names them
+# explicitly); `PLAIN` (``--config nerf/plain.toml``) is the recipe without them.
 PRIORS = {"train_t_stop": 1e-4, "view_weight": 0.03, "tv_density": 1e-4}
+PLAIN = {"train_t_stop": 0.0, "view_weight": 0.0, "tv_density": 0.0}
 
 
 class ConfigError(ValueError):
@@ -66,7 +68,7 @@ class NerfConfig:
     occ_warmup: int = 200           # without coarse levels: no pruning before this step
                                     # (with them, pruning starts at the first upsampling)
     weight_threshold: float = 1e-5  # samples lighter than this get no colour evaluation
-    train_t_stop: float = 0.0       # training: drop samples behind a transmittance this low
+    train_t_stop: float = 1e-4      # training: drop samples behind a transmittance this low
                                     # (0: march whole rays; module doc)
     mask_weight: float = 0.1        # weight of the opacity-vs-PNG-alpha loss (the alpha a
                                     # capture gives: Blender's coverage)
@@ -78,11 +80,11 @@ class NerfConfig:
     label_hidden: int = 32          # width of the label head's hidden layer
     depth_huber: float = 0.02       # Huber transition (world units): L2 below, L1 above
     distortion_weight: float = 0.01 # weight of the mip-NeRF 360 distortion loss
-    tv_density: float = 0.0         # weight of the raw density TV (sampled cells): a
+    tv_density: float = 1e-4        # weight of the raw density TV (sampled cells): a
                                     # smoothness prior (module doc)
     tv_features: float = 0.0        # weight of the features TV (sampled cells)
     sparsity_weight: float = 0.0    # weight of the per-ray sum of sample opacities
-    view_weight: float = 0.0        # weight of the per-ray composited |colour - its view-
+    view_weight: float = 0.03       # weight of the per-ray composited |colour - its view-
                                     # independent part| (L1: view dependence only where needed)
     linear_weight: float = 0.1      # weight of the linear-radiance MSE beside the display one
     margin: float = 0.02            # camera box: half side = largest camera distance x (1 + margin)

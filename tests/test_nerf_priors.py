@@ -64,15 +64,16 @@ def test_bad_prior_weights_are_refused_naming_the_field():
             NerfConfig.from_dict({key: bad})
 
 
-def test_the_priors_file_is_the_priors_constant_and_off_is_the_default():
+def test_the_priors_are_the_default_and_the_files_name_both_recipes():
     from pathlib import Path
 
     from core.tomlfile import read_toml
-    from nerf.config import PRIORS
+    from nerf.config import PLAIN, PRIORS
 
-    path = Path(__file__).resolve().parent.parent / "nerf" / "priors.toml"
-    assert read_toml(path, what="config", error=ValueError) == PRIORS
+    root = Path(__file__).resolve().parent.parent / "nerf"
+    assert read_toml(root / "priors.toml", what="config", error=ValueError) == PRIORS
+    assert read_toml(root / "plain.toml", what="config", error=ValueError) == PLAIN
     default = NerfConfig()
-    assert all(getattr(default, k) == 0 for k in PRIORS)  # opt in
-    on = NerfConfig.from_dict(PRIORS)
-    assert all(getattr(on, k) == v for k, v in PRIORS.items())
+    assert all(getattr(default, k) == v for k, v in PRIORS.items())  # on by default
+    off = NerfConfig.from_dict(PLAIN)
+    assert all(getattr(off, k) == 0 for k in PLAIN) and set(PLAIN) == set(PRIORS)

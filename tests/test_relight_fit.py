@@ -20,6 +20,7 @@ import pytest
 from core.cameras import DEFAULT_ANGLE_X, Camera, hemisphere_views, look_at
 from core.imageio import srgb_encode
 from core.scene import Scene, load_scene
+from nerf.config import PLAIN
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = "import sys; from relight.fit.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -253,7 +254,8 @@ NERF_STEPS = 400
 
 @pytest.fixture(scope="module")
 def nerf_rgba(tmp_path_factory) -> tuple[Path, Path]:
-    """(dataset, checkpoint): 24 views at 64 px of TRUTH, a 64^3 NeRF trained 400 steps."""
+    """(dataset, checkpoint): 24 views at 64 px of TRUTH, a 64^3 NeRF trained 400 steps
+    without the priors (`nerf.config.PLAIN`: the recipe the fit's floors were set on)."""
     import nerf
     from reference.dataset import write_dataset
 
@@ -262,7 +264,7 @@ def nerf_rgba(tmp_path_factory) -> tuple[Path, Path]:
     for p in (root / "data").glob("*/*_depth.exr"):
         p.unlink()  # not a training input (depth weight 0); gone, so nothing can read it
     st = nerf.train(root / "data", root / "m.pt", budget_s=None, steps=NERF_STEPS,
-                    progress=False, config={"res": 64})
+                    progress=False, config={"res": 64, **PLAIN})
     assert st["inputs"] == {"rgba": True, "depth": False, "labels": True}, st["inputs"]
     return root / "data", root / "m.pt"
 

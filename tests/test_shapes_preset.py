@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_validation_pipeline import FakeBackend, fake_config
+from fake_pipeline import FakeBackend, fake_config
 
 from core.conditions import recolour, resolve
 from core.scene import load_scene
+from nerf.config import NerfConfig
 from validation import multi, scope
 from validation.config import ConfigError, config_from_dict, load_preset
 from validation.objects import materials, regions
@@ -52,7 +53,8 @@ def test_shapes_preset_lists_both_scenes_and_keeps_old_keys():
     assert [n for n, _ in subs] == ["two_spheres", "torus"]
     assert all(not c.scenes and c.scene.endswith(f"{n}.toml") for n, c in subs)
     priors = tomllib.loads((ROOT / "nerf" / "priors.toml").read_text())
-    assert dict(cfg.training.nerf) == priors  # the NeRF's priors, as nerf/priors.toml has them
+    assert dict(cfg.training.nerf) == {}  # the default recipe, named by nothing, not copied
+    assert all(getattr(NerfConfig(), k) == v for k, v in priors.items())  # it has the priors
     assert cfg.training.views == 60
     quick = load_preset("quick").to_dict()  # one-scene configs keep their keys (run keys)
     assert "scenes" not in quick and all("object" not in c for c in quick["colours"])
