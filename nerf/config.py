@@ -21,9 +21,8 @@ benchmarks.nerf_relight``, prior ``none``, tuned on ``benchmarks/nerf_scene.toml
 - ``tv_density`` = 1e-4: the total variation of the raw density where the batch samples, a
   minimal-surface prior against the bumps a textureless plane leaves.
 
-A torch step with them does about 3x the work of one without; `nerf.fused`'s CPU step takes
-a third of its time (``python -m benchmarks.nerf --compare-step BASE_TREE``), which makes
-them affordable by default.
+A torch step with them does 3x the work; `nerf.fused`'s CPU step takes a third of its time
+(``python -m benchmarks.nerf --compare-step BASE_TREE``): affordable by default.
 """
 
 from __future__ import annotations

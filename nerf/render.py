@@ -6,8 +6,7 @@ Outputs per ray:
   (training: the depth loss needs a gradient) the expected termination distance
   sum_i w_i t_i / opacity, and at inference the surface: where the ray's opacity reaches
   ``SURFACE_OPACITY`` (`nerf.volrend.surface_distance`, exact within a sample), the expected
-  distance where it never does. The expected distance of a ray that grazes an object and
-  then meets the ground lies between the two, in the air; the surface is the first one hit;
+  distance where it never does (the expected distance of a grazing ray lies in the air);
 - ``median_depth`` [N] (inference): the same at ``MEDIAN_OPACITY``, 1/2 (nerfstudio's): the
   unbiased edge between what a ray mostly hits and what lies behind it (prior ``shapes``);
 - ``normal`` [N, 3] (on request): unit world normals, 0 where opacity < ``DEPTH_MIN_OPACITY``;

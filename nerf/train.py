@@ -19,9 +19,8 @@ sparsity (the per-ray sum of sample opacities), the view-dependent part of the c
 ``tv_density`` and ``tv_features`` x the total variation of the grids over the sampled cells.
 
 A step (`train_step`) runs through `nerf.fused`'s kernels on the CPU (``fused``), else torch's.
-Snapshots (``snapshots``: {seconds: path}): from this one run, the model a run capped at that
-budget would have saved (both take the same steps until the cap), so one run gives a whole
-budget sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give
+Snapshots (``snapshots``: {seconds: path}): the model a run capped at that budget would have
+saved, so one run gives a whole budget sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give
 identical checkpoints; a time budget follows wall time, and CUDA's ``index_add`` is atomic.
 """
 

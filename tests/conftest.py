@@ -6,7 +6,7 @@ a while by default. With two xdist workers on two cores, each with two threads, 
 subprocesses the tests start, the spinning threads take the cores from the ones with work:
 two concurrent runs of ``test_nerf_geometry_march.py`` and ``test_nerf_visibility.py``
 (numba kernels cached) took 23.3 s of CPU and 41.5 s each, against 2.7 s and 6.1 s with
-``OMP_WAIT_POLICY=PASSIVE`` (load 4 from other jobs). It only changes how a thread waits,
+``OMP_WAIT_POLICY=PASSIVE``, other jobs running beside them. It only changes how a thread waits,
 not what is computed. Set here, before any worker or subprocess loads an OpenMP runtime (they
 inherit it); a value already in the environment wins.
 
