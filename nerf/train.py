@@ -20,8 +20,8 @@ sparsity (the per-ray sum of sample opacities), the view-dependent part of the c
 
 A step (`train_step`) runs through `nerf.fused`'s kernels on the CPU (``fused``), else torch's.
 Snapshots (``snapshots``: {seconds: path}): the model a run capped at that budget would have
-saved, so one run gives a whole budget sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give
-identical checkpoints; a time budget follows wall time, and CUDA's ``index_add`` is atomic.
+saved, so one run gives a whole budget sweep. With a step count (cap not hit) two runs of one
+``seed`` on the same CPU give identical checkpoints; a time budget follows wall time.
 """
 
 from __future__ import annotations
