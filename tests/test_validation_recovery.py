@@ -88,9 +88,9 @@ def test_presets_enable_the_fit_where_measured():
 
     quick, medium, full = (load_preset(n) for n in ("quick", "medium", "full"))
     assert quick.fit.enabled and medium.fit.enabled and not full.fit.enabled
-    # quick: every one of its 48 training views (12 or 24 saw too little of the highlight to
-    # fit the exponent on its 5000-step NeRF); medium: 12 of its 32
-    assert quick.fit.views == 48 and medium.fit.views == 12 and quick.fit.intensity is None
+    # quick: every one of its 64 training views (12 or 24 of 48 saw too little of the
+    # highlight to fit the exponent on its 5000-step NeRF); medium: 12 of its 32
+    assert quick.fit.views == 64 and medium.fit.views == 12 and quick.fit.intensity is None
 
 
 def test_recovered_cases_read_their_sources_geometry():
