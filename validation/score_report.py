@@ -27,6 +27,13 @@ def fmt_db(x: float) -> str:
     return "-" if math.isnan(x) else ("inf" if math.isinf(x) else f"{x:.1f}")
 
 
+def fmt_gain(x: float) -> str:
+    """A gain in dB, signed, to 0.01 (a rounded zero shows as +0.00)."""
+    if math.isnan(x) or math.isinf(x):
+        return fmt_db(x)
+    return f"{x:+.2f}".replace("-0.00", "+0.00")
+
+
 def fmt(x: float) -> str:
     return "-" if math.isnan(x) else f"{x:.4f}"
 
@@ -153,8 +160,7 @@ def _side_by_side(summary: list[dict], aligns: list[str]) -> list[dict]:
                                {"component": s["component"], "region": s["region"], "n": s["n"],
                                 "cells": {}})
         row["cells"][s["align"]] = {"psnr": fmt_db(s["psnr"]), "ssim": fmt(s["ssim"]),
-                                    "gain": "" if s["align"] == "none" else
-                                    ("+" if s["gain_db"] >= 0 else "") + fmt_db(s["gain_db"])}
+                                    "gain": "" if s["align"] == "none" else fmt_gain(s["gain_db"])}
     return [{**r, "cells": [r["cells"].get(a, {"psnr": "-", "ssim": "-", "gain": ""})
                             for a in aligns]} for r in table.values()]
 
@@ -173,7 +179,7 @@ def _per_condition(rows: list[dict], aligns: list[str]) -> list[dict]:
         for a in aligns:
             p = pooled_psnr(per.get(a, []))
             cells.append({"psnr": fmt_db(p), "gain": "" if a == "none" else
-                          ("+" if p - none >= 0 else "") + fmt_db(0.0 if p == none else p - none)})
+                          fmt_gain(0.0 if p == none else p - none)})
         out.append({"condition": cond, "views": len(per["none"]), "cells": cells})
     return [{"component": comp, "rows": out}]
 
@@ -199,7 +205,7 @@ def benchmark_html(res: dict, summary: list[dict], meta: dict) -> str:
         loader=jinja2.FileSystemLoader(Path(__file__).resolve().parent / "templates"),
         autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
     rows = [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
-             "gain_db": fmt_db(r["gain_db"])} for r in res["rows"]]
+             "gain_db": fmt_gain(r["gain_db"])} for r in res["rows"]]
     return env.get_template(BENCH_TEMPLATE).render(
         meta=meta, aligns=aligns, table=_side_by_side(summary, aligns),
         per_condition=_per_condition(res["rows"], aligns), views=_bench_images(res["kept"], aligns),
