@@ -51,12 +51,7 @@ def sh(args: list[str], log: Path) -> float:
 
 
 def conditions(bench: Path) -> list[Condition]:
-    out = []
-    for c in json.loads((bench / "conditions.json").read_text()):
-        out.append(Condition(c["name"], c["light"], c["colour"], tuple(c["light_position"]),
-                             tuple(c["intensity"]), tuple(c["ambient"]),
-                             tuple(sorted((int(k), tuple(v)) for k, v in c["albedo"].items()))))
-    return out
+    return [Condition.from_json(c) for c in json.loads((bench / "conditions.json").read_text())]
 
 
 def capture_view(bench: Path, work: Path) -> Path:

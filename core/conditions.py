@@ -80,6 +80,13 @@ class Condition:
             out = recolour(out, oid, rho)
         return out
 
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> Condition:
+        """The condition `to_json` wrote (an entry of a benchmark's conditions.json)."""
+        return cls(d["name"], d["light"], d["colour"], tuple(d["light_position"]),
+                   tuple(d["intensity"]), tuple(d["ambient"]),
+                   tuple(sorted((int(k), tuple(v)) for k, v in d["albedo"].items())))
+
     def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "light": self.light, "colour": self.colour,
                 "light_position": list(self.position), "intensity": list(self.intensity),

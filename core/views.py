@@ -37,10 +37,10 @@ def view_angles(cameras: list[Camera], training: list[np.ndarray]) -> list[float
 
 
 def held_out_views(n: int, res: int, training: list[np.ndarray], min_angle_deg: float,
-                   seed: int, *, prefix: str = "v", field: str = "views") -> list[Camera]:
+                   seed: int, *, name: str = "v{:03d}", field: str = "views") -> list[Camera]:
     """The first ``n`` views (``res`` x ``res``) of the stream seeded ``VIEW_SEED_OFFSET +
     seed`` that are at least ``min_angle_deg`` from every ``training`` c2w, named
-    ``<prefix><i>`` (``v000``-style for the prefix ``v``, ``r_<i>`` for ``r_``).
+    ``name.format(i)`` (``v000``, ``v001``... by default; the benchmark's ``r_{}``).
     ValueError naming ``field`` when too few candidates are far enough."""
     cand_n = n * CANDIDATES_PER_VIEW
     mats = hemisphere_views(cand_n, seed=VIEW_SEED_OFFSET + seed)
@@ -50,5 +50,4 @@ def held_out_views(n: int, res: int, training: list[np.ndarray], min_angle_deg: 
     if len(kept) < n:
         raise ValueError(f"{field}: only {len(kept)} of {cand_n} candidate views are "
                          f"{min_angle_deg:g} deg from every training view")
-    return [Camera(c.c2w, c.w, c.h, name=f"{prefix}{i:03d}" if prefix == "v" else f"{prefix}{i}")
-            for i, c in enumerate(kept[:n])]
+    return [Camera(c.c2w, c.w, c.h, name=name.format(i)) for i, c in enumerate(kept[:n])]

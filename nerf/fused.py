@@ -427,23 +427,14 @@ SOFTPLUS_THRESHOLD = 20.0  # torch.nn.functional.softplus's: linear above it
 
 @njit(cache=True, fastmath=True)
 def _hidden(f, s, w1t, b1, h0):  # pragma: no cover - compiled
-    """h0 = w1t.T f[s] + b1 (the first layer's view-independent part)."""
+    """h0 = w1t.T f[s] + b1: one row's dense layer before its activation (the colour head's
+    view-independent part, the label head's first layer)."""
     for j in range(b1.shape[0]):
         h0[j] = b1[j]
     for k in range(f.shape[1]):
         fk = f[s, k]
         for j in range(b1.shape[0]):
             h0[j] += w1t[k, j] * fk
-
-
-@njit(cache=True, fastmath=True)
-def _label_hidden(f, s, l1t, lb1, a):  # pragma: no cover - compiled
-    for m in range(lb1.shape[0]):
-        a[m] = lb1[m]
-    for k in range(f.shape[1]):
-        fk = f[s, k]
-        for m in range(lb1.shape[0]):
-            a[m] += l1t[k, m] * fk
 
 
 @njit(cache=True, fastmath=True)
@@ -484,7 +475,7 @@ def _shade_fwd(f, v, ri, hidx, w, w1t, b1, w2, b2, l1t, lb1, l2, lb2, view, rgb_
             resid[r] += ws * res
         if n_k == 0:
             continue
-        _label_hidden(f, s, l1t, lb1, a)
+        _hidden(f, s, l1t, lb1, a)
         top = -np.inf
         for c in range(n_k):
             acc = lb2[c]
@@ -566,7 +557,7 @@ def _shade_bwd(f, v, ri, hidx, w, w1t, b1, w2, l1t, lb1, l2, view, rgb_s, rgb0_s
                 dot += g_probs[r, c] * ws * p_s[i, c]
             for c in range(n_k):  # softmax backward
                 gzl[c] = p_s[i, c] * (g_probs[r, c] * ws - dot)
-            _label_hidden(f, s, l1t, lb1, a)
+            _hidden(f, s, l1t, lb1, a)
             for m in range(n_lh):
                 ga[m] = zero
             for c in range(n_k):

@@ -35,7 +35,7 @@ from core.conditions import Condition
 from core.imageio import to_png_bytes, write_exr
 from core.scene import Scene
 from core.views import held_out_views
-from reference.dataset import rgba_u8
+from reference.dataset import coverage, rgba_u8
 
 SHADING = ("ambient", "diffuse", "specular", "shadow", "composite")
 GEOMETRY = ("depth", "normal", "mask", "albedo")
@@ -54,7 +54,7 @@ def benchmark_cameras(train_views: int, test_views: int, res: int, seed: int = 0
             raise ValueError(f"{name}: expected an integer in [{lo}, 8192], got {v!r}")
     mats = hemisphere_views(train_views, radius=DEFAULT_RADIUS, seed=seed)
     train = [Camera(m, res, res, DEFAULT_ANGLE_X, f"r_{i}") for i, m in enumerate(mats)]
-    test = held_out_views(test_views, res, mats, MIN_ANGLE_DEG, seed, prefix="r_",
+    test = held_out_views(test_views, res, mats, MIN_ANGLE_DEG, seed, name="r_{}",
                           field="--test-views")
     return train, test
 
@@ -67,13 +67,6 @@ def albedo_map(scene: Scene, mask: np.ndarray) -> np.ndarray:
     for o in scene.objects():
         out[ids == o.id] = o.shape.albedo
     return out
-
-
-def _coverage(renderer, cam: Camera, k: int, mask: np.ndarray) -> np.ndarray:
-    from core.cameras import box_downsample
-
-    sub = mask if k == 1 else renderer.render(cam.scaled(k), k=1, components=("mask",))["mask"]
-    return box_downsample((sub > 0).astype(np.float64), k)
 
 
 def protocol_text(scene: Scene, conditions: list[Condition], n_train: int, n_test: int,
@@ -143,7 +136,7 @@ def write_benchmark(scene: Scene, conditions: list[Condition], out: Path, *, tra
         stem = out / "train" / cam.name
         atomic_write_bytes(stem.with_suffix(".png"),
                            to_png_bytes(rgba_u8(img["composite"],
-                                                _coverage(r, cam, k, img["mask"]))))
+                                                coverage(r, cam, k, img["mask"]))))
         atomic_write_bytes(stem.parent / f"{cam.name}_label.png",
                            to_png_bytes(np.rint(img["mask"]).astype(np.uint8)))
         if progress:
@@ -153,14 +146,14 @@ def write_benchmark(scene: Scene, conditions: list[Condition], out: Path, *, tra
         cameras_to_dict(test, [f"./test/{c.name}" for c in test]), indent=2))
     atomic_write_text(out / MARKER, json.dumps([c.to_json() for c in conditions], indent=2))
 
-    coverage = {}
+    covered = {}
     for cam in test:
         g = r.render(cam, k=k, components=("depth", "normal", "mask"))
         folder = out / "test" / "geometry" / cam.name
         for name in ("depth", "normal", "mask"):
             write_exr(folder / f"{name}.exr", g[name])
         write_exr(folder / "albedo.exr", albedo_map(scene, g["mask"]))
-        coverage[cam.name] = _coverage(r, cam, k, g["mask"])
+        covered[cam.name] = coverage(r, cam, k, g["mask"])
     for cond in conditions:
         r.set_scene(cond.apply(scene))
         for cam in test:
@@ -169,7 +162,7 @@ def write_benchmark(scene: Scene, conditions: list[Condition], out: Path, *, tra
             for name in SHADING:
                 write_exr(folder / cam.name / f"{name}.exr", img[name])
             atomic_write_bytes(folder / f"{cam.name}.png",
-                               to_png_bytes(rgba_u8(img["composite"], coverage[cam.name])))
+                               to_png_bytes(rgba_u8(img["composite"], covered[cam.name])))
             if progress:
                 progress()
     atomic_write_text(out / "README.md", protocol_text(scene, conditions, len(train), len(test),

@@ -94,10 +94,16 @@ def render_frame(renderer, camera: Camera, k: int) -> dict[str, np.ndarray]:
     ``camera.scaled(k)``), box-averaged: the same sub-samples the composite averages.
     """
     img = renderer.render(camera, k=k, components=("composite", "depth", "normal", "mask"))
-    sub = img["mask"] if k == 1 else renderer.render(camera.scaled(k), k=1,
-                                                      components=("mask",))["mask"]
-    coverage = box_downsample((sub > 0).astype(np.float64), k)
-    return img | {"rgba": rgba_u8(img["composite"], coverage)}
+    return img | {"rgba": rgba_u8(img["composite"], coverage(renderer, camera, k, img["mask"]))}
+
+
+def coverage(renderer, camera: Camera, k: int, mask: np.ndarray) -> np.ndarray:
+    """(h, w) in [0, 1]: the fraction of each pixel's k x k sub-samples that hit the scene,
+    from the object ids at the pixel-centre rays of ``camera.scaled(k)`` (``mask``, the
+    pixel-centre ids, serves for k = 1)."""
+    sub = mask if k == 1 else renderer.render(camera.scaled(k), k=1,
+                                              components=("mask",))["mask"]
+    return box_downsample((sub > 0).astype(np.float64), k)
 
 
 def write_dataset(scene: Scene, out_dir: str | Path, *, views: int, res: int, seed: int = 0,

@@ -5,8 +5,8 @@ fix (an exposure, a colour balance), each in its own way. The same prediction th
 several figures, and a paper's number means little without the alignment beside it, so the
 scorer (`validation.score --benchmark`) reports every alignment asked for next to ``none``.
 
-All act on linear values (h, w, c) over the truth's foreground ``fg`` (h, w) bool, in float64,
-and return one factor per channel (c,):
+All act on linear values over the truth's foreground (`foreground` takes its pixels once per
+image, (n, c) float64) and return one factor per channel (c,) (`fit_pixels`):
 
 - ``none``: 1 (the raw score).
 - ``scale``: one least-squares factor for all channels, s = sum(t p) / sum(p p).
@@ -72,14 +72,6 @@ def fit_pixels(kind: str, t: np.ndarray, p: np.ndarray) -> np.ndarray:
         return out
     raise ValueError(f"--align: unknown alignment {kind!r}; expected one of "
                      f"{', '.join(ALIGNMENTS)}")
-
-
-def fit(kind: str, truth: np.ndarray, pred: np.ndarray, fg: np.ndarray) -> np.ndarray:
-    """The factors (c,) that align ``pred`` to ``truth`` (both (h, w) or (h, w, c), linear)
-    over ``fg`` (h, w) bool."""
-    if kind == "none":
-        return np.ones(1 if np.ndim(pred) == 2 else np.shape(pred)[2])
-    return fit_pixels(kind, *foreground(truth, pred, fg))
 
 
 def apply(pred: np.ndarray, factors: np.ndarray) -> np.ndarray:

@@ -63,7 +63,7 @@ def matrix_cameras(cfg: MatrixConfig, training: list[np.ndarray] | None = None
     ``views`` of a seeded stream at least ``min_view_angle_deg`` from every ``training``
     c2w (`core.views.held_out_views`)."""
     return held_out_views(cfg.views, cfg.resolution, training or [], cfg.min_view_angle_deg,
-                          cfg.view_seed, prefix="v", field="matrix.views")
+                          cfg.view_seed, field="matrix.views")
 
 
 def grid_names(cfg: MatrixConfig) -> set[str]:

@@ -145,12 +145,14 @@ def _gain(psnr: float, base: float) -> float:
 
 
 def score_view(truth: dict[str, np.ndarray], pred: dict[str, np.ndarray], mask: np.ndarray,
-               aligns: tuple[str, ...], erode: int = 0
+               aligns: tuple[str, ...], erode: int = 0,
+               regs: dict[str, np.ndarray] | None = None
                ) -> tuple[list[dict], dict[str, dict[str, list[float]]], dict]:
     """(rows, {component: {alignment: factors}}, {alignment: aligned images}) of one
-    condition and view. Alignments fit over the truth's foreground, on linear values, for
+    condition and view; ``regs``: `benchmark_regions` of ``mask``, when the caller keeps
+    them for the view. Alignments fit over the truth's foreground, on linear values, for
     the radiance components; ``shadow`` (a fraction, not radiance) is scored raw under each."""
-    regs = benchmark_regions(mask, erode)
+    regs = benchmark_regions(mask, erode) if regs is None else regs
     comps = tuple(c for c in score_io.COMPONENTS if c in pred)
     cache: dict = {"regions": regs}
     rows, scales, aligned_imgs = [], {c: {} for c in comps}, {}
@@ -191,7 +193,7 @@ def score_benchmark(bench: Path, pred_dir: Path, aligns: tuple[str, ...], erode:
         raise UserError(f"--pred: {pred_dir} is not a folder")
     ignored = sorted(p.name for p in pred_dir.iterdir()
                      if p.is_dir() and not p.name.startswith(".") and p.name not in conds)
-    masks: dict[str, np.ndarray] = {}
+    masks: dict[str, tuple[np.ndarray, dict[str, np.ndarray]]] = {}
     rows, scales, missing, kept = [], {}, [], []
     for cond in conds:
         for view in views:
@@ -199,9 +201,10 @@ def score_benchmark(bench: Path, pred_dir: Path, aligns: tuple[str, ...], erode:
             if not files:
                 missing.append(f"{cond}/{view}")
                 continue
-            if view not in masks:
-                masks[view] = score_io.read_image(
+            if view not in masks:  # the view's mask and regions, the same in every condition
+                m = score_io.read_image(
                     bench / "test" / "geometry" / view / f"{score_io.MASK}.exr", score_io.MASK)
+                masks[view] = (m, benchmark_regions(m, erode))
             truth = {}
             for c in files:
                 tp = bench / "test" / cond / view / f"{c}.exr"
@@ -211,13 +214,14 @@ def score_benchmark(bench: Path, pred_dir: Path, aligns: tuple[str, ...], erode:
             pred = score_io.pred_frame(files, truth)
             for c, img in pred.items():
                 score_io.check_finite(img, files[c])
-            got, sc, aligned = score_view(truth, pred, masks[view], aligns, erode)
+            mask, regs = masks[view]
+            got, sc, aligned = score_view(truth, pred, mask, aligns, erode, regs)
             rows += [{"condition": cond, "view": view, **r,
                       "source": files[r["component"]].suffix[1:]} for r in got]
             scales.setdefault(cond, {})[view] = sc
             if len(kept) < keep_images:
                 kept.append({"condition": cond, "view": view, "truth": truth,
-                             "aligned": aligned, "mask": masks[view]})
+                             "aligned": aligned, "mask": mask})
     if not rows:
         raise UserError(f"--pred: {pred_dir} holds no prediction for any condition and view "
                         f"of {bench} (expected <condition>/<view>.png, .exr or "

@@ -46,14 +46,21 @@ def check_frames(truth: list[str], pred: list[str]) -> None:
             raise UserError(f"--truth: frame {name!r} of the prediction is missing")
 
 
-def components(folder: Path) -> dict[str, Path]:
-    """{component: file} of the components a prediction frame gives (EXR before PNG)."""
+def component_files(folder: Path) -> dict[str, Path]:
+    """{component: file} of the components in ``folder`` (EXR before PNG), in `COMPONENTS`
+    order; {} when it holds none (or is no folder)."""
     found = {}
     for c in COMPONENTS:
         for ext in (".exr", ".png"):
             if (folder / f"{c}{ext}").is_file():
                 found[c] = folder / f"{c}{ext}"
                 break
+    return found
+
+
+def components(folder: Path) -> dict[str, Path]:
+    """{component: file} of the components a prediction frame gives (EXR before PNG)."""
+    found = component_files(folder)
     if not found:
         raise UserError(f"--pred: {folder} has no component image (expected one of "
                         f"{', '.join(f'{c}.exr' for c in COMPONENTS)}, or .png)")
@@ -180,11 +187,7 @@ def prediction(pred_dir: Path, condition: str, view: str) -> dict[str, Path]:
     """{component: file} a prediction gives for one condition and view: the components of
     ``<condition>/<view>/`` (`components`), and ``<condition>/<view>.exr`` or ``.png`` as
     the composite where that folder does not hold one; {} when there is none."""
-    folder = pred_dir / condition / view
-    found = {}
-    if folder.is_dir():
-        found = {c: p for c in COMPONENTS for ext in (".png", ".exr")
-                 if (p := folder / f"{c}{ext}").is_file()}
+    found = component_files(pred_dir / condition / view)
     if "composite" not in found:
         for ext in (".exr", ".png"):
             p = pred_dir / condition / f"{view}{ext}"
