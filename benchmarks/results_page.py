@@ -146,14 +146,9 @@ def render(title: str, stamp: Stamp, body: str) -> str:
             f"{body.strip()}\n")
 
 
-def write_text(path: str | Path, text: str) -> None:
-    """``text`` to ``path`` atomically (`core.atomic`: an existing file's mode kept)."""
-    atomic_write_text(path, text)
-
-
 def write_page(path: str | Path, title: str, stamp: Stamp, body: str) -> Path:
     """Stamp the load at the end and write the page atomically; returns its path."""
     stamp.load_end = loadavg()
     path = Path(path)
-    write_text(path, render(title, stamp, body))
+    atomic_write_text(path, render(title, stamp, body))
     return path

@@ -11,9 +11,8 @@ the report's summary pools, `validation.outputs.summary`) and the worst cell's P
 ``<!-- headline:end -->`` (the rest of the file is kept byte for byte); ``--page`` writes a
 stamped page (`benchmarks.results_page`) with the headline, the composite by region, every
 component, the relight time per image and, from ``metrics.json`` beside the CSV when it is
-there, the run's NeRFs and stage times. Both are written atomically (`core.atomic`, through
-`benchmarks.results_page.write_text`). A missing file, column
-or marker exits 2 with one line naming it.
+there, the run's NeRFs and stage times. Both are written atomically (`core.atomic`: the README keeps
+its file mode). A missing file, column or marker exits 2 with one line naming it.
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
+from core.atomic import atomic_write_text
 from core.cli import ArgumentParser, UserError, run
 
 PROG = "readme_table"
@@ -288,7 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = readme.read_text()
         command = shlex.join(["python", "-m", "scripts.readme_table", "--metrics",
                               str(metrics), "--readme", str(readme)])
-        results_page.write_text(readme, replace_block(text, block(rows, metrics, command),
+        atomic_write_text(readme, replace_block(text, block(rows, metrics, command),
                                                       readme))
         print(f"{PROG}: wrote the headline of {metrics} into {readme}")
     if args.page:
