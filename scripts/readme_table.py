@@ -6,7 +6,7 @@ between the markers, and (``--page``) the matrix's results page.
 
 The headline: per method x geometry (rows) x prior (columns), the composite over all pixels,
 ``pooled / worst``: PSNR of the mean MSE over the run's cells (lights x colours x views; how
-the report's summary pools, `validation.outputs.summary`) and the worst cell's PSNR, in dB.
+the report's summary pools, `validation.outputs.tables`) and the worst cell's PSNR, in dB.
 ``--readme`` rewrites only what lies between ``<!-- headline:begin -->`` and
 ``<!-- headline:end -->`` (the rest of the file is kept byte for byte); ``--page`` writes a
 stamped page (`benchmarks.results_page`) with the headline, the composite by region, every

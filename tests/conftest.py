@@ -71,8 +71,7 @@ def trained_nerf(tmp_path_factory):
     `reference.dataset.write_dataset`) and ``m.pt`` (`nerf.train` for ``steps`` steps, no
     time budget); ``stats`` is what training returned (JSON round trip). Built once per run
     for each scene and recipe."""
-    from validation.cache import key_hash
-    from validation.store import locked
+    from validation.store import key_hash, locked
 
     shared = run_shared_dir(tmp_path_factory) / "nerf"
 

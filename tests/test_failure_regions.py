@@ -1,4 +1,4 @@
-"""The failure regions of scenes of several objects (`validation.failure_regions`): the torus's
+"""The failure regions of scenes of several objects (`validation.regions`): the torus's
 hole and the plane's contact with each object, located on Mitsuba's truth."""
 
 from __future__ import annotations
@@ -11,8 +11,7 @@ import pytest
 
 from core.cameras import Camera, look_at
 from core.scene import load_scene
-from validation.failure_regions import CONTACT_DIST, failure_masks, footprint
-from validation.objects import describe, regions
+from validation.regions import CONTACT_DIST, describe, failure_masks, footprint, regions
 
 TORUS = "scenes/torus.toml"
 

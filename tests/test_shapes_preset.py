@@ -17,10 +17,12 @@ from fake_pipeline import FakeBackend, fake_config
 from core.conditions import recolour, resolve
 from core.scene import load_scene
 from nerf.config import NerfConfig
-from validation import multi, scope
+from validation import cases as scope
+from validation import pipeline as multi
 from validation.config import ConfigError, config_from_dict, load_preset
-from validation.objects import materials, regions
 from validation.pipeline import preflight, run
+from validation.cases import materials
+from validation.regions import regions
 
 ROOT = Path(__file__).resolve().parent.parent
 TWO = ROOT / "scenes" / "two_spheres.toml"
@@ -150,7 +152,7 @@ def _config(tmp_path, **matrix):
 def test_several_scenes_give_object_rows_a_by_object_table_and_an_index(tmp_path):
     cfg = _config(tmp_path, scenes=[str(TWO), str(TORUS)])
     out = tmp_path / "out"
-    done = multi.run(cfg, out, backend=ObjectsBackend(), progress=False, log=lambda m: None)
+    done = multi.run_scenes(cfg, out, backend=ObjectsBackend(), progress=False, log=lambda m: None)
     assert list(done) == ["two_spheres", "torus"]
     for name in done:
         with open(out / name / "metrics.csv") as f:

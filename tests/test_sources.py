@@ -10,12 +10,12 @@ from pathlib import Path
 import pytest
 import torch
 
+from core.children import Child
 from core.scene import load_scene
 from validation.backend import RealBackend
-from validation.cache import Cache
 from validation.config import config_from_dict
-from validation.sources import _result, build_sources
-from validation.training import nerf_key
+from validation.sources import build_sources, nerf_key
+from validation.store import Cache
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = ["nerf", "nerf+depth"]
@@ -80,7 +80,7 @@ def test_a_child_that_dies_is_an_error_not_a_wait():
     proc.start()
     send.close()
     with pytest.raises(RuntimeError, match=r"building nerf\+depth died \(exit 3\)"):
-        _result(proc, recv, "nerf+depth")
+        Child.attach(proc, recv, "building nerf+depth").result()
 
 
 def test_a_childs_exception_is_raised_here():
@@ -91,4 +91,4 @@ def test_a_childs_exception_is_raised_here():
     proc = ctx.Process(target=os._exit, args=(0,), daemon=True)
     proc.start()
     with pytest.raises(ValueError, match="^training.views: too few$"):
-        _result(proc, recv, "nerf")
+        Child.attach(proc, recv, "building nerf").result()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from core.scene import Scene
-from validation.sweeps import degenerate_cases
+from validation.cases import degenerate_cases
 
 METHODS = ("exact", "approx", "stylized")
 CASES = degenerate_cases(Scene(), res=24)

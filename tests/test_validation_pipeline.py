@@ -14,10 +14,10 @@ import pytest
 from fake_pipeline import FakeBackend, _without_timing, fake_config
 
 from core.scene import Scene
-from validation.cache import verify
 from validation.config import GEOMETRIES, METHODS
 from validation.metrics import COMPONENTS, REGIONS
 from validation.pipeline import run
+from validation.store import verify
 
 
 @pytest.fixture(scope="module")

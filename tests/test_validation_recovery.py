@@ -1,4 +1,4 @@
-"""The scene fit in the matrix (`validation.recovery`): ``[fit]`` config errors, the
+"""The scene fit in the matrix (`validation.sources`): ``[fit]`` config errors, the
 recovery block and the ``recovered:<source>`` rows, caching, and a broken fit that shows."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from fake_pipeline import FakeBackend
 from core.scene import load_scene
 from validation.config import ConfigError, config_from_dict
 from validation.pipeline import run
-from validation.recovery import TARGETS, Fitted, recovery_block
+from validation.sources import TARGETS, Fitted, recovery_block
 
 TRUTH = load_scene(Path(__file__).resolve().parent.parent / "scenes" / "default.toml")
 

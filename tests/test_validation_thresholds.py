@@ -37,8 +37,8 @@ from pathlib import Path
 import pytest
 from tiny_matrix import CONFIG
 
-from validation.cache import verify
 from validation.metrics import pooled_psnr
+from validation.store import verify
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "validation" / "run_matrix.py"

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from core.scene import load_scene
-from validation.cache import Cache, verify
+from validation.cases import light_cases, other_cases
 from validation.config import (
     ConfigError,
     config_from_dict,
@@ -23,8 +23,7 @@ from validation.config import (
     preset_names,
 )
 from validation.metrics import display, measure, pooled_psnr, region_masks
-from validation.store import JsonStore, load_npz, save_npz
-from validation.sweeps import light_cases, other_cases
+from validation.store import Cache, JsonStore, load_npz, save_npz, verify
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -187,14 +186,15 @@ def test_failed_build_leaves_no_entry(tmp_path):
 
 
 def test_warmup_child_reports_why_it_failed():
-    from validation.backend import start_warm_up, wait_warm_up
+    from validation.backend import RealBackend
+    from validation.executors import start_warm_up, wait_warm_up
 
-    children = start_warm_up(("magic",))
+    children = start_warm_up(RealBackend(progress=False), ("magic",))
     assert len(children) == 2  # relight's kernels; the metrics' and the NeRF's
     why = wait_warm_up(children)
-    assert why is not None and why.startswith("exit 1: ValueError: method: unknown method")
+    assert why is not None and why.startswith("ValueError: method: unknown method")
     # both refuse the method before they compile anything
-    assert all(c.returncode == 1 for c in children)
+    assert all(c.proc.exitcode == 1 for c in children)
 
 
 def test_warm_up_parts_are_checked():
@@ -449,7 +449,7 @@ def test_matrix_views_keep_their_distance_from_training_views():
 
 
 def test_geometry_errors_closed_forms():
-    from validation.geometry import geometry_errors
+    from validation.evaluate import geometry_errors
 
     d = np.full((6, 6), 4.0)
     d[0] = 0.0  # background row
@@ -467,7 +467,7 @@ def test_geometry_errors_closed_forms():
 
 
 def test_variants_and_nerf_options():
-    from validation.scope import variants
+    from validation.cases import variants
 
     cfg = config_from_dict({"matrix": {"priors": ["shapes", "centre", "none"]},
                             "training": {"steps": 500, "depth_weight": 0.2}})

@@ -2,9 +2,8 @@
 
 The matrix and the sweeps talk to a `Backend`; `RealBackend` forwards to the three packages
 (imported on first use, so reading a config imports neither Mitsuba nor torch). Unit tests
-pass a small fake with the same methods. `start_warm_up` compiles the matrix's kernels in
-two children while the NeRFs train (``python -m validation.backend [--resolution N]
-[--parts relight,metrics,nerf] METHOD...``).
+pass a small fake with the same methods. `compile_kernels` is what its ``warm_up`` runs:
+`validation.executors.start_warm_up` runs it where the cells will run, ahead of them.
 
 Shapes: a camera of w x h at supersample k has (h*k, w*k) sub-sample geometry maps; every
 image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
@@ -13,10 +12,6 @@ image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
 from __future__ import annotations
 
 import inspect
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -34,6 +29,7 @@ CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two 
 # (analytic geometry, oracle depth) stay float64, bit for bit: they agree with the reference to
 # 60-180 dB, where float32 shows (docs/decisions.md; README, "The matrix's cost").
 NERF_DTYPE = np.dtype(np.float32)
+WARM_UP_PARTS = ("relight", "metrics", "nerf")  # what `compile_kernels` can compile
 
 
 class Backend(Protocol):
@@ -57,7 +53,7 @@ class Backend(Protocol):
     def load_nerf(self, path: Path) -> Any: ...
     def render_nerf(self, model: Any, camera: Camera, k: int) -> dict[str, np.ndarray]: ...
     def source_digest(self, packages: tuple[str, ...]) -> str: ...
-    # the scene fit (`validation.recovery`; only called when [fit] is enabled)
+    # the scene fit (`validation.sources`; only called when [fit] is enabled)
     def has_labels(self, model: Any) -> bool: ...
     def fit_scene(self, checkpoint: Path, data_dir: Path, intensity: tuple[float, ...],
                   views: int) -> dict[str, Any]: ...
@@ -110,13 +106,14 @@ class RealBackend:
         dr.set_thread_count(n)
         torch.set_num_threads(n)
 
-    def warm_up(self, methods: tuple[str, ...]) -> None:
-        """Import Mitsuba, torch, nerf and relight and load relight's compiled kernels for
-        ``methods`` (a Dask worker, before its first cell)."""
+    def warm_up(self, methods: tuple[str, ...], parts: tuple[str, ...] = WARM_UP_PARTS,
+                resolution: int | None = None) -> None:
+        """Import Mitsuba, torch, nerf and relight, and compile (or load from numba's disk
+        cache) the kernels of ``parts`` for ``methods`` (`compile_kernels`)."""
         import nerf  # noqa: F401
         import reference.renderer  # noqa: F401
 
-        compile_kernels(list(methods))
+        compile_kernels(list(methods), resolution, tuple(parts))
 
     def reference_render(self, ref, scene: Scene, camera: Camera, k: int,
                          reuse_geometry: bool = True) -> dict[str, np.ndarray]:
@@ -356,64 +353,8 @@ def _jsonable(x):
     return str(x)
 
 
-# -- compiling relight's kernels while the NeRF trains -----------------------------------------
-def die_with_parent() -> None:  # pragma: no cover - runs in the child
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-WARM_UP_PARTS = (("relight",), ("metrics", "nerf"))  # one child each, side by side
-
-
-def start_warm_up(methods: tuple[str, ...], resolution: int | None = None
-                  ) -> list[subprocess.Popen]:
-    """Start compiling what the matrix runs (`compile_kernels`: numba caches it on disk) in
-    children that die with their parent, one per `WARM_UP_PARTS` entry: relight's kernels
-    for ``methods`` in one, the metrics' (for images of at most ``resolution`` pixels a
-    side; None: any) and the NeRF's in the other. Two, not one, so that the compiling is
-    not left to one core once the NeRFs are trained: in a fresh clone's quick preset one
-    child compiled for 38 s after both NeRFs and their fits were done. The children that
-    could not start are left out."""
-    size = [] if resolution is None else ["--resolution", str(int(resolution))]
-    children = []
-    for part in WARM_UP_PARTS:
-        try:
-            children.append(subprocess.Popen(
-                [sys.executable, "-m", "validation.backend", *size, "--parts", ",".join(part),
-                 *methods], cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                text=True, preexec_fn=die_with_parent))
-        except OSError:
-            pass
-    return children
-
-
-def wait_warm_up(children: list[subprocess.Popen], timeout: float = 600.0) -> str | None:
-    """None if every child compiled, else why not (the matrix then compiles what is
-    missing itself)."""
-    if not children:
-        return "not started"
-    why = None
-    t_end = time.monotonic() + timeout
-    for child in children:
-        try:
-            _, err = child.communicate(timeout=max(0.0, t_end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.communicate()
-            why = why or f"timed out after {timeout:g} s"
-            continue
-        if child.returncode != 0:
-            tail = (err or "").strip().splitlines()[-1:] or ["no message"]
-            why = why or f"exit {child.returncode}: {tail[0]}"
-    return why
-
-
 def compile_kernels(methods: list[str], resolution: int | None = None,
-                    parts: tuple[str, ...] = ("relight", "metrics", "nerf")) -> None:
+                    parts: tuple[str, ...] = WARM_UP_PARTS) -> None:
     """Compile (or load from numba's disk cache) what the matrix's cells run, on inputs of
     a few pixels with the argument types the matrix uses; ``parts`` says which of three:
     ``relight``, every method on 8x8 pixels at supersample 2, without and with depth
@@ -425,7 +366,7 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
     from core.cameras import look_at
     from relight.methods import get
 
-    if unknown := set(parts) - {"relight", "metrics", "nerf"}:
+    if unknown := set(parts) - set(WARM_UP_PARTS):
         raise ValueError(f"parts: unknown {sorted(unknown)}; expected relight, metrics, nerf")
     for m in methods:  # every part refuses an unknown method before it compiles anything
         get(m)
@@ -480,15 +421,3 @@ def compile_metric_kernels(resolution: int | None = None) -> None:
         truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
         test = {c: v + 0.01 for c, v in truth.items()}
         measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
-
-
-if __name__ == "__main__":
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m validation.backend",
-                                description="compile the matrix's kernels (numba caches them)")
-    p.add_argument("--resolution", type=int, default=None)
-    p.add_argument("--parts", default="relight,metrics,nerf")
-    p.add_argument("methods", nargs="*")
-    args = p.parse_args()
-    compile_kernels(args.methods, args.resolution, tuple(args.parts.split(",")))

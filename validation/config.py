@@ -9,7 +9,7 @@ Two presets ship in ``validation/presets/`` (``quick``, ``full``).
                         loss), priors (shapes, centre, none), min_view_angle_deg, scene
                         (path, relative to the repository root), scenes (instead of
                         scene: a list of scene files, each run as its own matrix into
-                        OUT/<file stem>/, `validation.multi`), cache_dir, grid_cells
+                        OUT/<file stem>/, `validation.pipeline.run_scenes`), cache_dir, grid_cells
     [[lights]]          name, position               (at least one)
     [[colours]]         name, albedo, object         (at least one; ``object``: the object
                         recoloured, an id (1 the first sphere, 2 the plane, 3.. the others)
@@ -28,7 +28,7 @@ Two presets ship in ``validation/presets/`` (``quick``, ``full``).
     [fit]               enabled, views (training views the scene fit uses, evenly spread
                         over the train split), intensity (the training light's intensity
                         given to the fit; default: the scene file's, since the fit cannot
-                        tell albedo from intensity): `validation.recovery`
+                        tell albedo from intensity): `validation.sources`
 
 Number lists may be written out, or as ``{linspace = [a, b, n]}`` / ``{geomspace = [a, b, n]}``.
 """
@@ -53,7 +53,7 @@ RECOVERED = "recovered:"  # geometry recovered:<source>: the scene fitted from i
 
 
 def fitted_source(geometry: str) -> str | None:
-    """``nerf`` for ``recovered:nerf`` (`validation.recovery`); None for other geometry."""
+    """``nerf`` for ``recovered:nerf`` (`validation.sources`); None for other geometry."""
     return geometry[len(RECOVERED):] if geometry.startswith(RECOVERED) else None
 
 
@@ -199,7 +199,7 @@ class Sweeps:
 
 @dataclass(frozen=True)
 class Fit:
-    """``relight fit`` on each labelled NeRF source (`validation.recovery`)."""
+    """``relight fit`` on each labelled NeRF source (`validation.sources`)."""
 
     enabled: bool = False
     views: int = 12  # training views the fit reads (evenly spread over the train split)
@@ -225,7 +225,7 @@ class MatrixConfig:
     speed: Speed = field(default_factory=Speed)
     sweeps: Sweeps = field(default_factory=Sweeps)
     fit: Fit = field(default_factory=Fit)
-    scenes: tuple[str, ...] = ()  # several scenes, one matrix each (`validation.multi`)
+    scenes: tuple[str, ...] = ()  # several scenes, one matrix each (`pipeline.run_scenes`)
     source: str = "defaults"  # where it was read from (not a TOML key)
 
     def largest_resolution(self) -> int:

@@ -38,8 +38,7 @@ from typing import Any
 from core.scene import Scene
 from validation.backend import Backend
 from validation.cases import Cell
-from validation.evaluate import Context, evaluate
-from validation.geometry import Geometry
+from validation.evaluate import Context, Geometry, evaluate
 from validation.store import JsonStore
 
 
@@ -91,7 +90,7 @@ def context(spec: Spec) -> Context:
 def _save_images(spec: Spec):
     if spec.images is None:
         return None
-    from validation.outputs.images import save_cell_images
+    from validation.outputs.gallery import save_cell_images
 
     def save(cell, truth, relit, nerf_rgb):
         save_cell_images(Path(spec.images) / cell.name, truth, relit, nerf_rgb)
@@ -201,27 +200,62 @@ def build_geometry(spec: Spec, cell: Cell, source: str) -> dict[str, Any]:
     return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
 
 
-def warm_up(backend: Backend, methods: tuple[str, ...]) -> dict[str, Any]:
-    """Import what cells need and load (or compile) their kernels in this process: the
-    backend's (``backend.warm_up(methods)`` where it has one) and the metrics' own.
-    {"pid", "seconds"}."""
-    from validation.backend import compile_metric_kernels
+# The serial run's children: relight's kernels in one, the metrics' and the NeRF's in the
+# other, side by side while the NeRFs train, so that compiling is not left to one core once
+# they are done.
+CHILD_PARTS = (("relight",), ("metrics", "nerf"))
 
+
+def warm_up(backend: Backend, methods: tuple[str, ...], parts: tuple[str, ...] | None = None,
+            resolution: int | None = None) -> dict[str, Any]:
+    """Import what cells need and compile (or load) their kernels in this process:
+    ``backend.warm_up(methods, parts, resolution)`` where the backend has one (``parts``
+    None: all; ``resolution``: the largest image side, None any). {"pid", "seconds"}."""
     t0 = time.perf_counter()
     hook = getattr(backend, "warm_up", None)
     if hook is not None:
-        hook(methods)
-    compile_metric_kernels()
+        hook(tuple(methods), **({} if parts is None else {"parts": tuple(parts)}),
+             resolution=resolution)
     return {"pid": os.getpid(), "seconds": time.perf_counter() - t0}
 
 
-def warm_workers(client, backend: Backend, methods: tuple[str, ...]) -> list[Any]:
-    """One `warm_up` task on every worker, each pinned to its worker (futures; the cells
-    submitted later queue behind it on that worker)."""
-    workers = list(client.scheduler_info(n_workers=-1)["workers"])
-    return [client.submit(warm_up, backend, tuple(methods), workers=[w],
-                          allow_other_workers=False, pure=False, key=f"warm-up-{w}-{i}")
-            for i, w in enumerate(workers)]
+def start_warm_up(backend: Backend, methods: tuple[str, ...], client=None,
+                  resolution: int | None = None) -> list[Any]:
+    """`warm_up` started where the cells will run, ahead of them; returns its futures.
+    On Dask (``client``): one task on every worker, each pinned to its worker (the cells
+    submitted later queue behind it there). Serial: one child process per `CHILD_PARTS`
+    entry (`core.children.Child`, dying with this process), whose kernels numba caches on
+    disk for this process to load; the children that could not start are left out."""
+    if client is not None:
+        workers = list(client.scheduler_info(n_workers=-1)["workers"])
+        return [client.submit(warm_up, backend, tuple(methods), workers=[w],
+                              allow_other_workers=False, pure=False, key=f"warm-up-{w}-{i}")
+                for i, w in enumerate(workers)]
+    from core.children import Child
+
+    children = []
+    for part in CHILD_PARTS:
+        try:
+            children.append(Child(warm_up, (backend, tuple(methods), part, resolution),
+                                  f"compiling {'+'.join(part)}"))
+        except OSError:
+            pass
+    return children
+
+
+def wait_warm_up(children: list[Any], timeout: float = 600.0) -> str | None:
+    """None if every serial warm-up child (`start_warm_up`) compiled, else why not (the
+    cells then compile what is missing themselves)."""
+    if not children:
+        return "not started"
+    why = None
+    t_end = time.monotonic() + timeout
+    for child in children:
+        try:
+            child.result(max(0.0, t_end - time.monotonic()))
+        except Exception as e:  # noqa: BLE001 - reported, and the cells compile instead
+            why = why or f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+    return why
 
 
 @contextlib.contextmanager

@@ -2,16 +2,23 @@
 ``[fit]``), the cases, the matrix, Mitsuba's speed series, the sweeps, then
 ``metrics.csv``, ``metrics.json`` and ``report.html``.
 
-    config -> NeRFs (`validation.training`) -> the scenes fitted from them
-    (`validation.recovery`, ``[fit]``; each source's NeRF and fit in a process of its own,
-    `validation.sources`) -> cases (`validation.cases`, `validation.sweeps`)
-    -> executors (serial or Dask) -> evaluate (truth, relit, measurements) -> outputs
+    config (`validation.config`) -> cases (`validation.cases`) -> sources: the NeRFs and
+    their fits, each source in a process of its own (`validation.sources`) -> evaluate
+    (truth, relit, measurements: `validation.evaluate`) run by the executors (serial or
+    Dask: `validation.executors`) -> outputs (`validation.outputs`)
 
 Everything finished is persisted as it completes (cells, sweeps, the speed series, each
 view's geometry), stamped with a run key: a hash of the configuration, the scene, the NeRF
 checkpoints' and the fits' digests and the code. A killed run started again with the same
 configuration skips what is done and ends with the same metrics. Every stage is timed
 (``stages`` in metrics.json and the report).
+
+A configuration of several scenes (``[matrix] scenes = [...]``, the ``shapes`` preset) runs
+one matrix per scene (`run_scenes`): each scene as its own one-scene configuration
+(`MatrixConfig.for_scene`) into ``OUT/<scene file stem>/``, resumable like any run; then
+``OUT/metrics.csv`` holds every scene's rows with a first column ``scene`` and
+``OUT/report.html`` is an index (`validation.outputs.report.index_html`), both written after
+every scene has finished.
 """
 
 from __future__ import annotations
@@ -22,17 +29,19 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from core.atomic import atomic_write_text
 from core.scene import load_scene
 from core.views import view_angles
-from validation.backend import Backend, RealBackend, start_warm_up, wait_warm_up
-from validation.cache import key_hash
-from validation.cases import matrix_cameras, matrix_cells
+from validation import cases as make_cases
+from validation.backend import Backend, RealBackend
+from validation.cases import materials, matrix_cameras
 from validation.config import NERF_SOURCES, RECOVERED, MatrixConfig
-from validation.executors import Spec, dask_client, run_cells, warm_workers
-from validation.objects import describe, materials
-from validation.recovery import add_recovered_cases, run_fits
-from validation.sources import build_sources
-from validation.store import JsonStore
+from validation.executors import Spec, dask_client, run_cells, start_warm_up, wait_warm_up
+from validation.regions import describe
+from validation.sources import budget_nerfs, build_sources, is_cached, run_fits
+from validation.store import JsonStore, key_hash
+
+COLUMNS_FIRST = ("scene",)  # the rows of several scenes: the scene file's stem first
 
 
 def run_key(cfg: MatrixConfig, scene_dict: dict, nerf_digests: dict[str, str],
@@ -45,10 +54,8 @@ def run_key(cfg: MatrixConfig, scene_dict: dict, nerf_digests: dict[str, str],
 def preflight(cfg: MatrixConfig, backend: Backend | None = None) -> None:
     """Refuse, before anything is written, what the run would fail on later: too few
     views far enough from the training views, a prior this relight does not have."""
-    from validation.scope import check
-
     backend = backend or RealBackend(progress=False)
-    check(cfg, load_scene(cfg.scene_path()))  # variants, colours' objects, sweeps
+    make_cases.check(cfg, load_scene(cfg.scene_path()))  # variants, colours' objects, sweeps
     matrix_cameras(cfg, backend.training_views(cfg.training.views, cfg.training.seed))
     if any(p != "shapes" for p in cfg.priors) and isinstance(backend, RealBackend):
         import inspect
@@ -66,8 +73,9 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
     """Run everything ``cfg`` asks for into ``out``; returns the results document.
     ``workers``/``scheduler``: run the cells on Dask (see `validation.executors`). The
     cluster is started first, and its workers import and load their compiled kernels
-    (`validation.executors.warm_workers`) while this process sets up the reference, the
-    NeRFs and the cases; it is stopped after the sweeps, or on an error."""
+    (`validation.executors.start_warm_up`) while this process sets up the reference, the
+    NeRFs and the cases; it is stopped after the sweeps, or on an error. The serial run
+    compiles them in child processes while the NeRFs train (`start_warm_up`)."""
     stack = contextlib.ExitStack()
     try:
         return _run(stack, cfg, out, backend, progress, log, workers, scheduler)
@@ -78,12 +86,9 @@ def run(cfg: MatrixConfig, out: str | Path, backend: Backend | None = None,
 def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
          backend: Backend | None, progress: bool, log, workers: int,
          scheduler: str | None) -> dict[str, Any]:
+    from validation.evaluate import mitsuba_series
     from validation.outputs import write_outputs
     from validation.outputs.gallery import picks
-    from validation.scope import scene_variants
-    from validation.speed import mitsuba_series
-    from validation.sweeps import sweep_cells
-    from validation.training import budget_nerfs, is_cached
 
     backend = backend or RealBackend(progress=progress)
     out = Path(out)
@@ -95,7 +100,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     client = stack.enter_context(dask_client(workers, scheduler))
     if client is not None:
         # held until the cells are done (a future nobody holds may be cancelled)
-        warming = warm_workers(client, backend, cfg.methods)  # runs while we go on
+        warming = start_warm_up(backend, cfg.methods, client)  # runs while we go on
         stages["cluster_start_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -109,7 +114,8 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
         t0 = time.perf_counter()
         warm = isinstance(backend, RealBackend) and not all(
             is_cached(cfg, base, backend, s) for s in sources)
-        children = start_warm_up(cfg.methods, cfg.largest_resolution()) if warm else []
+        children = (start_warm_up(backend, cfg.methods, None, cfg.largest_resolution())
+                    if warm else [])
         trained, fitted, built = build_sources(cfg, base, backend, sources, log)
         stages.update(built)
         if warm and (why := wait_warm_up(children)):
@@ -124,18 +130,17 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     cameras = matrix_cameras(cfg, train_views)
     views = [{"name": c.name, "angle_deg": a}
              for c, a in zip(cameras, view_angles(cameras, train_views), strict=True)]
-    cells = matrix_cells(cfg, base, cameras)
-    if fits:  # what a user with only the capture gets: the recovered scene, relit
-        cells, invalid = add_recovered_cases(cells, fits)
-        for src, n in invalid.items():
-            recovery[src]["invalid_cells"] = n
-    stages["cases_s"] = time.perf_counter() - t0
-
     budgets = {}
     if cfg.sweeps.enabled and cfg.sweeps.nerf_budgets_s and "nerf" in sources:
-        t0 = time.perf_counter()  # snapshots of the nerf source's run where it can give them
+        t1 = time.perf_counter()  # snapshots of the nerf source's run where it can give them
         budgets = budget_nerfs(cfg, base, backend, trained.get("nerf"), log)
-        stages["nerf_budgets_s"] = time.perf_counter() - t0
+        stages["nerf_budgets_s"] = time.perf_counter() - t1
+    made = make_cases.build(cfg, base, cameras, {s: f.scene for s, f in fits.items()},
+                            bool(budgets))
+    cells = made.matrix
+    for src, n in made.invalid_recovered.items():
+        recovery[src]["invalid_cells"] = n
+    stages["cases_s"] = time.perf_counter() - t0 - stages.get("nerf_budgets_s", 0.0)
     key = run_key(cfg, base.to_dict(), {**{s: t.digest for s, t in
                                            {**trained, **budgets}.items()},
                                         **{f"fit:{s}": f.digest for s, f in fits.items()}},
@@ -161,18 +166,16 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
                                               if f.status == "finished")
 
         t0 = time.perf_counter()
-        speed_view = [c for c in cells if c.camera.name == cameras[cfg.speed.view].name][0]
-        speed = (mitsuba_series(cfg, speed_view, backend, ref, JsonStore(out / "work", key))
-                 if cfg.speed.spp else None)
+        speed = (mitsuba_series(cfg, made.speed, backend, ref, JsonStore(out / "work", key))
+                 if made.speed is not None else None)
         stages["speed_s"] = time.perf_counter() - t0
 
         sweeps = None
         if cfg.sweeps.enabled:
             t0 = time.perf_counter()
-            scells, invalid = sweep_cells(cfg, base, bool(budgets))
-            sdocs = run_cells(scells, spec, out / "sweeps", client, progress, "sweeps")
-            sweeps = {"rows": [r for d in sdocs for r in d["rows"]], "invalid": invalid,
-                      "seconds": time.perf_counter() - t0}
+            sdocs = run_cells(made.sweeps, spec, out / "sweeps", client, progress, "sweeps")
+            sweeps = {"rows": [r for d in sdocs for r in d["rows"]],
+                      "invalid": made.invalid_lights, "seconds": time.perf_counter() - t0}
             stages["sweeps_s"] = sweeps["seconds"]
 
         # the report opens on the median and the worst cell (`validation.outputs.gallery`),
@@ -197,7 +200,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
                "budget_nerfs": {name: t.summary() for name, t in budgets.items()},
                "stages": stages, "recovery": recovery,
                "executor": {"workers": workers, "scheduler": scheduler},
-               "objects": describe(base), "skipped": scene_variants(cfg, base)[1],
+               "objects": describe(base), "skipped": make_cases.scene_variants(cfg, base)[1],
                "first_screen": first_screen}
     t0 = time.perf_counter()
     write_outputs(results, cfg, out)
@@ -224,3 +227,29 @@ def _cell_stages(docs: list[dict[str, Any]]) -> dict[str, float]:
                 seen.add(k)
                 out["cells_geometry_s"] += r["geometry_seconds"]
     return out
+
+
+# -- several scenes ----------------------------------------------------------------------------
+def scene_configs(cfg: MatrixConfig) -> list[tuple[str, MatrixConfig]]:
+    """[(folder name, one-scene config)] in the order of ``scenes``."""
+    return [(Path(s).stem, cfg.for_scene(s)) for s in cfg.scenes]
+
+
+def run_scenes(cfg: MatrixConfig, out: Path, log=print, **kw: Any) -> dict[str, dict[str, Any]]:
+    """Run every scene of ``cfg`` (keywords as `run`) into ``out/<stem>/``, then write
+    ``out/metrics.csv`` (every scene's rows, column ``scene`` first) and the index
+    ``out/report.html``; returns {folder name: results}."""
+    from validation.evaluate import MATRIX_COLUMNS
+    from validation.outputs.report import index_html
+    from validation.outputs.tables import all_rows, csv_text
+
+    done = {}
+    for name, sub in scene_configs(cfg):
+        t0 = time.perf_counter()
+        log(f"scene {sub.scene} -> {out / name}")
+        done[name] = run(sub, out / name, log=log, **kw)
+        log(f"scene {name}: {time.perf_counter() - t0:.0f} s")
+    rows = [{"scene": name, **r} for name, res in done.items() for r in all_rows(res)]
+    atomic_write_text(out / "metrics.csv", csv_text(rows, (*COLUMNS_FIRST, *MATRIX_COLUMNS)))
+    atomic_write_text(out / "report.html", index_html(done))
+    return done

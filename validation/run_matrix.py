@@ -12,8 +12,8 @@ is serial, and every way gives the same metrics. A killed run started again with
 configuration and ``--out`` resumes where it stopped. Bad input exits 2 with one line, and
 nothing is written to ``--out``. A configuration with ``[matrix] scenes = [...]`` (the
 ``shapes`` preset) runs one matrix per scene into ``--out``/<scene file stem>/ and writes an
-index there (`validation.multi`). Run as a file from the repository root it runs itself as
-the module ``validation.run_matrix`` (the same as ``python -m validation``).
+index there (`validation.pipeline.run_scenes`). Run as a file from the repository root it
+runs itself as the module ``validation.run_matrix`` (the same as ``python -m validation``).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     if args.workers < 0:
         raise UserError(f"--workers: expected an integer >= 0, got {args.workers}")
     cfg = load_config(args.config) if args.config else load_preset(args.preset or "quick")
-    from validation.multi import scene_configs
+    from validation.pipeline import scene_configs
 
     one = [cfg] if not cfg.scenes else [c for _, c in scene_configs(cfg)]
     for c in one:
@@ -79,7 +79,7 @@ def main(argv=None) -> int:
           "scheduler": args.scheduler,
           "log": lambda m: print(f"{PROG}: {m}", file=sys.stderr, flush=True)}
     if cfg.scenes:  # one matrix per scene into out/<stem>/, and an index
-        from validation.multi import run as run_scenes
+        from validation.pipeline import run_scenes
 
         run_scenes(cfg, out, **kw)
         print(f"{PROG}: wrote {out / 'metrics.csv'}, {out / 'report.html'} and one folder "

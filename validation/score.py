@@ -250,7 +250,7 @@ def _bench_main(args) -> int:
     import json
 
     from core.atomic import staged_dir
-    from validation.score_report import benchmark_html, benchmark_summary
+    from validation.outputs.score_page import benchmark_html, benchmark_summary
 
     try:
         aligns = align.parse(args.align)
@@ -304,7 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows, kept = score_trees(Path(args.truth), Path(args.pred), args.image_views)
 
     from core.atomic import staged_dir
-    from validation.score_report import report_html
+    from validation.outputs.score_page import report_html
 
     html = report_html(rows, kept, truth=args.truth, pred=args.pred)
     with staged_dir(out) as stage:

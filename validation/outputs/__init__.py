@@ -1,7 +1,9 @@
 """What a run writes: tables (``metrics.csv``, ``sweeps.csv``, ``metrics.json``), figures,
-report images and ``report.html``. Imports run one way: ``report`` -> ``figures``,
-``gallery``, ``images``, ``summary``, ``tables`` -> ``provenance``; nothing here imports the
-pipeline (the pipeline asks ``gallery.picks`` which cells the report opens on)."""
+report images and ``report.html``, and the scorer's page. Every page is a Jinja template
+under ``templates/`` rendered with one environment (`validation.outputs.report.env`).
+Imports run one way: ``score_page`` -> ``report`` -> ``figures``, ``gallery`` -> ``tables``;
+nothing here imports the pipeline (the pipeline asks ``gallery.picks`` which cells the
+report opens on)."""
 
 from __future__ import annotations
 

@@ -6,8 +6,8 @@ beside each path's relit composite and error map; the speed-against-accuracy cha
 Pareto front; an image explorer (light, colour, view, component; truth against relit under
 a slider). Then the tables, the long ones collapsed: method x geometry x component (PSNR /
 SSIM), composite by region, the error split between geometry and shading model, the scene
-recovered from each NeRF (`validation.outputs.recovery`); the NeRF training curves, failure
-maps and sweep charts.
+recovered from each NeRF (`validation.outputs.tables`); the NeRF training curves, failure
+maps and sweep charts. `index_html` is the index of a run of several scenes.
 """
 
 from __future__ import annotations
@@ -21,13 +21,21 @@ from typing import Any
 from core.atomic import atomic_write_text
 from validation.config import MatrixConfig
 from validation.metrics import COMPONENTS, REGIONS, pooled_psnr
-from validation.outputs import figures, objects
-from validation.outputs.gallery import gallery
-from validation.outputs.images import ERR_SCALE
-from validation.outputs.provenance import machine, versions
-from validation.outputs.recovery import given, recovery_context
-from validation.outputs.summary import aggregate, fmt, fmt_db, per_image_seconds
-from validation.outputs.tables import all_rows
+from validation.outputs import figures
+from validation.outputs.gallery import ERR_SCALE, gallery
+from validation.outputs.tables import (
+    aggregate,
+    all_rows,
+    by_object,
+    fmt,
+    fmt_db,
+    given,
+    machine,
+    per_image_seconds,
+    recovery_context,
+    skipped,
+    versions,
+)
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -52,7 +60,9 @@ WHY = {
 }
 
 
-def _env():
+def env():
+    """The Jinja environment of every page (the matrix report, the index of several scenes,
+    the scorer's): templates under ``templates/``, autoescaped, undefined names an error."""
     import jinja2
 
     return jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
@@ -333,9 +343,9 @@ def write_report(results: dict[str, Any], cfg: MatrixConfig, out: Path) -> None:
         "nerf_view": nerf_view, "recovery": recovery_context(results, agg),
         "sweeps": _sweep_context(results, cfg, out, CEILING_DB),
         "stages": {k: f"{v:.1f} s" for k, v in results["stages"].items()},
-        "by_object": objects.by_object(results, agg, vs), "skipped": objects.skipped(results),
+        "by_object": by_object(results, agg, vs), "skipped": skipped(results),
     }
-    html = _env().get_template("report.html.j2").render(**ctx)
+    html = env().get_template("report.html.j2").render(**ctx)
     atomic_write_text(out / "report.html", html)
 
 
@@ -349,3 +359,32 @@ def _curve(stats: dict[str, Any]) -> list[dict[str, Any]]:
         if isinstance(c, list) and c and isinstance(c[0], dict):
             return c
     return []
+
+
+def index_html(done: dict[str, dict[str, Any]]) -> str:
+    """The index page of a run of several scenes (``[matrix] scenes``): per scene its
+    composite PSNR / SSIM per variant and per object, the variants it left out, and a link
+    to its own report. ``done``: {folder name: that scene's results}."""
+    scenes = []
+    for name, res in done.items():
+        rows = all_rows(res)
+        agg = aggregate(rows, ("method", "geometry", "prior", "component", "region"))
+        variants = list(dict.fromkeys((r["method"], r["geometry"], r["prior"]) for r in rows))
+        objs = res.get("objects") or []
+        regs = ["all"] + [o["region"] for o in objs]
+        body = []
+        for m, g, p in variants:
+            cells = []
+            for r in regs:
+                a = agg.get((m, g, p, "composite", r))
+                cells.append("-" if a is None else f"{fmt_db(a['psnr'])} / {fmt(a['ssim'])}")
+            body.append([m, g, p, *cells])
+        scenes.append({
+            "name": name, "scene": res["config"]["scene"], "cells": len(res["cells"]),
+            "seconds": f"{res['stages']['total_s']:.0f}",
+            "colours": ", ".join(f"{c['name']} -> {c.get('object', 'sphere')}"
+                                 for c in res["config"]["colours"]),
+            "head": ["method", "geometry", "prior", "all",
+                     *(f"{o['id']}: {o['name']}" for o in objs)],
+            "body": body, "skipped": res.get("skipped") or []})
+    return env().get_template("index.html.j2").render(scenes=scenes)

@@ -1,9 +1,19 @@
-"""Where relighting from a NeRF is expected to fail on a scene of several objects: the plane
-where an object meets it (``contact``) and the plane seen through an object (``hole``).
+"""The regions the matrix measures on a scene: all, sphere, plane, one per object, and the
+regions where relighting from a NeRF is expected to fail.
 
-    >>> fp = footprint(scene)                        # once per scene (cached)
-    >>> fp.names                                     # ("contact", "hole") where the scene has them
-    >>> failure_masks(fp, camera, depth, mask)       # {"contact": (h, w) bool, "hole": (h, w) bool}
+    >>> regions(scene, mask, camera, depth)   # {"all", "sphere", "plane", ...: (h, w) bool}
+    >>> object_regions(scene)                 # ["object_1", "object_2", "object_3", ...]
+
+On a scene with more than the first sphere and the plane the matrix also measures one
+region per object, ``object_<id>`` (the truth's mask equal to that id; ``sphere`` and
+``plane`` stay as they were, so ``object_1`` and ``object_2`` repeat them), for every object
+of the scene whether a view sees it or not (an unseen one gives NaN), and the failure
+regions where the scene has them, the plane where an object meets it (``contact``) and the
+plane seen through an object (``hole``):
+
+    >>> fp = footprint(scene)                   # once per scene (cached)
+    >>> fp.names                                # ("contact", "hole") where the scene has them
+    >>> failure_masks(fp, camera, depth, mask)  # {"contact": (h, w) bool, "hole": (h, w) bool}
 
 Both are plane pixels of the truth (``mask`` equal to the plane's id, 2), located by their
 world point ``o + depth * d`` (pixel-centre rays, depth the Euclidean distance, DESIGN.md):
@@ -34,6 +44,7 @@ from scipy.spatial import cKDTree
 
 from core.cameras import Camera
 from core.scene import Scene
+from validation.metrics import object_masks, region_masks
 
 CONTACT_DIST = 0.1  # world units: plane points this close to an object are its contact
 GRID = 256  # cells across an object's top-down bounds for its outline
@@ -128,4 +139,45 @@ def failure_masks(fp: Footprint, camera: Camera, depth: np.ndarray, mask: np.nda
 def _scatter(where: np.ndarray, values: np.ndarray) -> np.ndarray:
     out = np.zeros(where.shape, bool)
     out[where] = values
+    return out
+
+
+def has_objects(scene: Scene) -> bool:
+    """More than the first sphere and the plane: the matrix measures ``object_<id>``."""
+    return len(scene.objects()) > 2
+
+
+def object_regions(scene: Scene) -> list[str]:
+    """The per-object region names of ``scene`` (empty for one sphere on the plane)."""
+    return [f"object_{o.id}" for o in scene.objects()] if has_objects(scene) else []
+
+
+def regions(scene: Scene, mask: np.ndarray, camera: Camera | None = None,
+            depth: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """{region: (h, w) bool} for the truth ``mask`` (h, w) of ``scene``: all, sphere, plane
+    and, on a scene with more objects, ``object_<id>`` for every object of the scene and,
+    given the ``camera`` and the truth's ``depth`` (h, w), the scene's failure regions
+    (``contact``, ``hole``: `failure_masks`)."""
+    out = region_masks(mask)
+    if has_objects(scene):
+        out.update(object_masks(mask, [o.id for o in scene.objects()]))
+        if camera is not None and depth is not None:
+            out.update(failure_masks(footprint(scene), camera, depth, mask))
+    return out
+
+
+FAILURE_KINDS = {"contact": f"plane within {CONTACT_DIST:g} of an object",
+                 "hole": "plane seen through an object"}
+
+
+def describe(scene: Scene) -> list[dict]:
+    """[{"id", "kind", "name", "region"}] for the report (region: the row's region name),
+    then, on a scene of more objects, its failure regions (id "")."""
+    per = has_objects(scene)
+    out = [{"id": o.id, "kind": o.kind, "name": o.name,
+            "region": f"object_{o.id}" if per else ("sphere" if o.id == 1 else "plane")}
+           for o in scene.objects()]
+    if per:
+        out += [{"id": "", "kind": FAILURE_KINDS[n], "name": n, "region": n}
+                for n in footprint(scene).names]
     return out

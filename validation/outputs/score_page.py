@@ -4,8 +4,9 @@ Tables: a summary per component x region over all views (PSNR pooled: the PSNR o
 MSE; SSIM the mean; the largest linear max-abs error), then every view x component x region.
 Images for the first views kept: truth, prediction and the error heat map of every component
 given (|display(truth) - display(prediction)|, max over channels, black 0 to yellow
-`ERR_SCALE`, the matrix report's scale), and the regions of the truth's mask. Only
-`validation.metrics` is shared with the matrix (the definitions); the page is its own.
+`ERR_SCALE`, the matrix report's scale), and the regions of the truth's mask. The
+definitions (`validation.metrics`), the pictures (`validation.outputs.gallery`), the number
+formats and the templates' environment are the matrix report's.
 """
 
 from __future__ import annotations
@@ -17,14 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from core.imageio import to_png_bytes
-from validation.metrics import display, finite, pooled_psnr
+from validation.metrics import pooled_psnr
+from validation.outputs.gallery import ERR_SCALE, error_map, heat, preview, to_u8
+from validation.outputs.tables import fmt, fmt_db
 
 TEMPLATE = "score.html.j2"
-ERR_SCALE = 0.1  # display-value error at the top of the heat map's colour scale
-
-
-def fmt_db(x: float) -> str:
-    return "-" if math.isnan(x) else ("inf" if math.isinf(x) else f"{x:.1f}")
 
 
 def fmt_gain(x: float) -> str:
@@ -34,34 +32,18 @@ def fmt_gain(x: float) -> str:
     return f"{x:+.2f}".replace("-0.00", "+0.00")
 
 
-def fmt(x: float) -> str:
-    return "-" if math.isnan(x) else f"{x:.4f}"
-
-
-def _u8(x: np.ndarray) -> np.ndarray:
-    return np.round(np.clip(x, 0.0, 1.0) * 255.0).astype(np.uint8)
-
-
 def _uri(u8: np.ndarray) -> str:
     return "data:image/png;base64," + base64.b64encode(to_png_bytes(u8)).decode("ascii")
 
 
 def preview_uri(img: np.ndarray, component: str) -> str:
     """A linear component (h, w, 3) or shadow (h, w) as it is compared (display values)."""
-    return _uri(_u8(display(finite(img)[0], component)))
-
-
-def error_map(truth: np.ndarray, test: np.ndarray, component: str) -> np.ndarray:
-    """(h, w) |display(truth) - display(test)|, the max over channels."""
-    e = np.abs(display(finite(truth)[0], component) - display(finite(test)[0], component))
-    return e.max(axis=-1) if e.ndim == 3 else e
+    return _uri(preview(img, component))
 
 
 def heat_uri(err: np.ndarray) -> str:
     """An (h, w) display-value error on the inferno map, 0 black, ``ERR_SCALE`` yellow."""
-    from matplotlib import colormaps
-
-    return _uri(_u8(colormaps["inferno"](np.clip(err / ERR_SCALE, 0.0, 1.0))[..., :3]))
+    return _uri(heat(err, ERR_SCALE))
 
 
 def mask_uri(mask: np.ndarray) -> str:
@@ -74,7 +56,7 @@ def mask_uri(mask: np.ndarray) -> str:
     rgb[ids == 2] = (0.6, 0.6, 0.6)
     for i in np.unique(ids[ids > 2]):
         rgb[ids == i] = colormaps["tab10"](int(i) % 10)[:3]
-    return _uri(_u8(rgb))
+    return _uri(to_u8(rgb))
 
 
 def _err(x: float) -> str:
@@ -117,12 +99,9 @@ def _images(kept: list[dict]) -> list[dict]:
 
 def report_html(rows: list[dict], kept: list[dict], *, truth: str, pred: str) -> str:
     """The page. ``rows``: `validation.score.score_trees` rows; ``kept``: its kept frames."""
-    import jinja2
+    from validation.outputs.report import env
 
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(Path(__file__).resolve().parent / "templates"),
-        autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
-    return env.get_template(TEMPLATE).render(
+    return env().get_template(TEMPLATE).render(
         truth=truth, pred=pred, n_views=len({r["view"] for r in rows}), summary=summary(rows),
         rows=_rows(rows), views=_images(kept), err_scale=ERR_SCALE)
 
@@ -206,7 +185,7 @@ def benchmark_html(res: dict, summary: list[dict], meta: dict) -> str:
         autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
     rows = [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
              "gain_db": fmt_gain(r["gain_db"])} for r in res["rows"]]
-    return env.get_template(BENCH_TEMPLATE).render(
+    return env().get_template(BENCH_TEMPLATE).render(
         meta=meta, aligns=aligns, table=_side_by_side(summary, aligns),
         per_condition=_per_condition(res["rows"], aligns), views=_bench_images(res["kept"], aligns),
         rows=rows, err_scale=ERR_SCALE)
