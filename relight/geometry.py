@@ -35,6 +35,7 @@ from core.cameras import Camera
 from relight import params
 
 KINDS = ("analytic", "oracle:DIR", "nerf:CKPT")
+GEOMETRY = ("depth", "median_depth", "opacity", "normal", "labels")  # every prior's maps
 PRIORS = tuple(params.PRIORS)  # shapes, centre, none
 
 
@@ -123,9 +124,30 @@ class Nerf:
             self._grid = nerf.visibility.density_grid(self.model())
         return self._grid
 
+    @property
+    def has_labels(self) -> bool:
+        """True if the field has a label head (prior ``none`` and the scene fit need it)."""
+        return bool(getattr(self.model(), "has_labels", False))
+
+    def render(self, camera: Camera, k: int, outputs: tuple[str, ...] = GEOMETRY
+               ) -> dict[str, np.ndarray]:
+        """``outputs`` of one fused density march at the camera's (h*k, w*k) sub-samples
+        (`nerf.render_camera`): ``depth`` (the surface), ``median_depth``, ``opacity``
+        float32 (h*k, w*k), ``normal`` float32 (h*k, w*k, 3), ``labels`` uint8 (h*k, w*k)
+        where the field has a label head, ``rgb`` float32 (h*k, w*k, 3) if asked."""
+        import nerf
+
+        if not self.has_labels:
+            outputs = tuple(n for n in outputs if n != "labels")
+        out = nerf.render_camera(self.model(), camera, k=k, outputs=outputs)
+        maps = {n: _numpy(out[n]) for n in outputs}
+        if "labels" in maps:
+            maps["labels"] = np.asarray(maps["labels"], dtype=np.uint8)
+        return maps
+
     def check(self, prior: str) -> None:
         _check_prior(prior)
-        if prior == "none" and not getattr(self.model(), "has_labels", False):
+        if prior == "none" and not self.has_labels:
             raise ValueError(
                 f"labels: checkpoint {self.ckpt} has no label head, which prior 'none' needs "
                 f"for the materials; retrain it on a dataset with label maps "
@@ -137,13 +159,11 @@ class Nerf:
         """With prior ``none`` and ``capture`` (the `core.scene.Scene` the images were taken
         under: its light, ambient term and materials), the normals are refined by the
         field's colour under that light (`relight.refine`)."""
-        import nerf
-
         # geometry only: the fused density march, no colour (nerf/geometry_march.py); the
         # colour too (the same march) when the normals are refined by it
         # prior shapes decides from the median depth which shape a ray hit; the others place
         # the point at the surface (nerf.render's depth); validation.evaluate.geometry_input
-        # makes the same choice for the matrix
+        # makes the same choice for the matrix (from `render`'s maps of every prior)
         want = (("depth", "opacity", "normal", "labels") if prior == "none" else
                 ("median_depth", "opacity") if prior == "shapes" else ("depth", "opacity"))
         if capture is not None:
@@ -151,20 +171,19 @@ class Nerf:
             want += ("rgb",)
         if prior == "none":
             self.check(prior)
-        out = nerf.render_camera(self.model(), camera, k=k, outputs=want)
-        maps = {"depth": _numpy(out["median_depth" if prior == "shapes" else "depth"]),
-                "opacity": _numpy(out["opacity"])}
+        out = self.render(camera, k, want)
+        maps = {"depth": out["median_depth" if prior == "shapes" else "depth"],
+                "opacity": out["opacity"]}
         if prior == "none":
-            maps["normal"] = _numpy(out["normal"])
-            maps["labels"] = np.asarray(_numpy(out["labels"]), dtype=np.uint8)
+            maps["normal"] = out["normal"]
+            maps["labels"] = out["labels"]
         if capture is not None:
             from relight.refine import refine_normals
 
             o, d = camera.rays(k)
             vis = self.visibility(camera, k, maps, capture.light.position)
             maps["normal"] = refine_normals(maps["normal"], o + maps["depth"][..., None] * d,
-                                            -d, maps["labels"], _numpy(out["rgb"]), vis,
-                                            capture)
+                                            -d, maps["labels"], out["rgb"], vis, capture)
         return maps
 
     def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:

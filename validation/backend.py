@@ -72,7 +72,6 @@ class RealBackend:
         self._ref = None
         self.progress = progress  # the NeRF trainer's progress bar
         self._ray_key: tuple | None = None
-        self._grids: dict[int, Any] = {}
         self._ray_val: dict[np.dtype, tuple[np.ndarray, np.ndarray]] = {}
         self._conv: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._truth_geo_key: tuple | None = None  # the last view's reference geometry
@@ -260,38 +259,28 @@ class RealBackend:
         return _jsonable(stats)
 
     def load_nerf(self, path: Path):
-        import nerf
+        """The NeRF at ``path`` as relighting reads it: a `relight.geometry.Nerf` (its field
+        loaded now, its shadow-ray density grid built once, on first use)."""
+        from relight.geometry import Nerf
 
-        return nerf.load_checkpoint(path)
+        nerf = Nerf(Path(path))
+        nerf.model()
+        return nerf
 
     def render_nerf(self, model, camera: Camera, k: int) -> dict[str, np.ndarray]:
-        """{"depth", "median_depth", "opacity": (h*k, w*k), "normal": (h*k, w*k, 3) and, with
-        a label head, "labels": (h*k, w*k)} from the fused density march (no colour), and
-        "rgb" (h, w, 3): the NeRF's colour with one ray a pixel, at pixel centres, as NeRFs
-        are evaluated."""
-        import nerf
-
-        out = nerf.render_camera(model, camera, k=k, outputs=(
-            "depth", "median_depth", "opacity", "normal", "labels"))
-        out["rgb"] = nerf.render_camera(model, camera, k=1, outputs=("rgb",))["rgb"]
-        return {n: _numpy(v) for n, v in out.items()}
+        """Every prior's maps from one fused density march (`relight.geometry.Nerf.render`:
+        ``depth``, ``median_depth``, ``opacity`` (h*k, w*k), ``normal`` (h*k, w*k, 3) and,
+        with a label head, ``labels``), and ``rgb`` (h, w, 3): the NeRF's colour with one
+        ray a pixel, at pixel centres, as NeRFs are evaluated."""
+        out = model.render(camera, k)
+        out["rgb"] = model.render(camera, 1, ("rgb",))["rgb"]
+        return out
 
     def visibility(self, model, scene: Scene, geometry: dict[str, np.ndarray],
                    camera: Camera, k: int) -> np.ndarray | None:
         """(h*k, w*k) transmittance from each surface point to the light through the
-        field's density grid, or None where nerf has no shadow rays."""
-        try:
-            from nerf.visibility import density_grid, transmittance
-        except ImportError:
-            return None
-        grid = self._grids.get(id(model))
-        if grid is None:  # once per field
-            grid = self._grids[id(model)] = density_grid(model)
-        o, d = self._rays(camera, k)
-        pts = o + d * geometry["depth"][..., None]
-        vis = transmittance(grid, pts, np.asarray(scene.light.position),
-                            normals=geometry.get("normal"))
-        return np.asarray(vis, np.float32)
+        field's density grid (`relight.geometry.Nerf.visibility`)."""
+        return model.visibility(camera, k, geometry, scene.light.position)
 
     def source_digest(self, packages: tuple[str, ...]) -> str:
         return source_digest(packages)
@@ -299,7 +288,7 @@ class RealBackend:
     # -- the scene fit -----------------------------------------------------------------------
     def has_labels(self, model) -> bool:
         """True if the loaded NeRF has a label head (the fit needs its object ids)."""
-        return bool(getattr(model, "has_labels", False))
+        return bool(model.has_labels)
 
     def fit_scene(self, checkpoint: Path, data_dir: Path, intensity: tuple[float, ...],
                   views: int) -> dict[str, Any]:
@@ -316,12 +305,6 @@ class RealBackend:
             return {"error": str(e)}
         return {"toml": res.scene.to_toml(), "notes": list(res.notes),
                 "stats": _jsonable(res.stats)}
-
-
-def _numpy(v) -> np.ndarray:
-    if hasattr(v, "detach"):
-        v = v.detach().cpu().numpy()
-    return np.asarray(v)
 
 
 def _to_pixels(img: np.ndarray, camera: Camera, k: int) -> np.ndarray:
