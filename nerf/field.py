@@ -30,13 +30,10 @@ from torch import Tensor, nn
 
 from nerf.bounds import Box
 from nerf.config import NerfConfig
-from nerf.grid import corners, grid_shape, resample, trilinear
+from nerf.grid import MAX_LOG, corners, grid_shape, resample, trilinear
 from nerf.sh import sh_encode
 
 COARSE = 4  # fine cells per coarse occupancy cell, per axis
-
-
-MAX_LOG = 15.0  # cap of r + shift: exp(15) per voxel is opaque in any step
 
 
 def activate(x: Tensor) -> Tensor:

@@ -32,7 +32,7 @@ import torch
 from numba import njit
 from torch import Tensor
 
-from nerf.field import MAX_LOG
+from nerf.grid import MAX_LOG
 
 # The 12 cell edges as pairs of corner indices a*4 + b*2 + c (nerf.field._EDGES's order).
 _EDGES = np.array([(i, i + 4) for i in range(4)] + [(i, i + 2) for i in (0, 1, 4, 5)]

@@ -32,7 +32,8 @@ import numpy as np
 import torch
 from numba import njit, prange
 
-from nerf.field import MAX_LOG, RadianceField
+from nerf.field import RadianceField
+from nerf.grid import MAX_LOG
 from nerf.inference import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,

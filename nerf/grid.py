@@ -13,6 +13,8 @@ import math
 import torch
 from torch import Tensor
 
+MAX_LOG = 15.0  # cap of a grid's raw density + shift: exp(15) per voxel is opaque in any step
+
 # The 8 corners of a cell, (8, 3) offsets in {0, 1}.
 _OFFSETS = torch.tensor([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)])
 

@@ -107,7 +107,7 @@ def density_grid(field, *, log_interp: bool = True) -> DensityGrid:
     """
     import torch
 
-    from nerf.field import MAX_LOG
+    from nerf.grid import MAX_LOG
     from nerf.inference import RENDER_OCC_BLOCK, RENDER_OCC_THRESHOLD
 
     shape = tuple(int(n) for n in field.shape)
