@@ -120,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     import numba
 
     from relight import relight
+    from relight.params import _BVH_CACHE, pack_scene
     from relight.shapes.exact import cast, render_exact
-    from relight.shapes.pack import _BVH_CACHE, pack_scene
 
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f}, "
           f"numba threads {numba.get_num_threads()}")
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
             f"geometry, {numba.get_num_threads()} numba threads; ms over {a.repeats} calls "
             "after a warm-up (min / median / max). `exact, all components` is `render_exact` "
             "(shadow rays included), `ray casting only` its first hits (`cast`), `BVH build` "
-            "one `relight.shapes.pack.pack_scene` from an empty cache (once per mesh "
+            "one `relight.params.pack_scene` from an empty cache (once per mesh "
             "geometry), `relight.relight` the library's entry point (the single-sphere kernel "
             "on `default`).",
             results_page.md_table(["scene", "exact, all components", "ray casting only",

@@ -10,17 +10,17 @@
     >>> relight.relight(scene, o, d, depth=depth, prior="none", normal=n, labels=ids,
     ...                 visibility=transmittance)                # nothing from the shapes
 
-Several spheres or meshes: ``exact`` runs `relight.shapes.exact.render_exact` (BVH ray
-casting) on analytic geometry, and prior ``none`` only on depth (a material row per object
-id); ``approx``, ``stylized`` and priors ``shapes``/``centre`` refuse them (ValueError).
+Several spheres or meshes: ``exact`` runs its any-scene sample (BVH ray casting; also
+`relight.shapes.exact.render_exact`) on analytic geometry, and prior ``none`` only on depth;
+``approx``, ``stylized`` and priors ``shapes``/``centre`` refuse them (ValueError).
 
 API: `relight.relight` (contract in `relight.api`), `relight.load_scene`, `relight.methods`
 (registry: ``get``, ``names``, ``register``), `relight.geometry.parse_geometry` (``analytic``,
 ``oracle:DIR``, ``nerf:CKPT``) and the command ``python -m relight`` (`relight.cli`).
 
-Modules: `params` (the scene packed for kernels), `intersect`, `shading` (the contract's
-Lambert + normalised Phong), `tricks` (the 2022 report's), `methods` (the one pixel loop and
-each method's ``sample``), `geometry` (the sources), `arrays`, `jit` (numba options, caching).
+Modules: `params` (the scene packed), `intersect` (every ray test), `shapes` (the mesh BVH),
+`shading` (Lambert + normalised Phong), `tricks` (the 2022 report's), `methods` (the one
+pixel loop, each method's ``sample``), `geometry`, `arrays`, `jit` (numba options, caching).
 Each method is one fused, compute-bound numba kernel (evidence: ``python -m benchmarks.relight``).
 """
 

@@ -5,7 +5,11 @@ compiled functions, and without it the kernels run 6x slower) into per-pixel ker
 run one ``prange`` over image rows. Everything is compiled with ``fastmath`` and
 ``error_model = "numpy"`` (no zero-division checks) and cached on disk, in each package
 folder's ``__pycache__``: compiling costs seconds once per kernel and dtype, later processes
-load it in well under a second.
+load it in well under a second. Two sets: ``SCALAR``/``KERNEL`` with every fast-math flag
+(the one-sphere kernels), and ``TRACE_SCALAR``/``TRACE_KERNEL`` whose fast math keeps NaN
+and infinity semantics (``nnan``/``ninf`` off): the BVH's bounding-box tests rely on them,
+so the any-scene kernel and the ray casting of `relight.shapes.bvh` use these. Flags are
+the kernel's: an inlined helper is compiled with its caller's.
 
 Numba keys a cached kernel on its own file only, not on the helpers inlined into it, so
 `invalidate_stale_cache` (run on import) drops `relight`'s cached kernels whenever any of its
@@ -21,6 +25,9 @@ from core.source_digest import source_digest as _code_digest
 
 SCALAR = {"inline": "always", "fastmath": True, "error_model": "numpy", "cache": True}
 KERNEL = {"parallel": True, "fastmath": True, "error_model": "numpy", "cache": True}
+TRACE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+TRACE_SCALAR = {**SCALAR, "fastmath": TRACE_FASTMATH}
+TRACE_KERNEL = {**KERNEL, "fastmath": TRACE_FASTMATH}
 
 _ROOT = Path(__file__).resolve().parent
 

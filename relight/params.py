@@ -1,15 +1,18 @@
-"""The scene packed into one flat array, the form the shading kernels read.
+"""The scene packed for the kernels: one packer, two forms of the same values.
 
-Kernels are compiled once per dtype; the scene travels as data (``pack(scene, dtype)``),
-so changing the light or a colour never recompiles. Index names below are the layout.
+- ``pack(scene, dtype)``: one flat array, the form the one-sphere kernels read (as a tuple
+  of registers). Kernels are compiled once per dtype; the scene travels as data, so changing
+  the light or a colour never recompiles. Index names below are the layout.
+- ``pack_scene(scene)``: a `Packed` of float64 arrays for the any-scene kernel: spheres,
+  the plane, the light, and every mesh's triangles in one BVH (`relight.shapes.bvh`, built
+  once per mesh geometry and kept in ``_BVH_CACHE``).
 
-Materials are also a table indexed by object id (DESIGN.md: 0 nothing, 1 the first sphere,
-2 the plane, 3, 4, ... other objects): row ``i`` holds rho (3), the Phong factor
-k_s (N + 2)/(2 pi) (0: Lambertian) and N, at ``MAT + i * MAT_STRIDE``; ``material(i)`` gives
-the index of row i's first value. A scene of more objects (`n_labels`) adds rows 3, 4, ...
-(the other spheres, then the meshes, `core.scene.Scene.objects`) right after row 2, so the
-packed array grows by 5 values per object and a method's extra constants (``extra``, at
-``N_BASE``) exist only for one-sphere scenes, the only ones their methods accept.
+Both hold the one material table by object id (`materials`; DESIGN.md: 0 nothing, 1 the
+first sphere, 2 the plane, 3, 4, ... other objects, `core.scene.Scene.objects`): row ``i``
+is rho (3), the Phong factor k_s (N + 2)/(2 pi) (0: Lambertian, the plane) and N; flat at
+``MAT + i * MAT_STRIDE`` (``material(i)``), as ``Packed.mat[i]``. A scene of more objects
+(`n_labels`) adds rows 3, 4, ..., so the flat array grows by 5 values per object and a
+method's extra constants (``extra``, at ``N_BASE``) exist only for one-sphere scenes.
 
 Geometry modes (how a sample's point, normal and visibility are found), passed to every
 kernel as one integer: ``ANALYTIC`` (no depth: intersect the known shapes), then the depth
@@ -18,9 +21,12 @@ priors ``SHAPES``, ``CENTRE``, ``NONE`` (DESIGN.md "Methods"); ``PRIORS`` maps n
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from core.scene import Scene
+from relight.shapes.bvh import Bvh, build_bvh
 
 # sphere
 CX, CY, CZ, R = 0, 1, 2, 3
@@ -89,3 +95,64 @@ def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.
     if extra is not None:
         vals = np.concatenate([vals, np.asarray(extra, dtype=np.float64)])
     return vals.astype(dtype)
+
+
+class Packed(NamedTuple):
+    spheres: np.ndarray  # (S, 4) float64: centre, radius
+    sphere_ids: np.ndarray  # (S,) int32 object ids
+    mat: np.ndarray  # (n_labels, MAT_STRIDE) float64, `materials` by object id
+    light: np.ndarray  # (6,) float64: position, intensity
+    ambient: np.ndarray  # (3,) float64
+    plane: np.ndarray  # (2,) float64: height, extent
+    bvh: Bvh  # every mesh's triangles in one tree
+    tri_obj: np.ndarray  # (T,) int32 object id of each stored triangle
+    tri_n: np.ndarray  # (T, 3, 3) float64 vertex normals of each stored triangle's corners
+
+
+_BVH_CACHE: dict[tuple, tuple[Bvh, np.ndarray, np.ndarray]] = {}
+
+
+def _empty_bvh() -> Bvh:
+    z3 = np.zeros((1, 3))
+    return Bvh(np.full((1, 3), 1.0), np.full((1, 3), -1.0), np.full(1, -1, np.int32),
+               np.zeros(1, np.int32), z3, z3, z3, np.zeros(1, np.int32))
+
+
+def _mesh_arrays(scene: Scene) -> tuple[Bvh, np.ndarray, np.ndarray]:
+    """(BVH, tri_obj, tri_n) of every mesh of ``scene``, cached by mesh geometry."""
+    key = tuple((m.digest, m.file, m.translate, m.rotate_z_deg, m.scale) for m in scene.meshes)
+    if key in _BVH_CACHE:
+        return _BVH_CACHE[key]
+    ids = [o.id for o in scene.objects() if o.kind == "mesh"]
+    if not scene.meshes:
+        out = (_empty_bvh(), np.zeros(1, np.int32), np.zeros((1, 3, 3)))
+    else:
+        verts, faces, normals, obj, base = [], [], [], [], 0
+        for oid, m in zip(ids, scene.meshes, strict=True):
+            # Mitsuba's vertices are float32: cast the same way, then compute in float64
+            verts.append(m.vertices.astype(np.float32).astype(np.float64))
+            faces.append(m.faces + base)
+            normals.append(m.normals.astype(np.float32).astype(np.float64))
+            obj.append(np.full(len(m.faces), oid, np.int32))
+            base += len(m.vertices)
+        v, f, n = np.concatenate(verts), np.concatenate(faces), np.concatenate(normals)
+        bvh = build_bvh(v, f)
+        out = (bvh, np.concatenate(obj)[bvh.tri], np.ascontiguousarray(n[f[bvh.tri]]))
+    if len(_BVH_CACHE) > 8:
+        _BVH_CACHE.clear()
+    _BVH_CACHE[key] = out
+    return out
+
+
+def pack_scene(scene: Scene) -> Packed:
+    """The `Packed` arrays of ``scene`` (float64, C-contiguous); only new mesh geometry
+    builds a BVH."""
+    spheres = [(*o.shape.center, o.shape.radius) for o in scene.objects() if o.kind == "sphere"]
+    ids = [o.id for o in scene.objects() if o.kind == "sphere"]
+    bvh, tri_obj, tri_n = _mesh_arrays(scene)
+    return Packed(np.asarray(spheres, np.float64).reshape(-1, 4), np.asarray(ids, np.int32),
+                  np.asarray(materials(scene), np.float64).reshape(-1, MAT_STRIDE),
+                  np.asarray([*scene.light.position, *scene.light.intensity], np.float64),
+                  np.asarray(scene.ambient.radiance, np.float64),
+                  np.asarray([scene.plane.height, scene.plane.extent], np.float64),
+                  bvh, tri_obj, tri_n)

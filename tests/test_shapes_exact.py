@@ -112,8 +112,8 @@ def test_bvh_closest_and_any_hit_equal_brute_force():
     any-hit exactly when there is one); an empty tree hits nothing (and returns)."""
     from test_shapes_mesh_reference import moller_trumbore
 
+    from relight.params import _empty_bvh
     from relight.shapes.bvh import any_hit, build_bvh, closest_hit
-    from relight.shapes.pack import _empty_bvh
 
     m = load_scene(SCENES / "torus.toml").meshes[0]
     b = build_bvh(m.vertices, m.faces)

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from core.cameras import Camera, camera_directions
-from relight.fit.rays import first_hit
+from relight.intersect import first_hit_np
 
 DT = torch.float64
 
@@ -62,7 +62,7 @@ def subsample_geometry(cameras: list[Camera], view: np.ndarray, pix: np.ndarray,
         dw = dc @ cam.c2w[:3, :3].T
         d[sel] = dw / np.linalg.norm(dw, axis=-1, keepdims=True)
         o[sel] = cam.origin
-    t, lab = first_hit(o, d, centre, radius, height, extent)
+    t, lab = first_hit_np(o, d, centre, radius, height, extent)
     t = np.where(np.isfinite(t), t, 0.0)
     x = o + t[..., None] * d
     c = np.asarray(centre, np.float64)

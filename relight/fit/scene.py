@@ -16,7 +16,6 @@ import torch
 from core.scene import Scene, SceneError
 from relight.fit.errors import FitError
 from relight.fit.model import Pixels, subsample_geometry
-from relight.fit.rays import first_hit
 from relight.fit.samples import gather
 from relight.fit.shapes import (
     fit_extent,
@@ -29,6 +28,7 @@ from relight.fit.shapes import (
 )
 from relight.fit.solve import solve
 from relight.fit.views import load_views
+from relight.intersect import first_hit_np
 
 DEFAULT_INTENSITY = (8.0, 8.0, 8.0)  # the scene file's default light intensity
 MAX_SPHERE = 3000  # pixels used for the material fit, per object
@@ -116,7 +116,7 @@ def _fit(data, geometry, intensity, supersample: int, seed: int,
         c = np.array([c[0], c[1], h + r])
     t_shapes = time.perf_counter()
     # pixels whose ray hits, on the fitted shapes, what the source says it hit
-    t_hit, lab_hit = first_hit(smp.o, smp.d, c, r, h, extent + 1e-6)
+    t_hit, lab_hit = first_hit_np(smp.o, smp.d, c, r, h, extent + 1e-6)
     near = np.linalg.norm(smp.o + np.where(np.isfinite(t_hit), t_hit, 0)[:, None] * smp.d
                           - smp.point, axis=1) < max(SHAPE_TOL, 4 * max(sph_rms, pl_rms))
     keep = (lab_hit == labels) & (labels > 0) & near

@@ -139,7 +139,7 @@ def refine_extent(views, height: float, centre, radius: float, lo: float, hi: fl
     edge: each pixel's predicted alpha is the fraction of its k x k sub-sample rays that
     cross the plane's height inside the square; pixels whose sub-samples see the sphere are
     left out. Searched on ``steps`` values in [lo, hi] (finite bounds from `fit_extent`)."""
-    from relight.fit.rays import sphere_t
+    from relight.intersect import sphere_t_np
 
     cheb_all, alpha_all = [], []
     for v in views:
@@ -150,7 +150,7 @@ def refine_extent(views, height: float, centre, radius: float, lo: float, hi: fl
             t = np.where(dz < -1e-9, (height - o[..., 2]) / dz, np.inf)
         p = o[..., :2] + np.where(np.isfinite(t), t, 0.0)[..., None] * d[..., :2]
         cheb = np.where(np.isfinite(t), np.max(np.abs(p), axis=-1), np.inf)
-        hits_sphere = np.isfinite(sphere_t(o, d, centre, radius))
+        hits_sphere = np.isfinite(sphere_t_np(o, d, centre, radius))
         cheb = cheb.reshape(hk // k, k, wk // k, k).transpose(0, 2, 1, 3).reshape(
             hk // k, wk // k, k * k)
         sph = hits_sphere.reshape(hk // k, k, wk // k, k).any(axis=(1, 3))
@@ -181,7 +181,7 @@ def refine_radius(views, centre, radius: float, height: float, extent: float, k:
     with a sub-sample within ``span`` of the silhouette, and none of those on the plane,
     count. Depth from a NeRF is biased along the ray; the silhouette is not. Returns the
     given radius and 0 when no such pixel is seen."""
-    from relight.fit.rays import plane_t
+    from relight.intersect import plane_t_np
 
     c = np.asarray(centre, np.float64)
     qs, pls, als = [], [], []
@@ -191,7 +191,7 @@ def refine_radius(views, centre, radius: float, height: float, extent: float, k:
         b = np.einsum("...i,...i->...", oc, d)
         q = np.linalg.norm(oc - b[..., None] * d, axis=-1)
         q = np.where(b < 0.0, q, np.inf)  # the centre in front of the camera
-        pl = np.isfinite(plane_t(o, d, height, extent))
+        pl = np.isfinite(plane_t_np(o, d, height, extent))
         qb, pb = _blocks(q, k), _blocks(pl, k)
         edge = np.abs(qb - radius) < span
         use = edge.any(-1) & ~(edge & pb).any(-1)
@@ -221,7 +221,7 @@ def fit_plane_edge(views, centre, radius: float, h0: float, e0: float, k: int = 
     edge move differently with the height and the half side, so both are pinned by alpha
     alone (a NeRF's depth of a plane is biased; its silhouette is not). None when fewer than
     ``MIN_POINTS`` such pixels are seen."""
-    from relight.fit.rays import sphere_t
+    from relight.intersect import sphere_t_np
 
     os_, ds, als = [], [], []
     for v in views:
@@ -235,7 +235,7 @@ def fit_plane_edge(views, centre, radius: float, h0: float, e0: float, k: int = 
             for dx in (0, 1, 2):
                 band |= pad[dy:dy + hh, dx:dx + ww]
         o, d = v.camera.rays(k)
-        near_sph = _blocks(np.isfinite(sphere_t(o, d, centre, radius + 0.1)), k).any(-1)
+        near_sph = _blocks(np.isfinite(sphere_t_np(o, d, centre, radius + 0.1)), k).any(-1)
         use = band & ~near_sph
         os_.append(_blocks3(o, k)[use])
         ds.append(_blocks3(d, k)[use])

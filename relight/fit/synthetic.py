@@ -16,14 +16,14 @@ import numpy as np
 from core.cameras import Camera, box_downsample, write_cameras
 from core.imageio import srgb_encode, to_png_bytes, write_exr
 from core.scene import Scene
-from relight.fit.rays import first_hit
+from relight.intersect import first_hit_np
 
 
 def coverage(scene: Scene, camera: Camera, k: int) -> np.ndarray:
     """(h, w) float: the fraction of each pixel's k x k sub-sample rays that hit the scene."""
     o, d = camera.rays(k)
     sp, pl = scene.sphere, scene.plane
-    _, lab = first_hit(o, d, sp.center, sp.radius, pl.height, pl.extent)
+    _, lab = first_hit_np(o, d, sp.center, sp.radius, pl.height, pl.extent)
     return box_downsample((lab > 0).astype(np.float64), k)
 
 

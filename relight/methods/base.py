@@ -12,16 +12,16 @@ opacity map), and, for prior ``none`` only, the source's normal n, object id ``l
 visibility ``vis`` in [0, 1] (otherwise 0, 0, 0, 0 and 1). ``prm`` is the method's packed scene
 (``params(scene, dtype, rays_d)``, `relight.params.pack` plus its own constants) as a tuple:
 plain registers to LLVM, never reloaded after the kernel's stores (an array could alias the
-outputs). ``domain_warnings(scene)`` says, one line each, where the scene leaves the method's
-validity domain (empty: valid); ``priors``, the depth priors it implements. Output is finite.
+outputs). ``domain_warnings(scene)`` says where the scene leaves the method's validity domain
+(empty: valid); ``priors``, the depth priors it implements. Output is finite.
 
 The loop (`_pixels1` for k = 1, `_pixels` box-averaging k x k sub-samples) is written once
-here and compiled per method by binding its global ``sample`` to the method's: a new function
-object over the same code, with its own globals and a qualified name of its own
-(``pixels_<method>_<hash of the sample's source file>``), so numba inlines ``sample`` (it is
-``inline="always"`` and resolved as a global) and caches each method's kernel in its own file.
-The mode is a runtime argument: every prior runs in the same kernel and compiles nothing
-(evidence: ``python -m benchmarks.relight``; the alternatives measured: docs/decisions.md).
+here and compiled per binding (`bind`): a new function object over the same code, its global
+``sample`` and `HOOKS` the binding's, named ``pixels_<name>_<hash of the sample's file>``, so
+numba inlines them and caches each kernel in its own file. The any-scene ``exact`` binds
+`_pixels` with hooks of its own (`relight.methods.exact.ANY`: float64 rays, a BVH stack per
+row, the scene's arrays, hit depth and normal kept). The mode is a runtime argument: every
+prior runs in one kernel (evidence: ``benchmarks.relight``, ``benchmarks.shapes``).
 """
 
 from __future__ import annotations
@@ -59,11 +59,59 @@ def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, p
     return o[y, x, 0], o[y, x, 1], o[y, x, 2], dx, dy, dz, t, a, nx, ny, nz, label, v
 
 
+@njit(**SCALAR)
+def begin_row(prm):
+    """The row's scratch handed to every ``shade_sample`` of it (a binding's BVH stack and shadow
+    hint); the one-sphere methods need none: (0, 0)."""
+    return 0, 0
+
+
+@njit(**SCALAR)
+def shade_sample(ray, mode, prm, sph, sph_id, mat, light, ambient, plane, lo, hi, first, count,
+                 v0, e1, e2, tri_obj, tri_n, stack, hint):
+    """One sub-sample: the method's ``sample`` (``bind`` rebinds this function's global to
+    it) on ``ray``, `inputs`' 13 values; the scene arrays and scratch unused. (A call of
+    more than 30 arguments compiles to a star-args call, which numba cannot inline.)"""
+    ox, oy, oz, dx, dy, dz, t, a, nx, ny, nz, label, vis = ray
+    return sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, label, vis, prm)  # noqa: F821 (bound)
+
+
+@njit(**SCALAR)
+def zero(prm):
+    """The zero a pixel's sums in `_pixels` start from, in prm's dtype."""
+    return prm[ZERO]
+
+
+@njit(**SCALAR)
+def blank(z):
+    """What `_pixels` keeps of the (k//2, k//2) sub-sample before it is shaded: region 0."""
+    return 0
+
+
+@njit(**SCALAR)
+def pick(s, i, j, mask, hit_t, hit_n):
+    """What `_pixels` keeps of the (k//2, k//2) sub-sample: its region (stored by `finish`;
+    ``mask``, ``hit_t``, ``hit_n`` unused)."""
+    return s[0]
+
+
+@njit(**SCALAR)
+def finish(acc, scale, keep, i, j, amb, dif, spe, com, shd, mask, hit_t, hit_n):
+    """Store the pixel: the sums ``acc`` times ``scale``, region ``keep``; ``hit_t``,
+    ``hit_n`` unused."""
+    store(acc, scale, keep, i, j, amb, dif, spe, com, shd, mask)
+
+
+HOOKS = ("inputs", "begin_row", "shade_sample", "zero", "blank", "pick", "finish")
+NO_SCENE = (0,) * 15  # the scene arrays of a binding that reads none (one-sphere methods)
+
+
 def _pixels1(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, prm,
              amb, dif, spe, com, shd, mask):
-    """k = 1: o, d (H, W, 3); depth, opacity, vis (H, W), normal (H, W, 3), labels (H, W)
-    uint8, or (1, 1[, 3]) dummies where ``mode``/``has_opacity`` say they are unused; outputs
-    amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8, written in place."""
+    """k = 1, the one-sphere methods: o, d (H, W, 3); depth, opacity, vis (H, W), normal
+    (H, W, 3), labels (H, W) uint8, or (1, 1[, 3]) dummies where ``mode``/``has_opacity`` say
+    they are unused; outputs amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8,
+    written in place. `_pixels` less its hooks (which cost this kernel compile time)."""
     h, w = shd.shape
     for i in prange(h):
         for j in range(w):
@@ -74,34 +122,45 @@ def _pixels1(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, prm,
 
 
 def _pixels(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, k, prm,
-            amb, dif, spe, com, shd, mask):
-    """Shade k x k sub-samples per pixel and box-average: as `_pixels1` with inputs at
-    (H*k, W*k); the mask is the (k//2, k//2) sub-sample's."""
+            sph, sph_id, mat, light, ambient, plane, lo, hi, first, count, v0, e1, e2,
+            tri_obj, tri_n, amb, dif, spe, com, shd, mask, hit_t, hit_n):
+    """Shade k x k sub-samples per pixel and box-average: inputs as `_pixels1`'s at
+    (H*k, W*k); ``sph`` .. ``tri_n`` the scene arrays of `relight.params.Packed`, arguments
+    of their own (0 each where unused; a tuple of arrays is slower, docs/decisions.md);
+    ``pick`` sees the (k//2, k//2) sub-sample: it keeps its region, or stores what the
+    binding records of it in ``mask``, ``hit_t`` (H, W) and ``hit_n`` (H, W, 3) (0 when
+    unused; arrays of their own too: numba drops a ``prange`` body's writes into arrays
+    held in a tuple)."""
     h, w = shd.shape
     mid = k // 2
-    z = prm[ZERO]
     for i in prange(h):
+        stack, hint = begin_row(prm)
         for j in range(w):
+            z = zero(prm)
             acc = (z, z, z, z, z, z, z, z, z, z)
-            reg = 0
+            keep = blank(z)
             for a in range(k):
                 for b in range(k):
-                    ox, oy, oz, dx, dy, dz, t, al, nx, ny, nz, lab, v = inputs(
-                        o, d, depth, opacity, normal, labels, vis, mode, has_opacity,
-                        i * k + a, j * k + b, prm)
-                    s = sample(ox, oy, oz, dx, dy, dz, mode, t, al, nx, ny, nz, lab, v, prm)  # noqa: F821
+                    ray = inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity,
+                                 i * k + a, j * k + b, prm)
+                    s = shade_sample(ray, mode, prm, sph, sph_id, mat, light, ambient, plane, lo,
+                                     hi, first, count, v0, e1, e2, tri_obj, tri_n, stack, hint)
                     acc = add(acc, s)
                     if a == mid and b == mid:
-                        reg = s[0]
-            store(acc, prm[INV_SAMPLES], reg, i, j, amb, dif, spe, com, shd, mask)
+                        keep = pick(s, i, j, mask, hit_t, hit_n)
+            finish(acc, prm[INV_SAMPLES], keep, i, j, amb, dif, spe, com, shd, mask, hit_t,
+                   hit_n)
 
 
 _BOUND: dict[tuple[str, str, int], Callable[..., None]] = {}
 
 
-def bind(template: Callable[..., None], name: str, sample: Callable[..., tuple]):
-    """``template`` (`_pixels1` or `_pixels`) compiled with ``sample`` as its global: lazily,
-    once per process, cached on disk under a name of its own (module docstring)."""
+def bind(template: Callable[..., None], name: str, sample: Callable[..., tuple],
+         hooks: dict[str, Callable] | None = None, options: dict | None = None):
+    """``template`` (`_pixels1` or `_pixels`) compiled with ``sample`` and ``hooks`` (names
+    of `HOOKS`; the rest stay this module's) as its globals, under numba ``options``
+    (`relight.jit.KERNEL`): lazily, once per process, cached on disk under a name of its own
+    (module docstring)."""
     key = (template.__name__, name, id(sample))
     if key not in _BOUND:
         src = inspect.getsourcefile(getattr(sample, "py_func", sample))
@@ -113,10 +172,16 @@ def bind(template: Callable[..., None], name: str, sample: Callable[..., tuple])
         qual = f"{template.__name__.strip('_')}_{name}_{digest}"
         g = dict(template.__globals__)
         g["sample"] = sample
+        g["shade_sample"] = njit(**SCALAR)(types.FunctionType(shade_sample.py_func.__code__, g,
+                                                              "shade_sample"))
+        for hook, fn in (hooks or {}).items():
+            if hook not in HOOKS:
+                raise ValueError(f"hooks: {hook!r} is not one of {', '.join(HOOKS)}")
+            g[hook] = fn
         fn = types.FunctionType(template.__code__, g, qual)
         fn.__qualname__ = qual
         fn.__doc__ = template.__doc__
-        _BOUND[key] = njit(**KERNEL)(fn)
+        _BOUND[key] = njit(**(options or KERNEL))(fn)
     return _BOUND[key]
 
 
@@ -183,4 +248,5 @@ class KernelMethod:
         if k == 1:
             bind(_pixels1, self.name, self.sample)(o, d, *args, tuple(prm), *outs)
         else:
-            bind(_pixels, self.name, self.sample)(o, d, *args, k, tuple(prm), *outs)
+            bind(_pixels, self.name, self.sample)(o, d, *args, k, tuple(prm), *NO_SCENE, *outs,
+                                                 0, 0)

@@ -2,8 +2,7 @@
 
 Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Methods"):
 - ``ANALYTIC`` (no depth): the nearer of the ray-sphere and ray-plane (square) hits.
-- with depth (``oracle`` or ``nerf``), background where ``opacity < 0.5`` or ``depth <= 0``
-  (and, prior ``none``, where the label is 0); otherwise, by prior:
+- with depth, background where ``opacity < 0.5``, ``depth <= 0`` (or label 0, ``none``):
   - ``SHAPES``: the depth point ``o + depth d`` picks the shape it is nearer to (distance to
     the sphere's surface against distance to the square) and is snapped onto it: the ray's
     own hit, or where the ray misses it (a NeRF silhouette a little too wide), the closest
@@ -13,27 +12,32 @@ Geometry, per sub-sample ray, by geometry mode (`relight.params`; DESIGN.md "Met
   - ``NONE``: the depth point, the source's normal (normalised; a zero normal shades as
     ambient only), the material of the source's label, and the source's visibility in
     [0, 1] multiplying E; nothing from the scene's shapes. The visibility is a transmittance
-    to the light with the point's own object included, so a point the light reaches (above
-    ``VISIBLE_LIT``) counts as lit in ``shadow`` whatever its normal's n.l (its E stays
-    max(0, n.l)): a normal tilted away from a grazing light on a flat surface does not
-    shadow it (evidence: ``python -m benchmarks.nerf_relight``; docs/decisions.md).
-Other scenes (several spheres, meshes): analytic geometry is `relight.shapes.exact.render_exact`
-(closed-form spheres with mutual shadows, meshes through a BVH); prior ``none`` as above, one
-material row per object; priors ``shapes`` and ``centre``, which need the single known
-sphere, are refused. Shading: `relight.shading.shade` (a sphere point of ``ANALYTIC`` or
-``SHAPES`` is lit exactly where n.l > 0; plane points test the shadow segment).
+    with the point's own object included, so a point it reaches (above ``VISIBLE_LIT``) is
+    lit in ``shadow`` whatever its n.l (E stays max(0, n.l)): a normal tilted away from a
+    grazing light on a flat surface does not shadow it (``benchmarks.nerf_relight``).
+Shading: `relight.shading.shade` (a sphere point of ``ANALYTIC`` or ``SHAPES`` is lit exactly
+where n.l > 0; plane points test the shadow segment). Other scenes (several spheres, meshes),
+``ANALYTIC``: `sample_any` in the same loop (binding `ANY` of `relight.methods.base._pixels`,
+float64, `relight.jit.TRACE_KERNEL`): every object's first hit and the Mitsuba-spawned shadow
+ray (`relight.intersect.first_hit`, `lit_by`), the BSDF zero where n.v <= 0; prior ``none``
+as above; ``shapes`` and ``centre`` refused. The one sphere is the specialisation: its own
+``sample`` in the same loop, in the rays' dtype from `relight.params.pack`, with the same
+ray-sphere and ray-plane tests (`relight.intersect`), faster than `sample_any` on one
+sphere (docs/decisions.md).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from core.scene import Scene
-from relight.intersect import plane_t, segment_blocked, sphere_t
-from relight.jit import SCALAR
-from relight.methods.base import KernelMethod
+from relight.arrays import readonly
+from relight.intersect import first_hit, lit_by, plane_t, segment_blocked, sphere_t
+from relight.jit import SCALAR, TRACE_KERNEL, TRACE_SCALAR
+from relight.methods.base import KernelMethod, _pixels, bind
 from relight.params import (
     ANALYTIC,
     CENTRE,
@@ -41,6 +45,8 @@ from relight.params import (
     CY,
     CZ,
     EPS,
+    INV_SAMPLES,
+    N_BASE,
     NONE,
     ONE,
     PE,
@@ -48,8 +54,10 @@ from relight.params import (
     ZERO,
     R,
     pack,
+    pack_scene,
 )
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
+from relight.shapes.bvh import STACK
 
 VISIBLE_LIT = 0.99  # prior none: a transmittance above this is lit whatever n.l (docstring)
 
@@ -142,11 +150,128 @@ def sample(ox, oy, oz, dx, dy, dz, mode, t, a, nx, ny, nz, label, vis, prm):
     return region, ar, ag, ab, fr, fg, fb, sr, sg, sb, lit
 
 
-def any_scene(scene: Scene, o, d, k: int, out: dict) -> None:
-    """Analytic geometry on any scene: `relight.shapes.exact.render_exact` into ``out``."""
-    from relight.shapes.exact import render_exact
+@njit(**TRACE_SCALAR)
+def inputs_any(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, prm):
+    """The ray at (y, x) in float64, d normalised; the depth inputs as constants (unused)."""
+    dx, dy, dz = float(d[y, x, 0]), float(d[y, x, 1]), float(d[y, x, 2])
+    inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+    ox, oy, oz = float(o[y, x, 0]), float(o[y, x, 1]), float(o[y, x, 2])
+    return ox, oy, oz, dx * inv, dy * inv, dz * inv, 0.0, 1.0, 0.0, 0.0, 0.0, np.int64(0), 1.0
 
-    render_exact(scene, o, d, k, out=out)
+
+@njit(**TRACE_SCALAR)
+def begin_row_any(prm):
+    """The row's BVH stack and shadow hint (its last blocker,
+    `relight.shapes.bvh.any_hit_hinted`)."""
+    return np.empty(STACK, np.int32), np.full(1, -1, np.int32)
+
+
+@njit(**TRACE_SCALAR)
+def zero_any(prm):
+    """A literal float64 zero (folded away: the sums start from the first sample)."""
+    return 0.0
+
+
+@njit(**TRACE_SCALAR)
+def blank_any(z):
+    """Nothing to keep: `pick_any` stores the (k//2, k//2) sub-sample's values itself."""
+    return 0
+
+
+@njit(**TRACE_SCALAR)
+def pick_any(s, i, j, mask, depth, normal):
+    """Store the (k//2, k//2) sub-sample's id, depth (H, W) and normal (H, W, 3) at once
+    (nothing carried through the sub-sample loop)."""
+    mask[i, j] = s[0]
+    depth[i, j] = s[11]
+    normal[i, j, 0], normal[i, j, 1], normal[i, j, 2] = s[12], s[13], s[14]
+    return 0
+
+
+@njit(**TRACE_SCALAR)
+def _grouped(x):
+    """x, opaque to fast-math reassociation (a compare and select that no pass folds away):
+    the composite sums (ambient + diffuse) + specular whatever order LLVM would pick."""
+    return x if x > -1e300 else -1e300
+
+
+@njit(**TRACE_SCALAR)
+def finish_any(acc, scale, keep, i, j, amb, dif, spe, com, shd, mask, depth, normal):
+    """The pixel's shading: the sums times ``scale`` (id, depth and normal: `pick_any`)."""
+    a0, a1, a2, f0, f1, f2, s0, s1, s2, lit = acc
+    amb[i, j, 0], amb[i, j, 1], amb[i, j, 2] = a0 * scale, a1 * scale, a2 * scale
+    dif[i, j, 0], dif[i, j, 1], dif[i, j, 2] = f0 * scale, f1 * scale, f2 * scale
+    spe[i, j, 0], spe[i, j, 1], spe[i, j, 2] = s0 * scale, s1 * scale, s2 * scale
+    com[i, j, 0] = (_grouped(a0 + f0) + s0) * scale
+    com[i, j, 1] = (_grouped(a1 + f1) + s1) * scale
+    com[i, j, 2] = (_grouped(a2 + f2) + s2) * scale
+    shd[i, j] = lit * scale
+
+
+@njit(**TRACE_SCALAR)
+def sample_any(ray, mode, prm, sph, sph_id, mat, light, amb, plane, lo, hi, first, count, v0,
+               e1, e2, tri_obj, tri_n, stack, hint):
+    """One unit ray (``ray``: `inputs_any`'s) of any scene, analytic geometry (module
+    docstring), from `relight.params.Packed`'s arrays: (id, ambient rgb, diffuse rgb,
+    specular rgb, lit, t, normal)."""
+    ox, oy, oz, dx, dy, dz = ray[0], ray[1], ray[2], ray[3], ray[4], ray[5]
+    h = first_hit(ox, oy, oz, dx, dy, dz, sph, sph_id, plane, lo, hi, first, count, v0, e1,
+                  e2, tri_obj, tri_n, stack)
+    oid = h[0]
+    z = 0.0
+    if oid == 0:
+        return 0, z, z, z, z, z, z, z, z, z, z, z, z, z, z
+    t, px, py, pz, nx, ny, nz, gx, gy, gz, own = h[1:]
+    ar, ag, ab = mat[oid, 0] * amb[0], mat[oid, 1] * amb[1], mat[oid, 2] * amb[2]
+    lx, ly, lz = light[0] - px, light[1] - py, light[2] - pz
+    d2 = lx * lx + ly * ly + lz * lz
+    inv = 1.0 / math.sqrt(d2)
+    lx, ly, lz = lx * inv, ly * inv, lz * inv
+    n_l = nx * lx + ny * ly + nz * lz
+    n_v = -(nx * dx + ny * dy + nz * dz)
+    if n_l <= 0.0:
+        return oid, ar, ag, ab, z, z, z, z, z, z, z, t, nx, ny, nz
+    if not lit_by(px, py, pz, gx, gy, gz, own, light, sph, lo, hi, first, count, v0, e1, e2,
+                  stack, hint):
+        return oid, ar, ag, ab, z, z, z, z, z, z, z, t, nx, ny, nz
+    if n_v <= 0.0:
+        return oid, ar, ag, ab, z, z, z, z, z, z, 1.0, t, nx, ny, nz
+    e = n_l / d2
+    f = e / math.pi
+    fr, fg, fb = mat[oid, 0] * light[3] * f, mat[oid, 1] * light[4] * f, mat[oid, 2] * light[5] * f
+    sr = sg = sb = z
+    if mat[oid, 3] > 0.0:
+        r_v = -(2.0 * n_l * nx - lx) * dx - (2.0 * n_l * ny - ly) * dy - (2.0 * n_l * nz - lz) * dz
+        if r_v > 0.0:
+            lobe = mat[oid, 3] * r_v ** mat[oid, 4] * e
+            sr, sg, sb = lobe * light[3], lobe * light[4], lobe * light[5]
+    return oid, ar, ag, ab, fr, fg, fb, sr, sg, sb, 1.0, t, nx, ny, nz
+
+
+ANY = {"inputs": inputs_any, "begin_row": begin_row_any, "shade_sample": sample_any,
+       "zero": zero_any, "blank": blank_any, "pick": pick_any, "finish": finish_any}
+
+
+def any_scene(scene: Scene, o, d, k: int, out: dict, depth=None, normal=None) -> None:
+    """Analytic geometry on any scene into ``out`` (`relight.api.allocate`'s arrays), and the
+    kept sub-sample's depth (H, W) and normal (H, W, 3) into float32 ``depth``, ``normal``
+    (scratch when None); o, d (H*k, W*k, 3) C-contiguous, one float dtype. Every k runs
+    `_pixels`: one kernel per dtype."""
+    p = pack_scene(scene)
+    b = p.bvh
+    geo = (p.spheres, p.sphere_ids, p.mat, p.light, p.ambient, p.plane, b.lo, b.hi, b.first,
+           b.count, b.v0, b.e1, b.e2, p.tri_obj, p.tri_n)
+    prm = pack(scene, np.float64)[:N_BASE]
+    prm[INV_SAMPLES] = 1.0 / (k * k)
+    hh, ww = out["shadow"].shape
+    depth = np.zeros((hh, ww), np.float32) if depth is None else depth
+    normal = np.zeros((hh, ww, 3), np.float32) if normal is None else normal
+    dummy = readonly(np.zeros((1, 1), d.dtype))
+    bind(_pixels, "exact_any", sample_any, ANY, TRACE_KERNEL)(
+        readonly(o), readonly(d), dummy, dummy, readonly(np.zeros((1, 1, 3), d.dtype)),
+        readonly(np.zeros((1, 1), np.uint8)), dummy, ANALYTIC, False, int(k), tuple(prm), *geo,
+        out["ambient"], out["diffuse"], out["specular"], out["composite"], out["shadow"],
+        out["mask"], depth, normal)
 
 
 def domain_warnings(scene: Scene) -> list[str]:

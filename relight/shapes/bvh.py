@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from relight.shapes.jit import CALLED, SCALAR
+from relight.jit import TRACE_SCALAR
 
 LEAF = 4
 BIG = 1e30  # a miss (no infinities: the kernels are compiled with fast math)
@@ -148,7 +148,7 @@ def build_bvh(vertices: np.ndarray, faces: np.ndarray) -> Bvh:
                order.astype(np.int32))
 
 
-@njit(**SCALAR)
+@njit(**TRACE_SCALAR)
 def inverse(x):
     """1 / x, with |x| raised to 1e-30 first (so never an infinity)."""
     if abs(x) < 1e-30:
@@ -156,7 +156,7 @@ def inverse(x):
     return 1.0 / x
 
 
-@njit(**SCALAR)
+@njit(**TRACE_SCALAR)
 def box_enter(ox, oy, oz, ix, iy, iz, lo, hi, node, t_max):
     """Entry distance of the ray (origin o, inverse direction i) into node's box, or BIG
     when it misses the box within [0, t_max]."""
@@ -175,7 +175,7 @@ def box_enter(ox, oy, oz, ix, iy, iz, lo, hi, node, t_max):
     return BIG
 
 
-@njit(**SCALAR)
+@njit(**TRACE_SCALAR)
 def triangle(ox, oy, oz, dx, dy, dz, v0, e1, e2, j, t_min, t_max):
     """Moller-Trumbore against stored triangle j: (t, u, v), t = BIG on a miss."""
     ax, ay, az = e1[j, 0], e1[j, 1], e1[j, 2]
@@ -199,7 +199,7 @@ def triangle(ox, oy, oz, dx, dy, dz, v0, e1, e2, j, t_min, t_max):
     return t, u, v
 
 
-@njit(**CALLED)
+@njit(**TRACE_SCALAR)
 def closest_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack):
     """Nearest triangle hit closer than t_max: (t, stored index, u, v); index -1 on none.
     ``stack`` is an int32 scratch array of `STACK` entries."""
@@ -237,13 +237,13 @@ def closest_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2,
     return best, bj, bu, bv
 
 
-@njit(**CALLED)
+@njit(**TRACE_SCALAR)
 def any_hit(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack):
     """True when some triangle is hit at 0 < t < t_max (a shadow ray)."""
     return blocker(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack) >= 0
 
 
-@njit(**CALLED)
+@njit(**TRACE_SCALAR)
 def any_hit_hinted(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack,
                    hint):
     """`any_hit`, trying stored triangle ``hint[0]`` first (int32 (1,), -1: none), and
@@ -262,7 +262,7 @@ def any_hit_hinted(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, 
     return False
 
 
-@njit(**CALLED)
+@njit(**TRACE_SCALAR)
 def blocker(ox, oy, oz, dx, dy, dz, t_max, lo, hi, first, count, v0, e1, e2, stack):
     """A stored triangle hit at 0 < t < t_max (the first met), or -1."""
     if first[0] < 0:
