@@ -5,16 +5,18 @@ PSNR/SSIM, speed against accuracy, stability sweeps and an HTML report.
     python validation/run_matrix.py --preset medium --workers 2          # local Dask cluster
     python validation/run_matrix.py --preset full --scheduler tcp://HOST:8786
 
-One pipeline, imports one way:
-``run_matrix`` -> ``pipeline`` -> ``executors`` (serial or Dask; resume from ``store``) ->
-``evaluate`` (one cell: truth once, every case relit and measured) -> ``cases`` (every case,
-built once: scene, camera, k, geometry, prior, method; the sweeps' grids in ``sweeps``),
-``geometry`` (per-view depth, normals and their errors, built once under a lock) and
-``backend`` (the only module that calls reference, relight and nerf) -> ``config``,
-``metrics`` (``ssim``: scikit-image's SSIM, fused). ``training`` and ``cache`` build the
-NeRFs once; ``recovery`` fits the scene from each once (``relight fit``, ``[fit]``) and adds
-the ``recovered:<source>`` cases; ``speed`` is Mitsuba's own spp curve; ``outputs/`` writes
-the tables, figures, images and report and imports nothing above it.
+One pipeline, in the order a run goes through it:
+``config`` (the matrix configuration) -> ``cases`` (every case: the matrix's cells with their
+recovered cases, the sweeps, the speed cell; what a scene takes; the only module that edits a
+scene for a case) -> ``sources`` (the NeRFs and the scenes fitted from them, each source in a
+process of its own, cached in ``store``) -> ``evaluate`` (one cell: the truth once, every case
+relit and measured by ``metrics`` over the ``regions``; each view's geometry once, under a
+lock; Mitsuba's own speed series) run by ``executors`` (serial or Dask, resumed from
+``store``; the one warm-up that compiles the kernels ahead of the cells) -> ``outputs/``
+(tables, figures, pictures and the pages, from Jinja templates). ``pipeline`` strings them
+together, ``run_matrix`` is the command, and ``backend`` is the only module that calls
+reference, relight and nerf. ``score`` (with ``score_io`` and ``align``) scores anyone's
+renders with the same ``metrics``.
 
 On a cluster: start ``dask scheduler`` and, on every machine, ``dask worker tcp://HOST:8786
 --nthreads 1`` from the repository root (``PYTHONPATH`` = the root) on a file system shared
