@@ -1,12 +1,14 @@
-"""The per-image metric kernels, timed against a git revision: `validation.ssim` and
-`validation.prepass` at 800 x 800 x 3.
+"""The per-image metric kernels, timed against a git revision: the SSIM kernel
+(`core.ssim_kernel`) and `validation.prepass` at 800 x 800 x 3.
 
     python -m benchmarks.metrics_kernels                   # against main, 20 repetitions
     python -m benchmarks.metrics_kernels --against HEAD~1 --size 400 --reps 10
 
-The revision's ``validation/ssim.py`` and ``validation/prepass.py`` (``git show REV:...``)
-are loaded as modules of their own from a temporary folder (their numba caches there too);
-both sides are compiled before timing. Timed, per call: ``ssim_map`` of a test image
+The revision's SSIM kernel (``core/ssim_kernel.py``, or ``validation/ssim.py`` where it has
+no core one) and ``validation/prepass.py`` (``git show REV:...``) are loaded as modules of
+their own from a temporary folder (their numba caches there too), importing today's
+`core.kernels` (the twin-compile helper, which decides no arithmetic); both sides are
+compiled before timing. Timed, per call: ``ssim_map`` of a test image
 against a `TruthStats`, ``TruthStats.of`` (the truth's window means, once per truth), and
 ``prepass`` of a float32 image (sRGB and ``shadow``). Images: a random truth in [0, 1] and
 the truth plus N(0, 0.05) noise, clipped (the prepass image spans -0.1 to 1.1, so it clips
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import subprocess
 import sys
 import tempfile
@@ -32,24 +35,43 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-MODULES = ("validation/ssim.py", "validation/prepass.py")
+# {module: its paths, newest first}
+MODULES = {"ssim": ("core/ssim_kernel.py", "validation/ssim.py"),
+           "prepass": ("validation/prepass.py",)}
+
+
+def _show(rev: str, paths: tuple[str, ...]) -> str:
+    """The first of ``paths`` that exists at ``rev``, as it is there."""
+    for rel in paths:
+        got = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{rel}"],
+                             capture_output=True, text=True)
+        if got.returncode == 0:
+            return got.stdout
+    raise SystemExit(f"--against {rev}: none of {', '.join(paths)} there")
 
 
 def load_revision(rev: str, folder: Path) -> dict:
-    """{module path: the module as it is at git revision ``rev``}, loaded from ``folder``."""
+    """{module: the module as it is at git revision ``rev``}, loaded from ``folder``."""
     out = {}
-    for rel in MODULES:
-        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{rel}"], check=True,
-                             capture_output=True, text=True).stdout
-        name = f"rev_{Path(rel).stem}"
+    for key, paths in MODULES.items():
+        src = _show(rev, paths).replace("from validation.kernels import variants",
+                                        "from core.kernels import variants")
+        name = f"rev_{key}"
         path = folder / f"{name}.py"
         path.write_text(src)
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod
         spec.loader.exec_module(mod)
-        out[rel] = mod
+        out[key] = mod
     return out
+
+
+def ssim_map(m, st, y):
+    """``m.ssim_map`` of ``y`` at data range 1, whether ``m`` takes the range or not."""
+    if "data_range" in inspect.signature(m.ssim_map).parameters:
+        return m.ssim_map(st, y, data_range=1.0)
+    return m.ssim_map(st, y)
 
 
 def timed(fs, reps: int, batch: int) -> list[tuple[float, float]]:
@@ -89,12 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--size must be >= 7, --reps and --batch >= 1")
     import numba
 
+    from core import ssim_kernel as new_ssim
     from validation import prepass as new_pre
-    from validation import ssim as new_ssim
 
     with tempfile.TemporaryDirectory() as tmp:
         old = load_revision(args.against, Path(tmp))
-        old_ssim, old_pre = old["validation/ssim.py"], old["validation/prepass.py"]
+        old_ssim, old_pre = old["ssim"], old["prepass"]
         rng = np.random.default_rng(0)
         shape = (args.size, args.size, 3)
         truth = rng.uniform(0, 1, shape)
@@ -103,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         t_d = new_pre.encode(truth, False)
         st_old, st_new = old_ssim.TruthStats.of(truth), new_ssim.TruthStats.of(truth)
         cases = [
-            ("ssim_map", lambda m, st: m.ssim_map(st, test), (old_ssim, st_old),
+            ("ssim_map", lambda m, st: ssim_map(m, st, test), (old_ssim, st_old),
              (new_ssim, st_new)),
             ("TruthStats.of", lambda m, st: (lambda s: (s.ux, s.uxx))(m.TruthStats.of(truth)),
              (old_ssim, None), (new_ssim, None)),

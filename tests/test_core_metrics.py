@@ -1,6 +1,7 @@
-"""`core.metrics`: the one PSNR. Equal to scikit-image's `peak_signal_noise_ratio` to the bit
-(the expected values are scikit-image's own, computed here on seeded arrays, and closed
-forms), ``data_range`` required, and no other product module taking a log10 of its own."""
+"""`core.metrics`: the one PSNR and the one SSIM. PSNR equal to scikit-image's
+`peak_signal_noise_ratio` to the bit (the expected values are scikit-image's own, computed
+here on seeded arrays, and closed forms), the SSIM map to its `structural_similarity` to
+1e-6, ``data_range`` required, and no other product module taking a log10 of its own."""
 
 from __future__ import annotations
 
@@ -10,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from skimage.metrics import peak_signal_noise_ratio
+from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
 from core.imageio import srgb_encode
-from core.metrics import psnr, psnr_from_mse, psnr_from_sse
+from core.metrics import TruthStats, psnr, psnr_from_mse, psnr_from_sse, ssim, ssim_map
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("core", "reference", "nerf", "relight", "validation")
@@ -83,20 +84,26 @@ def test_data_range_is_required_and_positive(bad):
         psnr_from_mse(0.01, data_range=bad)
     with pytest.raises(ValueError, match=r"^data_range: "):
         psnr_from_sse(0.01, 1, data_range=bad)
+    with pytest.raises(ValueError, match=r"^data_range: "):
+        ssim(t, x, data_range=bad)
+    with pytest.raises(ValueError, match=r"^data_range: "):
+        ssim_map(t, x, data_range=bad)
 
 
 def test_data_range_missing_names_it():
     t, x = pair(0)
-    with pytest.raises(ValueError, match=r"^data_range: required"):
-        psnr(t, x)
-    with pytest.raises(ValueError, match=r"^data_range: required"):
-        psnr_from_mse(0.01)
+    for call in (lambda: psnr(t, x), lambda: psnr_from_mse(0.01),
+                 lambda: psnr_from_sse(0.01, 1), lambda: ssim(t, x), lambda: ssim_map(t, x)):
+        with pytest.raises(TypeError, match=r"required keyword-only argument: 'data_range'"):
+            call()
 
 
 def test_data_range_is_keyword_only():
     t, x = pair(0)
     with pytest.raises(TypeError):
         psnr(t, x, 1.0)  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        ssim(t, x, 1.0)  # type: ignore[misc]
 
 
 def test_broken_twin_a_wrong_data_range_or_formula_is_told_apart():
@@ -148,3 +155,112 @@ def test_no_other_product_module_takes_a_log10():
                     if name == "log10":
                         found.append(f"{p.relative_to(ROOT)}:{node.lineno}")
     assert not found, found
+
+
+# -- SSIM -----------------------------------------------------------------------------------
+# (203, 157, 3): odd sides, the serial path; (270, 250, 3): >= PARALLEL_MIN pixels, the
+# parallel path, its blocks of rows ending inside the image
+@pytest.mark.parametrize("shape", [(64, 80, 3), (7, 9), (13, 8, 3), (31, 31), (203, 157, 3),
+                                   (270, 250, 3)])
+def test_fused_ssim_equals_scikit_image(shape):
+    rng = np.random.default_rng(len(shape) * 100 + shape[0])
+    a = np.clip(rng.uniform(0, 1, shape) * 0.5 + 0.25, 0, 1)
+    b = np.clip(a + rng.normal(0, 0.05, shape), 0, 1)
+    _, ref = structural_similarity(a, b, data_range=1.0, full=True,
+                                   channel_axis=-1 if len(shape) == 3 else None)
+    ref = ref.mean(axis=-1) if ref.ndim == 3 else ref
+    got = ssim_map(TruthStats.of(a), b, data_range=1.0)
+    assert np.abs(got - ref).max() <= 1e-6
+    assert ssim(a, b, data_range=1.0) == pytest.approx(ref.mean(), abs=1e-9)
+    # the twin: one value moved by 0.01 is seen far above the tolerance
+    moved = b.copy()
+    moved.flat[len(moved.flat) // 2] += 0.01  # one value moved: the map sees it
+    assert np.abs(ssim_map(TruthStats.of(a), moved, data_range=1.0) - ref).max() > 1e-6
+
+
+def test_ssim_takes_the_data_range_as_scikit_image_does():
+    rng = np.random.default_rng(8)
+    a = rng.uniform(120, 124, (40, 30, 3))  # low contrast: the constants C1, C2 weigh
+    b = np.clip(a + rng.normal(0, 2, a.shape), 0, 255)
+    _, ref = structural_similarity(a, b, data_range=255.0, full=True, channel_axis=-1)
+    got = ssim_map(a, b, data_range=255.0)
+    assert np.abs(got - ref.mean(axis=-1)).max() <= 1e-6
+    # the twin: the range of display values on these values is another SSIM
+    assert np.abs(ssim_map(a, b, data_range=1.0) - got).max() > 1e-3
+
+
+def test_ssim_over_a_region_is_the_maps_mean_there():
+    rng = np.random.default_rng(9)
+    a = rng.uniform(0, 1, (30, 40, 3))
+    b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1)
+    smap = ssim_map(a, b, data_range=1.0)
+    m = rng.random((30, 40)) < 0.3
+    assert ssim(a, b, data_range=1.0, mask=m) == float(np.mean(smap[m]))
+    assert ssim(a, a.copy(), data_range=1.0, mask=m) == 1.0
+    assert math.isnan(ssim(a, b, data_range=1.0, mask=np.zeros_like(m)))
+    with pytest.raises(ValueError, match=r"^mask: "):
+        ssim(a, b, data_range=1.0, mask=m.astype(np.uint8))
+    # the twin: the region's mean is not the whole image's
+    assert ssim(a, b, data_range=1.0, mask=m) != ssim(a, b, data_range=1.0)
+
+
+@pytest.mark.parametrize("shape", [(800, 600, 3), (40, 40, 3), (40, 40)])
+def test_ssim_of_an_image_equal_to_the_truth_is_exactly_one(shape):
+    from core.ssim_kernel import PARALLEL_MIN
+
+    rng = np.random.default_rng(shape[1])
+    a = rng.uniform(0, 1, shape)
+    st = TruthStats.of(a)
+    assert (shape[0] * shape[1] >= PARALLEL_MIN) == (shape[0] == 800)  # both paths
+    assert np.all(ssim_map(st, a.copy(), data_range=1.0) == 1.0)
+    # the twin: the truth's means summed in another order (scipy's) are off by ulps, and
+    # the map is no longer exactly 1 (though within 1e-12 of it)
+    from scipy.ndimage import uniform_filter
+
+    size = (7, 7, 1)[:a.ndim]
+    other = TruthStats(st.x, uniform_filter(a, size, mode="reflect").reshape(st.ux.shape),
+                       uniform_filter(a * a, size, mode="reflect").reshape(st.ux.shape))
+    got = ssim_map(other, a.copy(), data_range=1.0)
+    assert not np.all(got == 1.0) and np.abs(got - 1.0).max() < 1e-12
+
+
+def test_ssim_blocks_of_rows_do_not_change_a_bit():
+    """The kernels' result does not depend on how many output rows a work item takes
+    (1 row per block: every block sums its own 7 rows; the last block short)."""
+    from core.ssim_kernel import K1, K2, _box_ser, _ssim_par, _ssim_ser
+
+    rng = np.random.default_rng(5)
+    a = rng.uniform(0, 1, (45, 38, 3))
+    b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1)
+    st = TruthStats.of(a)
+
+    def run(f, y, rows):
+        out = np.full(a.shape[:2], np.nan)
+        f(st.x, st.ux, st.uxx, y, rows, K1 ** 2, K2 ** 2, out)
+        return out
+
+    whole = run(_ssim_ser, b, 45)
+    box = _box_ser(a, 45)
+    for rows in (1, 2, 6, 7, 8, 16, 44):
+        assert np.array_equal(run(_ssim_ser, b, rows), whole)
+        assert np.array_equal(run(_ssim_par, b, rows), whole)
+        assert np.array_equal(_box_ser(a, rows), box)
+    # the twin: another test image changes the bits
+    assert not np.array_equal(run(_ssim_ser, np.clip(b + 1e-9, 0, 1), 7), whole)
+
+
+def test_core_imports_nothing_above_it():
+    """core is the ground floor: the metrics' kernels live there so that nerf/, relight/ and
+    validation/ share them, and no core module imports one of those packages."""
+    above = {"nerf", "relight", "reference", "validation", "benchmarks", "scripts"}
+    found = []
+    for p in sorted((ROOT / "core").rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            found += [f"{p.name}: {n}" for n in names if n.split(".")[0] in above]
+    assert not found, found
+    # the twin: the scan sees an import from above
+    tree = ast.parse("from validation.kernels import variants")
+    assert [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] == [
+        "validation.kernels"]

@@ -123,10 +123,10 @@ def test_threaded_and_serial_builds_have_caches_of_their_own():
     """numba names a disk cache after the function, not its ``parallel`` flag: one body
     compiled both ways shared one cache file, and a serial build compiled first (a small
     image) was loaded for big images too, on one thread. Each build has its own now."""
+    import core.ssim_kernel as ss
     import validation.digest as dg
     import validation.prepass as pp
     import validation.region_stats as rs
-    import validation.ssim as ss
 
     pairs = [(pp._prepass_par, pp._prepass_ser), (pp._encode_par, pp._encode_ser),
              (ss._ssim_par, ss._ssim_ser), (ss._box_par, ss._box_ser),

@@ -21,7 +21,7 @@ import hashlib
 import numba
 import numpy as np
 
-from validation.kernels import variants
+from core.kernels import variants
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

@@ -1,8 +1,7 @@
 """Image metrics per shading component and region, as the contract defines them.
 
-PSNR and SSIM are scikit-image's (PSNR computed by `core.metrics`, SSIM by `validation.ssim`,
-each equal to it) on display values: linear radiance sRGB-encoded and clipped to [0, 1],
-``data_range = 1``;
+PSNR and SSIM are scikit-image's (both computed by `core.metrics`, each equal to it) on
+display values: linear radiance sRGB-encoded and clipped to [0, 1], ``data_range = 1``;
 ``shadow`` is compared as it is. A region is a boolean pixel mask from the reference's
 ``mask`` AOV (``all``, ``sphere`` = 1, ``plane`` = 2). PSNR is taken over the region's
 pixels; SSIM is the mean of the full-image SSIM map over the region.
@@ -19,11 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.metrics import psnr_from_mse
+from core.metrics import TruthStats, psnr_from_mse, ssim_map
 from validation.digest import digest
 from validation.prepass import encode, outputs, prepass
 from validation.region_stats import region_stats
-from validation.ssim import TruthStats, ssim_map
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 REGIONS = ("all", "sphere", "plane")
@@ -185,7 +183,7 @@ def _measure_one(c: str, t_lin: np.ndarray, t_d: np.ndarray, t_stats: TruthStats
     h, w = raw.shape[:2]
     pre, smap = _workspace(h, w, 1 if raw.ndim == 2 else raw.shape[2])
     x_d, sq, err, bad_px = prepass(raw, t_lin, t_d, c == "shadow", pre)
-    ssim_map(t_stats, x_d, smap)
+    ssim_map(t_stats, x_d, data_range=1.0, out=smap)
     out = []
     for r, idx, nonempty in rix:
         if nonempty:

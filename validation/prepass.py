@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from validation.kernels import variants
+from core.kernels import variants
 
 PARALLEL_MIN = 256 * 256  # threads only pay off on big images
 
@@ -188,7 +188,7 @@ def prepass(raw: np.ndarray, t_lin: np.ndarray, t_d: np.ndarray, shadow: bool,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(x_d (h, w, c), sq, err, bad (h, w)) of ``raw`` (h, w[, c]) float against the
     truth's ``t_lin`` and ``t_d`` (the same shape, float64); see the module docstring.
-    ``x_d`` always has the channel axis (what `validation.ssim` takes). ``out``: arrays of
+    ``x_d`` always has the channel axis (what `core.metrics.ssim_map` takes). ``out``: arrays of
     `outputs` for this shape to write into (a caller measuring many images reuses them:
     fresh 25 MB a call at 800x800 costs the page faults of new memory, 10 to 15 ms), else
     new ones."""

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from validation.kernels import variants
+from core.kernels import variants
 
 BLOCK = 4096  # pixels a block
 PARALLEL_MIN = 1 << 16  # pixels: threads only pay off on big regions

@@ -1,20 +1,22 @@
-"""scikit-image's SSIM map, fused into one numba kernel, with the truth's half kept.
+"""The SSIM kernel behind `core.metrics.ssim`: scikit-image's SSIM map, fused into one numba
+kernel, with the truth's half kept.
 
-`structural_similarity(..., data_range=1, full=True)` with its defaults (7 x 7 uniform
-window, ``reflect`` borders, sample covariance, K1 = 0.01, K2 = 0.03), per channel, then
-averaged over channels. Here the window sums of the truth (mean and mean of squares) are
-computed once per truth image (`TruthStats`) and each test image needs one fused pass for its
-own mean, mean of squares, the cross term and the SSIM formula, in float64.
-``tests/test_validation_units.py`` holds it equal to scikit-image (float64) to 1e-6, and an
-image equal to the truth at exactly 1 (both sides' window sums are taken by the same helpers,
-`_hsums` then `_vsum`, in the same order).
+`structural_similarity(..., data_range=L, full=True)` with its defaults (7 x 7 uniform
+window, ``reflect`` borders, sample covariance, K1 = 0.01, K2 = 0.03: C1 = (K1 L)^2,
+C2 = (K2 L)^2), per channel, then averaged over channels. Here the window sums of the truth
+(mean and mean of squares) are computed once per truth image (`TruthStats`) and each test
+image needs one fused pass for its own mean, mean of squares, the cross term and the SSIM
+formula, in float64. ``tests/test_validation_units.py`` holds it equal to scikit-image
+(float64) to 1e-6, and an image equal to the truth at exactly 1 (both sides' window sums
+are taken by the same helpers, `_hsums` then `_vsum`, in the same order).
 
 Both kernels work on blocks of consecutive output rows (one per parallel work item), each
 keeping the horizontal window sums of the 7 rows its next output row needs in a ring of 7
 rows, so the working set (7 x 3 rows of w*c float64: 400 kB at 800 x 3) stays in cache
-instead of a (3, h, w*c) array in memory. The values are the same bits as summing the
-whole image's rows at once (tested for any block size); ``benchmarks/metrics_kernels.py``
-times them against a git revision.
+instead of a (3, h, w*c) array in memory. Every output value is a sum in a fixed order of
+its own window's taps, so the map is the same bits for any block size, on any number of
+threads, threaded or serial (`core.kernels`); ``benchmarks/metrics_kernels.py`` times them
+against a git revision.
 """
 
 from __future__ import annotations
@@ -24,13 +26,13 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from validation.kernels import variants
+from core.kernels import variants
 
 WIN = 7
 R = WIN // 2
 COV_NORM = WIN * WIN / (WIN * WIN - 1.0)
-C1 = 0.01 ** 2
-C2 = 0.03 ** 2
+K1 = 0.01
+K2 = 0.03
 TILE = 512  # columns (flat values) per tile of the vertical sums and the formula
 
 
@@ -108,10 +110,11 @@ def _vsum(ring, k, i, out, t0, t1):
         out[t] = ((((((0.0 + a0[t]) + a1[t]) + a2[t]) + a3[t]) + a4[t]) + a5[t]) + a6[t]
 
 
-@numba.njit(cache=True, error_model="numpy")  # no zero-divisor branch (d1 >= C1 > 0)
-def _formula(sy, syy, sxy, uxr, uxxr, ratio, t0, t1):
+@numba.njit(cache=True, error_model="numpy")  # no zero-divisor branch (d1 >= c1 > 0)
+def _formula(sy, syy, sxy, uxr, uxxr, ratio, t0, t1, c1, c2):
     """ratio[t0:t1] = SSIM of the window sums ``sy``, ``syy``, ``sxy`` (the tile's, from 0)
-    of y, y^2 and x*y against the truth's window means ``uxr``, ``uxxr`` (the row's)."""
+    of y, y^2 and x*y against the truth's window means ``uxr``, ``uxxr`` (the row's), with
+    the constants ``c1``, ``c2`` of the data range."""
     n = WIN * WIN
     mxs = uxr[t0:t1]
     mxxs = uxxr[t0:t1]
@@ -124,10 +127,10 @@ def _formula(sy, syy, sxy, uxr, uxxr, ratio, t0, t1):
         vx = COV_NORM * (mxxs[t] - mx * mx)
         vy = COV_NORM * (uyy - uy * uy)
         vxy = COV_NORM * (uxy - mx * uy)
-        n1 = 2.0 * mx * uy + C1
-        n2 = 2.0 * vxy + C2
-        d1 = mx * mx + uy * uy + C1
-        d2 = vx + vy + C2
+        n1 = 2.0 * mx * uy + c1
+        n2 = 2.0 * vxy + c2
+        d1 = mx * mx + uy * uy + c1
+        d2 = vx + vy + c2
         out[t] = (n1 * n2) / (d1 * d2)
 
 
@@ -162,8 +165,9 @@ def _box_body(x, rows):
     return out.reshape(2, h, w, c)
 
 
-def _ssim_body(x, ux, uxx, y, rows, out):
-    """SSIM map (h, w), mean over channels, of truth x (with its window means) and y.
+def _ssim_body(x, ux, uxx, y, rows, c1, c2, out):
+    """SSIM map (h, w), mean over channels, of truth x (with its window means) and y, with
+    the constants ``c1``, ``c2`` of the data range.
 
     Blocks of ``rows`` consecutive output rows in parallel; a block keeps the horizontal
     window sums of y, y^2 and x*y of the 7 rows its next output row needs in a ring (7, 3,
@@ -197,7 +201,7 @@ def _ssim_body(x, ux, uxx, y, rows, out):
                 t1 = min(wc, t0 + TILE)
                 for k in range(3):
                     _vsum(ring, k, i, acc[k], t0, t1)
-                _formula(acc[0], acc[1], acc[2], uxr, uxxr, ratio, t0, t1)
+                _formula(acc[0], acc[1], acc[2], uxr, uxxr, ratio, t0, t1, c1, c2)
             for j in range(w):
                 tot = 0.0
                 for ch in range(c):
@@ -220,9 +224,10 @@ def _rows(h: int, w: int) -> int:
     return max(16, -(-h // (4 * numba.get_num_threads())))
 
 
-def _ssim(x, ux, uxx, y, out):
+def _ssim(x, ux, uxx, y, data_range, out):
     f = _ssim_par if x.shape[0] * x.shape[1] >= PARALLEL_MIN else _ssim_ser
-    f(x, ux, uxx, y, _rows(x.shape[0], x.shape[1]), out)
+    f(x, ux, uxx, y, _rows(x.shape[0], x.shape[1]), (K1 * data_range) ** 2,
+      (K2 * data_range) ** 2, out)
     return out
 
 
@@ -255,10 +260,11 @@ class TruthStats:
         return cls(x, np.ascontiguousarray(m[0]), np.ascontiguousarray(m[1]))
 
 
-def ssim_map(truth: np.ndarray | TruthStats, test: np.ndarray,
+def ssim_map(truth: np.ndarray | TruthStats, test: np.ndarray, data_range: float,
              out: np.ndarray | None = None) -> np.ndarray:
-    """The (h, w) SSIM map of ``test`` against ``truth`` (display values, data range 1);
-    written into ``out`` ((h, w) float64, C-contiguous) if given."""
+    """The (h, w) SSIM map of ``test`` against ``truth`` ((h, w[, c])) for a checked
+    ``data_range`` (`core.metrics.ssim_map` checks it); written into ``out`` ((h, w) float64,
+    C-contiguous) if given."""
     st = truth if isinstance(truth, TruthStats) else TruthStats.of(truth)
     y = _hwc(test)
     if y.shape != st.x.shape:
@@ -268,4 +274,4 @@ def ssim_map(truth: np.ndarray | TruthStats, test: np.ndarray,
         out = np.empty((h, w))
     elif out.shape != (h, w) or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out: expected a C-contiguous ({h}, {w}) float64 array")
-    return _ssim(st.x, st.ux, st.uxx, y, out)
+    return _ssim(st.x, st.ux, st.uxx, y, data_range, out)
