@@ -249,18 +249,26 @@ def test_ssim_blocks_of_rows_do_not_change_a_bit():
     assert not np.array_equal(run(_ssim_ser, np.clip(b + 1e-9, 0, 1), 7), whole)
 
 
+ABOVE_CORE = {"nerf", "relight", "reference", "validation", "benchmarks", "scripts"}
+
+
+def upward_imports(source: str) -> list[str]:
+    """The modules of the packages above core that ``source`` imports."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                 [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+        found += [n for n in names if n.split(".")[0] in ABOVE_CORE]
+    return found
+
+
 def test_core_imports_nothing_above_it():
     """core is the ground floor: the metrics' kernels live there so that nerf/, relight/ and
     validation/ share them, and no core module imports one of those packages."""
-    above = {"nerf", "relight", "reference", "validation", "benchmarks", "scripts"}
-    found = []
-    for p in sorted((ROOT / "core").rglob("*.py")):
-        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            found += [f"{p.name}: {n}" for n in names if n.split(".")[0] in above]
+    found = [f"{p.name}: {n}" for p in sorted((ROOT / "core").rglob("*.py"))
+             for n in upward_imports(p.read_text(encoding="utf-8"))]
     assert not found, found
-    # the twin: the scan sees an import from above
-    tree = ast.parse("from validation.kernels import variants")
-    assert [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] == [
-        "validation.kernels"]
+    # the twin: an import from above, at the top or inside a function, is seen
+    assert upward_imports("import numpy\nfrom validation.kernels import variants\n"
+                          "def f():\n    import relight.api\n") == [
+        "validation.kernels", "relight.api"]
