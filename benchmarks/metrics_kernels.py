@@ -17,8 +17,8 @@ schedules, in 4 ms ticks), old and new batches taking turns; the table gives the
 ``--reps`` repetitions of wall time and of CPU time (``time.process_time``: every thread of
 the process) per call, the load average before and after, and whether both sides return
 the same bits. A second table times the measurement's helpers against the code they
-replaced: `validation.digest` against sha1, `validation.region_stats` against numpy's gathers
-and reductions.
+replaced: `validation.metrics.digest` against sha1, `validation.region_stats` against numpy's
+gathers and reductions.
 """
 
 from __future__ import annotations
@@ -155,7 +155,7 @@ def helpers(img: np.ndarray, reps: int, batch: int) -> None:
     (a random fifth of the pixels, and every pixel)."""
     import hashlib
 
-    from validation.digest import digest
+    from validation.metrics import digest
     from validation.region_stats import region_stats
 
     rng = np.random.default_rng(1)

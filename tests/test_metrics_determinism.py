@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 import core.ssim_kernel as sk
-import validation.digest as dg
+import validation.metrics as dg
 import validation.metrics as vm
 import validation.prepass as pp
 import validation.region_stats as rs

@@ -8,7 +8,7 @@ import numba
 import numpy as np
 import pytest
 
-from validation.digest import digest
+from validation.metrics import digest
 from validation.prepass import encode
 from validation.region_stats import BLOCK, region_stats
 
@@ -78,7 +78,7 @@ def test_digest_is_the_bytes_and_only_the_bytes():
     assert len(got) == 7
     # serial and parallel paths are one function of the words
     w = rng.integers(0, 2 ** 63, 100, dtype=np.int64).view(np.uint64)
-    from validation.digest import _sums_par, _sums_ser
+    from validation.metrics import _sums_par, _sums_ser
     assert _sums_par(w) == _sums_ser(w)
     assert hashlib.sha1(small.tobytes()[24:]).hexdigest()[:8] in digest(small)
 
@@ -124,7 +124,7 @@ def test_threaded_and_serial_builds_have_caches_of_their_own():
     compiled both ways shared one cache file, and a serial build compiled first (a small
     image) was loaded for big images too, on one thread. Each build has its own now."""
     import core.ssim_kernel as ss
-    import validation.digest as dg
+    import validation.metrics as dg
     import validation.prepass as pp
     import validation.region_stats as rs
 

@@ -19,9 +19,9 @@ from core.scene import load_scene
 from nerf.config import NerfConfig
 from validation import cases as scope
 from validation import pipeline as multi
+from validation.cases import materials
 from validation.config import ConfigError, config_from_dict, load_preset
 from validation.pipeline import preflight, run
-from validation.cases import materials
 from validation.regions import regions
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -218,7 +218,7 @@ def test_metric_warm_up_compiles_threaded_kernels_only_for_big_images(monkeypatc
     """Below the threads' threshold only the serial variants are compiled: the sizes
     `measure` is called at follow the run's largest image."""
     import validation.metrics
-    from validation.backend import compile_metric_kernels
+    from validation.metrics import compile_kernels as compile_metric_kernels
 
     sizes = []
     monkeypatch.setattr(validation.metrics, "measure",

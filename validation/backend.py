@@ -342,7 +342,7 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
     a few pixels with the argument types the matrix uses; ``parts`` says which of three:
     ``relight``, every method on 8x8 pixels at supersample 2, without and with depth
     (float64 rays, depth and opacity, and with depth in ``NERF_DTYPE`` too: a NeRF's maps);
-    ``metrics``, the metrics' kernels (`compile_metric_kernels`); ``nerf``, where it
+    ``metrics``, the metrics' kernels (`validation.metrics.compile_kernels`); ``nerf``, where it
     imports, the fused NeRF march with colour and labels and the shadow-ray march, on an
     untrained field. A fresh clone's first cell spent 47 s compiling the last two while the
     NeRFs trained."""
@@ -365,6 +365,8 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
                 relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
                                 depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
     if "metrics" in parts:
+        from validation.metrics import compile_kernels as compile_metric_kernels
+
         compile_metric_kernels(resolution)
     if "nerf" not in parts:
         return
@@ -383,24 +385,3 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
     nerf.render_camera(field, cam, k=1, outputs=("rgb",))
     transmittance(density_grid(field), o + d * depth[..., None], np.array([0.0, 2.5, 1.5]),
                   normals=geo["normal"])
-
-
-def compile_metric_kernels(resolution: int | None = None) -> None:
-    """`validation.metrics.measure` once at a size below and one above its kernels'
-    threshold for threads (each has a serial and a threaded variant); only below it when
-    every image is at most ``resolution`` pixels a side, so that every kernel's input is
-    under its threshold: the image's pixels, and the 64-bit words of an RGB float64 image's
-    digest (the quick preset's 100: the threaded variants cost 18 s of compiling in a fresh
-    clone, for nothing)."""
-    from validation import digest, prepass, region_stats, ssim
-    from validation.metrics import measure
-
-    rng = np.random.default_rng(0)
-    pixels = min(prepass.PARALLEL_MIN, ssim.PARALLEL_MIN, region_stats.PARALLEL_MIN)
-    small = (resolution is not None and resolution ** 2 < pixels
-             and 3 * resolution ** 2 < digest.PARALLEL_MIN)
-    sizes = (16,) if small else (16, 256)
-    for n in sizes:
-        truth = {"composite": rng.random((n, n, 3)), "shadow": rng.random((n, n))}
-        test = {c: v + 0.01 for c, v in truth.items()}
-        measure(truth, test, np.ones((n, n)), ("composite", "shadow"), {})
