@@ -96,6 +96,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     t_run = time.perf_counter()
     stages: dict[str, float] = {}
     base = load_scene(cfg.scene_path())
+    capture = make_cases.training_scene(cfg, base)  # what the NeRFs are trained on
     t0 = time.perf_counter()
     client = stack.enter_context(dask_client(workers, scheduler))
     if client is not None:
@@ -113,16 +114,16 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     if sources:  # each source trains and is fitted in a process of its own, concurrently
         t0 = time.perf_counter()
         warm = isinstance(backend, RealBackend) and not all(
-            is_cached(cfg, base, backend, s) for s in sources)
+            is_cached(cfg, capture, backend, s) for s in sources)
         children = (start_warm_up(backend, cfg.methods, None, cfg.largest_resolution())
                     if warm else [])
-        trained, fitted, built = build_sources(cfg, base, backend, sources, log)
+        trained, fitted, built = build_sources(cfg, capture, backend, sources, log)
         stages.update(built)
         if warm and (why := wait_warm_up(children)):
             log(f"relight warm-up failed ({why}); the matrix compiles the kernels itself")
         stages["nerf_cache_s"] = time.perf_counter() - t0  # the NeRFs and their fits
 
-    fits, recovery, fit_stages = run_fits(cfg, base, backend, trained, out, log, fitted)
+    fits, recovery, fit_stages = run_fits(cfg, capture, backend, trained, out, log, fitted)
     stages.update(fit_stages)
 
     t0 = time.perf_counter()
@@ -133,7 +134,7 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
     budgets = {}
     if cfg.sweeps.enabled and cfg.sweeps.nerf_budgets_s and "nerf" in sources:
         t1 = time.perf_counter()  # snapshots of the nerf source's run where it can give them
-        budgets = budget_nerfs(cfg, base, backend, trained.get("nerf"), log)
+        budgets = budget_nerfs(cfg, capture, backend, trained.get("nerf"), log)
         stages["nerf_budgets_s"] = time.perf_counter() - t1
     made = make_cases.build(cfg, base, cameras, {s: f.scene for s, f in fits.items()},
                             bool(budgets))

@@ -29,8 +29,11 @@ run (or process) asking for the same entry waits and then reads it. Training is 
 code with the same seed and step count in whichever process, so the weights are bitwise the
 ones a sequential run gives (``tests/test_sources.py``).
 
-    build_sources(cfg, base, backend, sources) -> ({source: TrainedNerf},
-                                                  {source: Fitted}, {stage: seconds})
+    build_sources(cfg, capture, backend, sources) -> ({source: TrainedNerf},
+                                                     {source: Fitted}, {stage: seconds})
+
+Every function here is handed the capture: the scene the NeRFs are trained on (the matrix's
+scene under ``training.light``, `validation.cases.training_scene`), ``scene`` or ``capture``.
 """
 
 from __future__ import annotations
@@ -46,7 +49,6 @@ from core.atomic import atomic_write_text
 from core.children import Child
 from core.scene import Scene
 from validation.backend import Backend, RealBackend
-from validation.cases import training_scene
 from validation.config import MatrixConfig
 from validation.store import Cache, dumps, entry_digest, loads
 
@@ -89,7 +91,7 @@ class TrainedNerf:
 
 def dataset_key(cfg: MatrixConfig, scene: Scene, backend: Backend) -> dict[str, Any]:
     t = cfg.training
-    return {"scene": training_scene(cfg, scene).to_dict(), "views": t.views,
+    return {"scene": scene.to_dict(), "views": t.views,
             "resolution": t.resolution, "seed": t.seed,
             "code": backend.source_digest(("core", "reference"))}
 
@@ -140,7 +142,7 @@ def get_dataset(cfg: MatrixConfig, scene: Scene, backend: Backend, log=print
         log(f"building the training dataset: {t.views} views at {t.resolution}x{t.resolution}")
         t0 = time.perf_counter()
         out = folder / "data"
-        backend.build_dataset(training_scene(cfg, scene), t.views, t.resolution, t.seed, out)
+        backend.build_dataset(scene, t.views, t.resolution, t.seed, out)
         spent[0] = time.perf_counter() - t0
 
     entry = Cache(cfg.cache_path()).get_or_build("datasets", dataset_key(cfg, scene, backend),
@@ -225,25 +227,25 @@ class Fitted:
     wall_s: float = 0.0  # the fit's wall seconds when it was built (cached or not)
 
 
-def fit_intensity(cfg: MatrixConfig, base: Scene) -> tuple[float, float, float]:
+def fit_intensity(cfg: MatrixConfig, capture: Scene) -> tuple[float, float, float]:
     """The intensity given to the fit: ``fit.intensity``, else the training light's true
     intensity from the scene file."""
-    return tuple(cfg.fit.intensity or training_scene(cfg, base).light.intensity)
+    return tuple(cfg.fit.intensity or capture.light.intensity)
 
 
-def fit_key(cfg: MatrixConfig, base: Scene, backend: Backend, trained: TrainedNerf
+def fit_key(cfg: MatrixConfig, capture: Scene, backend: Backend, trained: TrainedNerf
             ) -> dict[str, Any]:
     return {"checkpoint": trained.digest, "source": trained.source,
-            "dataset": dataset_key(cfg, base, backend), "views": cfg.fit.views,
-            "intensity": list(fit_intensity(cfg, base)),
+            "dataset": dataset_key(cfg, capture, backend), "views": cfg.fit.views,
+            "intensity": list(fit_intensity(cfg, capture)),
             "code": backend.source_digest(("core", "relight", "nerf"))}
 
 
-def get_fit(cfg: MatrixConfig, base: Scene, backend: Backend, trained: TrainedNerf,
+def get_fit(cfg: MatrixConfig, capture: Scene, backend: Backend, trained: TrainedNerf,
             log=print) -> Fitted:
     """The cached (or freshly fitted) scene of ``trained``'s NeRF. A refused capture is
     cached too (the same inputs refuse again); its ``error`` says why."""
-    inten = fit_intensity(cfg, base)
+    inten = fit_intensity(cfg, capture)
     spent = {"fit": 0.0}
 
     def build(folder: Path) -> None:
@@ -262,7 +264,7 @@ def get_fit(cfg: MatrixConfig, base: Scene, backend: Backend, trained: TrainedNe
             atomic_write_text(folder / FIT_FILE, "\n".join(head) + "\n" + text)
         atomic_write_text(folder / FIT_DOC, dumps(doc))
 
-    entry = Cache(cfg.cache_path()).get_or_build("fit", fit_key(cfg, base, backend, trained),
+    entry = Cache(cfg.cache_path()).get_or_build("fit", fit_key(cfg, capture, backend, trained),
                                                  build)
     doc = loads((entry / FIT_DOC).read_text())
     toml = (entry / FIT_FILE).read_text() if (entry / FIT_FILE).is_file() else None
@@ -277,7 +279,7 @@ def fit_file(source: str) -> str:
     return f"fit_{source.replace('+', '_')}.toml"
 
 
-def run_fits(cfg: MatrixConfig, base: Scene, backend: Backend,
+def run_fits(cfg: MatrixConfig, capture: Scene, backend: Backend,
              trained: dict[str, TrainedNerf], out: Path, log=print,
              done: dict[str, Fitted] | None = None
              ) -> tuple[dict[str, Fitted], dict[str, dict[str, Any]], dict[str, float]]:
@@ -291,9 +293,8 @@ def run_fits(cfg: MatrixConfig, base: Scene, backend: Backend,
     stages: dict[str, float] = {}
     if not cfg.fit.enabled:
         return fits, blocks, stages
-    truth = training_scene(cfg, base)
     for src, t in trained.items():
-        if not base.is_single_sphere:
+        if not capture.is_single_sphere:
             blocks[src] = {"source": src, "skipped": "the fit recovers one sphere on a "
                            "plane; this scene has more objects"}
             continue
@@ -303,11 +304,11 @@ def run_fits(cfg: MatrixConfig, base: Scene, backend: Backend,
         f = done.get(src)
         if f is None:
             t0 = time.perf_counter()
-            f = get_fit(cfg, base, backend, t, log)
+            f = get_fit(cfg, capture, backend, t, log)
             stages[f"fit_{src}_s"] = time.perf_counter() - t0
         if f.toml is not None:
             atomic_write_text(out / fit_file(src), f.toml)
-        blocks[src] = recovery_block(f, truth, fit_intensity(cfg, base), cfg.fit.views)
+        blocks[src] = recovery_block(f, capture, fit_intensity(cfg, capture), cfg.fit.views)
         if f.scene is not None:
             fits[src] = f
     return fits, blocks, stages
@@ -338,34 +339,34 @@ def recovery_block(f: Fitted, truth: Scene, intensity, views: int) -> dict[str, 
 
 
 # -- processes ------------------------------------------------------------------------------
-def _fit_wanted(cfg: MatrixConfig, base: Scene, backend: Backend, t: TrainedNerf) -> bool:
+def _fit_wanted(cfg: MatrixConfig, capture: Scene, backend: Backend, t: TrainedNerf) -> bool:
     """True if `run_fits` fits ``t`` (the checks it makes first)."""
-    return (cfg.fit.enabled and base.is_single_sphere and
+    return (cfg.fit.enabled and capture.is_single_sphere and
             backend.has_labels(backend.load_nerf(t.checkpoint)))
 
 
-def build_source(cfg: MatrixConfig, base: Scene, backend: Backend, source: str,
+def build_source(cfg: MatrixConfig, capture: Scene, backend: Backend, source: str,
                  log=print) -> tuple[TrainedNerf, Fitted | None, dict[str, float]]:
     """One source, cached or built: its NeRF, then its fit where [fit] asks for one, and
     the seconds of each (``train_<source>_s``, ``fit_<source>_s``)."""
-    t = get_nerf(cfg, base, backend, log=log, source=source)
+    t = get_nerf(cfg, capture, backend, log=log, source=source)
     stages = {f"train_{source}_s": t.train_s}
     fit = None
-    if _fit_wanted(cfg, base, backend, t):
+    if _fit_wanted(cfg, capture, backend, t):
         t0 = time.perf_counter()
-        fit = get_fit(cfg, base, backend, t, log)
+        fit = get_fit(cfg, capture, backend, t, log)
         stages[f"fit_{source}_s"] = time.perf_counter() - t0
     return t, fit, stages
 
 
-def _build_in_child(cfg: MatrixConfig, base: Scene, source: str):
+def _build_in_child(cfg: MatrixConfig, capture: Scene, source: str):
     """`build_source` in a child process (`core.children.Child`; no progress bar: the
     parent draws its own)."""
-    return build_source(cfg, base, RealBackend(progress=False), source,
+    return build_source(cfg, capture, RealBackend(progress=False), source,
                         log=lambda msg: print(f"[{source}] {msg}", flush=True))
 
 
-def build_sources(cfg: MatrixConfig, base: Scene, backend: Backend, sources: list[str],
+def build_sources(cfg: MatrixConfig, capture: Scene, backend: Backend, sources: list[str],
                   log=print, parallel: bool | None = None
                   ) -> tuple[dict[str, TrainedNerf], dict[str, Fitted], dict[str, float]]:
     """Every source's NeRF and fit (see the module docstring), and the stage seconds:
@@ -378,20 +379,20 @@ def build_sources(cfg: MatrixConfig, base: Scene, backend: Backend, sources: lis
     stages: dict[str, float] = {}
     if not sources:
         return trained, fits, stages
-    todo = [s for s in sources if not is_cached(cfg, base, backend, s)]
+    todo = [s for s in sources if not is_cached(cfg, capture, backend, s)]
     # the shared dataset first, here: no child builds it (and this process's renderer has
     # its kernels compiled)
-    stages["dataset_build_s"] = get_dataset(cfg, base, backend, log)[1] if todo else 0.0
+    stages["dataset_build_s"] = get_dataset(cfg, capture, backend, log)[1] if todo else 0.0
     here = todo[0] if todo else None
     results: dict[str, tuple[TrainedNerf, Fitted | None, dict[str, float]]] = {}
     children = {}
     try:
         if parallel:
-            children = {s: Child(_build_in_child, (cfg, base, s), f"building {s}")
+            children = {s: Child(_build_in_child, (cfg, capture, s), f"building {s}")
                         for s in todo if s != here}
         for s in [here, *sources]:  # this process's own first, then what is left
             if s is not None and s not in children and s not in results:
-                results[s] = build_source(cfg, base, backend, s, log)
+                results[s] = build_source(cfg, capture, backend, s, log)
         for s in list(children):
             results[s] = children.pop(s).result()
     finally:  # an error here: the other builds stop (their partial entries are removed
