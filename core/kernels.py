@@ -1,14 +1,15 @@
 """A kernel body compiled twice, threaded and serial, each cached on disk under its own name.
 
-The metrics' kernels (`core.ssim_kernel`, `validation.prepass`, `validation.digest`,
-`validation.region_stats`) run threaded on big images and serially on small ones (threads
-cost more than they give there). numba names a function's disk cache after its module,
-qualified name and first line only, not its ``parallel`` flag, so two ``njit`` builds of one
-function share one cache file: whichever compiled first is loaded for both (a serial build
-cached from a small image runs every later 800x800 prepass on one thread, about 2x the wall
-time; docs/decisions.md). `variants` gives each build a function object of its own over the
-same code, named ``<body>_par`` and ``<body>_ser``, so each is cached and loaded apart (the
-way `relight.methods.base.bind` names each method's pixel loop).
+The metrics' kernels (`core.ssim_kernel`, `validation.prepass`, `validation.metrics`'s
+digest, `validation.region_stats`) and relight's input scan (`relight.checks`) run threaded
+on big images and serially on small ones (threads cost more than they give there). numba
+names a function's disk cache after its module, qualified name and first line only, not its
+``parallel`` flag, so two ``njit`` builds of one function share one cache file: whichever
+compiled first is loaded for both (a serial build cached from a small image runs every later
+800x800 prepass on one thread, about 2x the wall time; docs/decisions.md). `variants` gives
+each build a function object of its own over the same code, named ``<body>_par`` and
+``<body>_ser``, so each is cached and loaded apart (the way `relight.methods.base.bind`
+names each method's pixel loop).
 
 The two builds of a body return the same bits, on any number of threads, when the body
 keeps to what the metrics' kernels keep to: no ``fastmath`` (LLVM may then neither

@@ -256,6 +256,11 @@ def test_the_input_scan_is_numpys_checks_in_one_pass():
         y[-1, -1, -1] = bad
         fin = y[np.isfinite(y)]
         assert finite_range(y) == (False, fin.min(), fin.max())
+    # the threaded build (big inputs) and the serial one (small ones) give the same answer
+    from relight.checks import _scan_par, _scan_ser
+
+    flat = y.reshape(-1)
+    assert _scan_par(flat) == _scan_ser(flat) == (1, fin.min(), fin.max())
 
 
 def test_odd_shaped_grid_is_refused_for_supersampling():
