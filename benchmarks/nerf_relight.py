@@ -25,9 +25,12 @@ geometry cached (load average printed: timings under load).
 
 ``--diagnose`` adds, per light, where the NeRF's shadow edges are (`shadow_edges`: its
 occluder's outline from the truth's points, and how far its own points move each shadow ray
-toward the sphere), then prior ``none`` with one NeRF input at a time (and two pairs) replaced by
+toward the sphere), prior ``none`` with the shadow rays started from the depth points
+themselves instead of the skin's front (`nerf.visibility.surface_front`: the rejected
+alternative), then prior ``none`` with one NeRF input at a time (and two pairs) replaced by
 the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the
-sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given);
+sphere; otherwise the NeRF's transmittance is recomputed from the points and normals given,
+from the skin's front of the NeRF's own depth, from the truth's depth points as they are);
 ``--check`` adds the capture check (`relight.consistency`: the training views relit under the
 capture's light against their PNGs, a figure that needs no truth), to set beside the table;
 ``--improve`` the variants measured to improve it from the NeRF's own data: normals (and
@@ -161,16 +164,23 @@ def fit_normals(maps: dict, o: np.ndarray, d: np.ndarray, window: int,
                              window=window, model=model, surface=True)
 
 
-def transmittance(src, o, d, maps: dict, light, offset: float | None = None) -> np.ndarray:
-    """The NeRF's transmittance from the depth points of ``maps`` to ``light``, (h, w)."""
+def transmittance(src, o, d, maps: dict, light, offset: float | None = None,
+                  front: bool = True) -> np.ndarray:
+    """The NeRF's transmittance from the depth points of ``maps`` to ``light``, (h, w); with
+    ``front`` (what `relight.geometry.Nerf.visibility` does) each point first moved back to
+    the front of the density's skin (`nerf.visibility.surface_front`), without it from the
+    point itself (the truth's depth, or the rejected start at the NeRF's depth)."""
     import nerf.visibility as nv
 
     grid = src.grid()
     depth = maps["depth"]
     hit = depth > 0
     vis = np.ones(depth.shape, np.float32)
-    vis[hit] = nv.transmittance(grid, o[hit] + depth[hit][:, None] * d[hit],
-                                np.asarray(light, np.float64), normals=maps["normal"][hit],
+    pts = o[hit] + depth[hit][:, None] * d[hit]
+    light = np.asarray(light, np.float64)
+    if front:
+        pts = nv.surface_front(grid, pts, d[hit], normals=maps["normal"][hit], light=light)
+    vis[hit] = nv.transmittance(grid, pts, light, normals=maps["normal"][hit],
                                 offset=None if offset is None else offset * grid.voxel)
     return vis
 
@@ -306,10 +316,18 @@ def swap(what: str):
             kw["labels"] = np.rint(geo["mask"]).astype(np.uint8)
         if "visibility" in parts:
             kw["visibility"] = exact_visibility(sc, o, d, kw["depth"], kw["labels"])
-        else:
-            kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position)
+        else:  # the truth's depth is the surface itself: no front to look for
+            kw["visibility"] = transmittance(_SRC[0], o, d, kw, sc.light.position,
+                                             front="depth" not in parts)
         return kw
     return variant
+
+
+def no_front(i, cam, o, d, maps, geo, sc):
+    """Prior ``none`` with the shadow rays started from the NeRF's depth points themselves,
+    not the skin's front (`nerf.visibility.surface_front`): the rejected alternative."""
+    return dict(maps, visibility=transmittance(_SRC[0], o, d, maps, sc.light.position,
+                                               front=False))
 
 
 def miss_distance(scene: Scene, x: np.ndarray, light) -> tuple[np.ndarray, np.ndarray]:
@@ -467,6 +485,8 @@ def main(argv: list[str] | None = None) -> int:
               "the true sphere's surface, world units)")
         for line in shadow_edges(v):
             print(line, flush=True)
+        print(row("none, shadow rays from the depth", relight_views(v, "none", no_front)),
+              flush=True)
         print("# prior none, one input from the truth (the rest the NeRF's)")
         for what in ("depth", "normal", "labels", "visibility", "depth+visibility",
                      "normal+visibility", "all"):

@@ -11,6 +11,10 @@ NeRF's renderer interpolates the raw value and then activates it, and exp of a t
 raw value is exactly exp of trilinear ``log sigma`` (a point with ``sigma = 0`` zeroes every
 cell it is a corner of).
 
+`surface_front` moves points from a ray's surface depth back along that ray (towards the
+camera) to the front of the density's skin, where shadow rays are to start (see its
+docstring).
+
 `transmittance` is exp(-integral of sigma) along the segment from each point, pushed off its
 surface by ``offset`` (along the shadow ray by default, or along the normal), to the light,
 clipped to the grid's box. One fused numba kernel marches it: midpoint samples ``step`` apart, empty
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +39,10 @@ STEP_VOXELS = 0.5    # default march step, in voxels (the renderer's step_ratio)
                      # 1/40-voxel integration, 1,000 points of an 800 x 800 view of a trained
                      # field: mean |dT| 2e-4, max 3e-2 (grazing rays); 0.25 voxels: 4e-5,
                      # 9e-3, for 1.45 x the time
+FRONT_LOG_TAU = -0.5  # `surface_front`: the skin's front is where the optical depth per voxel
+                      # (sigma x voxel) reaches exp(-0.5); measured among -0.5 .. -2.45
+FRONT_BACK_VOXELS = 1.0  # `surface_front` searches this far before the depth, in voxels
+FRONT_STEPS = 16         # ... in this many steps
 COS_MIN = 0.25       # push "ray": the shadow ray's start is offset / max(n.l, COS_MIN) out
 _LOG_FLOOR = -1e30   # log sigma of a zero point (exp of any positive share of it is 0)
 _TASKS = 64          # interleaved work items of the kernel (load balance across threads)
@@ -280,6 +289,67 @@ def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_norma
     return out
 
 
+@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+def _front(sigma, logs, log_interp, pts, dirs, lo, voxel, level, back, n_steps,
+           out):  # pragma: no cover - compiled
+    """out[i] = how far to move pts[i] back along -dirs[i] (world): see `surface_front`."""
+    nx, ny, nz = sigma.shape
+    ex, ey, ez = nx - 1.0, ny - 1.0, nz - 1.0
+    inv_v = 1.0 / voxel
+    h = back / n_steps
+    g = logs if log_interp else sigma
+    for p in prange(pts.shape[0]):
+        px = (pts[p, 0] - lo[0]) * inv_v
+        py = (pts[p, 1] - lo[1]) * inv_v
+        pz = (pts[p, 2] - lo[2]) * inv_v
+        dx, dy, dz = dirs[p, 0], dirs[p, 1], dirs[p, 2]
+        dl = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not dl > 0.0:
+            out[p] = 0.0
+            continue
+        dx, dy, dz = dx / dl, dy / dl, dz / dl
+        x0 = 0.0
+        res = 0.0
+        for k in range(n_steps + 1):
+            s = back - k * h            # voxels in front of the point (to the camera)
+            x = min(max(px - s * dx, 0.0), ex)
+            y = min(max(py - s * dy, 0.0), ey)
+            z = min(max(pz - s * dz, 0.0), ez)
+            i0 = min(int(x), nx - 2)
+            j0 = min(int(y), ny - 2)
+            k0 = min(int(z), nz - 2)
+            fx, fy, fz = x - i0, y - j0, z - k0
+            gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+            v = (gx * (gy * (gz * g[i0, j0, k0] + fz * g[i0, j0, k0 + 1])
+                       + fy * (gz * g[i0, j0 + 1, k0] + fz * g[i0, j0 + 1, k0 + 1]))
+                 + fx * (gy * (gz * g[i0 + 1, j0, k0] + fz * g[i0 + 1, j0, k0 + 1])
+                         + fy * (gz * g[i0 + 1, j0 + 1, k0] + fz * g[i0 + 1, j0 + 1, k0 + 1])))
+            if not log_interp:
+                v = math.log(v) if v > 0.0 else _LOG_FLOOR
+            v = v + math.log(voxel) - level   # >= 0: at or above the front's level
+            if v >= 0.0:
+                if k == 0:  # already inside the density at the search's start: the start
+                    res = back
+                else:
+                    res = s + h - min(max(-x0 / (v - x0), 0.0), 1.0) * h
+                break
+            x0 = v
+        out[p] = res * voxel
+    return out
+
+
+_PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _prepared(grid: DensityGrid) -> tuple[np.ndarray, np.ndarray]:
+    """`_prepare` of ``grid`` (block occupancy, log sigma), computed once per grid: a
+    relight calls `surface_front` and `transmittance` for every light on the same grid."""
+    got = _PREPARED.get(grid)
+    if got is None:
+        got = _PREPARED[grid] = _prepare(grid.sigma, MACRO, grid.log_interp)
+    return got
+
+
 # -- API --------------------------------------------------------------------------------------
 
 def _positive(name: str, value, default: float) -> float:
@@ -340,9 +410,86 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
     stp = _positive("step", step, STEP_VOXELS * grid.voxel)
     if not stp > 0:
         raise ValueError(f"step: expected a finite number > 0, got {step!r}")
-    macro, logs = _prepare(grid.sigma, MACRO, grid.log_interp)
+    macro, logs = _prepared(grid)
     out = np.empty(pts.shape[0], dtype=np.float32)
     if pts.shape[0]:
         _march(grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
                push == "normal", lt, grid.lo, grid.voxel, off, stp, out)
     return out.reshape(lead)
+
+
+def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
+                  level: float = FRONT_LOG_TAU, back: float = FRONT_BACK_VOXELS) -> np.ndarray:
+    """Each point moved back along its camera ray (towards the camera) to the front of the
+    density's skin, where shadow rays from a ray's surface point are to start: (..., 3) float32.
+
+    - ``points``: (..., 3) surface points ``o + depth d`` (`nerf.render`'s depth: where the
+      ray's opacity reaches 0.3);
+    - ``dirs``: (..., 3) the rays' directions ``d`` (need not be unit; a zero one leaves its
+      point);
+    - ``normals`` (..., 3) and ``light`` (3,), both or neither: only points whose normal faces
+      the light (n . (light - p) > 0) move; the others keep their place;
+    - ``level``: log of the optical depth per voxel (sigma x voxel) that marks the front;
+    - ``back``: how far before the point (towards the camera) the search starts, in voxels.
+
+    The front is the first point, from ``back`` voxels in front of the point (towards the
+    camera) up to the point in ``FRONT_STEPS`` steps, at which log(sigma x voxel) reaches
+    ``level``, the log density interpolated linearly between the two steps around the
+    crossing (as the grid interpolates it); the search's start where the density is already
+    above the level there (a point more than ``back`` voxels inside the density: on the
+    shapes preset's torus-scene NeRF 5 % of the plane's points, which their own plane then
+    shadows: composite 29.25 dB with those points left in place, 32.55 moved), the point
+    itself where the density never reaches the level. Why: the opacity-0.3 depth
+    lies behind the surface that the training images show, by however fast the density
+    grows through its skin (about a third of a voxel on a trained field), and a shadow ray
+    from a point that far behind the surface runs parallel to the true one, moving a cast
+    shadow's edge on the plane by up to a few sub-samples and a sphere's terminator by
+    about as much, and on a thin object (a torus's tube) starts inside its own skin, which
+    shadows it; the front at ``FRONT_LOG_TAU`` lies about a tenth of a voxel behind the true
+    surface (median; at -1.0 nearer still, but a soft occluder's shadows then shrink with it:
+    docs/decisions.md). The search is one voxel long, so a ray that grazes another object's
+    fringe before its own surface keeps its own surface's front, not the fringe's.
+
+    A point whose normal faces away from the light is lit only where its shadow ray is clear
+    (`relight.methods.exact`'s ``VISIBLE_LIT``), and that ray runs into its own object: moved
+    to the front, the ray's push off the surface (`transmittance`) crosses more of a thin
+    object's tube, which then lights its self-shadowed side (the hidden torus: 146 of 3,496
+    such points lit from the depth point, 713 from the front), so with ``normals`` and
+    ``light`` those points stay where they are.
+    """
+    if not isinstance(grid, DensityGrid):
+        raise ValueError(f"grid: expected a DensityGrid, got {type(grid).__name__}")
+    pts = np.asarray(points)
+    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
+        raise ValueError(f"points: expected a (..., 3) numeric array, got shape {pts.shape}")
+    lead = pts.shape[:-1]
+    dr = np.asarray(dirs)
+    if dr.shape != pts.shape or not np.issubdtype(dr.dtype, np.number):
+        raise ValueError(f"dirs: expected shape {pts.shape} like points, got {dr.shape}")
+    pts = np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float64)
+    dr = np.ascontiguousarray(dr.reshape(-1, 3), dtype=np.float64)
+    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(dr))):
+        raise ValueError("points, dirs: expected finite values")
+    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not math.isfinite(
+            level):
+        raise ValueError(f"level: expected a finite number, got {level!r}")
+    bk = _positive("back", back, FRONT_BACK_VOXELS)
+    if (normals is None) != (light is None):
+        raise ValueError("normals, light: expected both or neither")
+    _, logs = _prepared(grid)
+    move = np.zeros(pts.shape[0], dtype=np.float64)
+    if pts.shape[0] and bk > 0:
+        _front(grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel, float(level),
+               bk, FRONT_STEPS, move)
+    if normals is not None:
+        nrm = np.asarray(normals)
+        if nrm.shape != lead + (3,) or not np.issubdtype(nrm.dtype, np.number):
+            raise ValueError(f"normals: expected shape {lead + (3,)} like points, got "
+                             f"{nrm.shape}")
+        lt = np.asarray(light, dtype=np.float64) if np.ndim(light) == 1 else None
+        if lt is None or lt.shape != (3,) or not np.all(np.isfinite(lt)):
+            raise ValueError(f"light: expected 3 finite numbers, got {light!r}")
+        nrm = nrm.reshape(-1, 3).astype(np.float64)
+        move = np.where(np.einsum("ni,ni->n", nrm, lt - pts) > 0.0, move, 0.0)
+    unit = dr / np.maximum(np.linalg.norm(dr, axis=-1, keepdims=True), 1e-300)
+    return (pts - move[:, None] * unit).astype(np.float32).reshape(lead + (3,))

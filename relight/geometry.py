@@ -19,8 +19,10 @@ Sources:
   are the sub-samples (DESIGN.md). No density to march, so no ``visibility``, no prior ``none``.
 - ``nerf:CKPT``: ``{"depth", "opacity"}`` (and for prior ``none`` ``normal``, ``labels``: the
   model's label head) from ``nerf.render_camera(model, camera, k)``; visibility from
-  `nerf.visibility.transmittance` of the model's density grid at the depth points. The
-  checkpoint is loaded, and its grid built, once, on first use (``nerf`` imported lazily).
+  `nerf.visibility.transmittance` of the model's density grid from the depth points, those
+  whose normal faces the light moved to the front of the density's skin
+  (`nerf.visibility.surface_front`). The checkpoint is loaded, and its grid built, once, on
+  first use (``nerf`` imported lazily).
 """
 
 from __future__ import annotations
@@ -188,18 +190,25 @@ class Nerf:
 
     def visibility(self, camera: Camera, k: int, maps: dict, light_position) -> np.ndarray:
         """Transmittance to ``light_position`` (3,) from the depth points of ``maps`` (`maps`'
-        depth and normal, (h*k, w*k)), pushed off along the normal; 1 where nothing was hit."""
+        depth and normal, (h*k, w*k)), each whose normal faces the light first moved back
+        along its camera ray to the front of the density's skin
+        (`nerf.visibility.surface_front`: the depth lies behind the surface the images show,
+        which moves shadow edges), then pushed off along the shadow ray; 1 where nothing was
+        hit."""
         import nerf.visibility
 
         o, d = camera.rays(k)
         depth = maps["depth"]
         hit = depth > 0.0
-        pts = o[hit] + depth[hit][:, None] * d[hit]
-        vis = np.ones(depth.shape, np.float32)
+        grid = self.grid()
+        light = np.asarray(light_position, np.float64)
         normals = maps.get("normal")
-        vis[hit] = nerf.visibility.transmittance(
-            self.grid(), pts, np.asarray(light_position, np.float64),
-            normals=None if normals is None else normals[hit])
+        nrm = None if normals is None else normals[hit]
+        pts = nerf.visibility.surface_front(grid, o[hit] + depth[hit][:, None] * d[hit],
+                                            d[hit], normals=nrm,
+                                            light=None if nrm is None else light)
+        vis = np.ones(depth.shape, np.float32)
+        vis[hit] = nerf.visibility.transmittance(grid, pts, light, normals=nrm)
         return vis
 
 

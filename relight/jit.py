@@ -11,6 +11,19 @@ and infinity semantics (``nnan``/``ninf`` off): the BVH's bounding-box tests rel
 so the any-scene kernel and the ray casting of `relight.shapes.bvh` use these. Flags are
 the kernel's: an inlined helper is compiled with its caller's.
 
+A third set, ``SHADE_KERNEL`` (`SHADE_FASTMATH`: every flag but ``nsz``), compiles the
+``approx`` and ``stylized`` kernels, so that a process that compiles them and one that loads
+them from the cache compute the same bits. numba runs the ``prange`` body as a gufunc
+compiled and loaded on its own, then links a copy of it into the kernel and optimises it
+again: the process that compiled the kernel calls the copy it loaded first (optimised once),
+a process that loads the cached kernel calls the kernel's own copy (optimised twice). With
+``nsz``, ``reassoc`` and ``contract`` together the second optimisation regroups sums and
+negations into other fused multiply-adds in these two kernels (ulps in a few per cent of
+their pixels); without any one of the three both copies compute the same bits
+(docs/decisions.md). ``exact`` keeps every flag: it computes the same bits either way, and
+its images are the ones checked bit for bit (``tests/test_relight_cache.py`` checks all
+three).
+
 Numba keys a cached kernel on its own file only, not on the helpers inlined into it, so
 `invalidate_stale_cache` (run on import) drops `relight`'s cached kernels whenever any of its
 source files changed since they were written.
@@ -26,6 +39,8 @@ from core.source_digest import source_digest as _code_digest
 SCALAR = {"inline": "always", "fastmath": True, "error_model": "numpy", "cache": True}
 KERNEL = {"parallel": True, "fastmath": True, "error_model": "numpy", "cache": True}
 TRACE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+SHADE_FASTMATH = {"nnan", "ninf", "arcp", "contract", "afn", "reassoc"}
+SHADE_KERNEL = {**KERNEL, "fastmath": SHADE_FASTMATH}
 TRACE_SCALAR = {**SCALAR, "fastmath": TRACE_FASTMATH}
 TRACE_KERNEL = {**KERNEL, "fastmath": TRACE_FASTMATH}
 

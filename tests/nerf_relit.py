@@ -1,5 +1,6 @@
-"""The relit composite of a trained NeRF against Mitsuba, shared by the NeRF-path floors
-(tests/test_nerf_relight_floor.py, tests/test_nerf_relight_mesh.py)."""
+"""The relit composite (or shadow) of a trained NeRF against Mitsuba, shared by the NeRF-path
+floors (tests/test_nerf_relight_floor.py, tests/test_nerf_relight_mesh.py,
+tests/test_nerf_shadow_front.py)."""
 
 from __future__ import annotations
 
@@ -19,11 +20,29 @@ def turn(n: np.ndarray, deg: float) -> np.ndarray:
     return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
 
 
-def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None) -> float:
-    """Pooled composite PSNR of ``relit`` (scene, cameras, truths, source, maps) relit with
-    ``exact`` + prior ``none`` at supersampling ``k``, the maps perturbed as ``perturb`` says
-    (None, "depth": x 1.05, "normal": turned 10 degrees), the transmittance recomputed; with
-    ``capture`` (a scene) the normals refined by the capture's shading (`relight.refine`)."""
+def no_front_visibility(src, cam, k: int, maps: dict, light) -> np.ndarray:
+    """`relight.geometry.Nerf.visibility` with the shadow rays started from the depth points
+    themselves, not the front of the density's skin (`nerf.visibility.surface_front`)."""
+    import nerf.visibility as nv
+
+    o, d = cam.rays(k)
+    depth = maps["depth"]
+    hit = depth > 0.0
+    vis = np.ones(depth.shape, np.float32)
+    vis[hit] = nv.transmittance(src.grid(), o[hit] + depth[hit][:, None] * d[hit],
+                                np.asarray(light, np.float64), normals=maps["normal"][hit])
+    return vis
+
+
+def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None,
+               component: str = "composite", depth_scale: float = 1.05) -> float:
+    """Pooled ``component`` PSNR of ``relit`` (scene, cameras, truths: {component: image}
+    or the composite alone, source, maps) relit with ``exact`` + prior ``none`` at
+    supersampling ``k``, the maps perturbed as ``perturb`` says (None, "depth": x
+    ``depth_scale``,
+    "normal": turned 10 degrees, "no front": the shadow rays from the depth points, not the
+    skin's front), the transmittance recomputed; with ``capture`` (a scene) the normals refined
+    by the capture's shading (`relight.refine`)."""
     import relight
 
     scene, cams, truths, src, maps = relit
@@ -33,11 +52,13 @@ def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None) -> f
     for cam, truth, m in zip(cams, truths, maps, strict=True):
         m = dict(m)
         if perturb == "depth":
-            m["depth"] = (m["depth"] * 1.05).astype(np.float32)
+            m["depth"] = (m["depth"] * depth_scale).astype(np.float32)
         elif perturb == "normal":
             m["normal"] = turn(m["normal"], 10.0)
-        m["visibility"] = src.visibility(cam, k, m, scene.light.position)
+        m["visibility"] = (no_front_visibility(src, cam, k, m, scene.light.position)
+                           if perturb == "no front" else
+                           src.visibility(cam, k, m, scene.light.position))
         o, d = cam.rays(k, dtype=np.float32)
         out = relight.relight(scene, o, d, method="exact", prior="none", supersample=k, **m)
-        pairs.append((truth, out["composite"]))
-    return pooled_psnr(pairs, "composite")
+        pairs.append((truth[component] if isinstance(truth, dict) else truth, out[component]))
+    return pooled_psnr(pairs, component)

@@ -18,7 +18,13 @@ from nerf.bounds import Box
 from nerf.config import NerfConfig
 from nerf.field import MAX_LOG, RadianceField
 from nerf.render import RENDER_OCC_BLOCK, RENDER_OCC_THRESHOLD
-from nerf.visibility import DensityGrid, density_grid, transmittance
+from nerf.visibility import (
+    FRONT_LOG_TAU,
+    DensityGrid,
+    density_grid,
+    surface_front,
+    transmittance,
+)
 
 
 def box_length(o, d, lo, hi) -> float:
@@ -291,3 +297,68 @@ def test_transmittance_matches_the_fields_own_density():
     lin = density_grid(field, log_interp=False)
     off = transmittance(lin, FIELD_PTS, FIELD_LIGHT, offset=0.0, step=field.voxel / 20)
     assert np.max(np.abs(off - want)) > 3e-2
+
+
+# -- surface_front ----------------------------------------------------------------------------
+
+def ramp_grid(slope: float = 2.0, log_interp: bool = True) -> DensityGrid:
+    """log(sigma x voxel) = slope x (k - 10) on points k along z (a skin growing along +z),
+    voxel 0.1, lo 0: the level L is crossed at k = 10 + L / slope."""
+    voxel = 0.1
+    k = np.arange(21, dtype=np.float64)
+    sig = np.broadcast_to(np.exp(slope * (k - 10.0)) / voxel, (4, 4, 21))
+    return DensityGrid(np.ascontiguousarray(sig, np.float32), np.zeros(3), voxel,
+                       log_interp=log_interp)
+
+
+def test_surface_front_finds_the_level_on_a_log_linear_skin():
+    grid = ramp_grid()
+    up = np.array([[0.0, 0.0, 1.0]] * 3)  # camera rays travelling +z, into the skin
+    pts = np.array([[0.15, 0.15, 1.03], [0.15, 0.15, 1.08], [0.15, 0.15, 0.90]])
+    got = surface_front(grid, pts, up * 3.0)  # directions need not be unit
+    # front at k = 10 + FRONT_LOG_TAU / 2 (z 0.975 at -0.5); from 1.08 the window [0.98, 1.08]
+    # starts above the level: its start; from 0.90 the density never reaches it: unmoved
+    front = 0.1 * (10.0 + FRONT_LOG_TAU / 2.0)
+    assert 0.93 < front < 0.98
+    assert np.allclose(got[:, 2], [front, 0.98, 0.90], atol=2e-5)
+    assert np.allclose(got[:, :2], 0.15)
+    # twin: the front at another level is more than the tolerance away
+    other = float(surface_front(grid, pts[:1], up[:1], level=FRONT_LOG_TAU - 0.4)[0, 2])
+    assert abs(other - front) > 5e-3
+    # with normals and a light, a point whose normal faces away from the light stays
+    down, light = np.array([[0.0, 0.0, -1.0]] * 3), np.array([0.15, 0.15, 5.0])
+    assert np.allclose(surface_front(grid, pts, up, normals=-down, light=light), got)
+    assert np.array_equal(surface_front(grid, pts, up, normals=down, light=light),
+                          pts.astype(np.float32))
+    # a ray along -x moves back along +x (towards the camera); a zero direction leaves its
+    # point
+    side = surface_front(grid, [[0.2, 0.15, 1.03]], [[-1.0, 0.0, 0.0]])
+    assert np.allclose(side, [[0.3, 0.15, 1.03]], atol=2e-5)  # above the level: the start
+    across = surface_front(ramp_grid(), [[0.15, 0.15, 1.02]], [[0.0, 0.6, 0.8]])
+    # along (0, 0.6, 0.8) the level is crossed 0.045 / 0.8 before the point (z 0.975)
+    assert np.allclose(across, [[0.15, 0.15 - 0.6 * (1.02 - front) / 0.8, front]], atol=2e-5)
+    assert np.array_equal(surface_front(grid, [[0.2, 0.1, 1.0]], [[0.0, 0.0, 0.0]]),
+                          np.array([[0.2, 0.1, 1.0]], np.float32))
+
+
+def test_surface_front_shapes_and_bad_input():
+    grid = ramp_grid()
+    pts = np.full((2, 5, 3), 0.15)
+    pts[..., 2] = 1.03
+    d = np.zeros_like(pts)
+    d[..., 2] = 1.0
+    assert surface_front(grid, pts, d).shape == (2, 5, 3)
+    assert surface_front(grid, np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, 3)
+    # the activated values interpolated: the level's crossing between e^-2 (k 9) and 1 (k 10)
+    lin = 0.9 + 0.1 * (math.exp(FRONT_LOG_TAU) - math.exp(-2)) / (1 - math.exp(-2))
+    near = pts.copy()
+    near[..., 2] = 1.01  # the window [0.91, 1.01] starts below that crossing
+    assert np.allclose(surface_front(ramp_grid(log_interp=False), near, d)[..., 2], lin,
+                       atol=2e-4)
+    for kw, name in ((dict(dirs=d[:1]), "dirs"), (dict(level=float("nan")), "level"),
+                     (dict(back=-1.0), "back"), (dict(normals=d), "normals, light"),
+                     (dict(normals=d[:1], light=[0, 0, 5]), "normals"),
+                     (dict(normals=d, light=[0, 0]), "light")):
+        args = {"dirs": d, **kw}
+        with pytest.raises(ValueError, match=name):
+            surface_front(grid, pts, **args)

@@ -3,7 +3,8 @@
 `relight.methods.base.bind` compiles the loop once per method under a name of its own; a
 closure or a dispatcher argument would miss the cache in every new process (measured, see
 that module). Two fresh processes relight with every method and supersample 1 and 2: the
-second must find every kernel in the cache and compile none.
+second must find every kernel in the cache and compile none. A process that loads a kernel
+from the cache computes the same bits as the process that compiled it (`relight.jit`).
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -84,3 +88,92 @@ def test_writable_and_read_only_inputs_share_one_kernel_variant():
     first(ro[0].reshape(-1))
     first(o.copy().reshape(-1))
     assert len(first.signatures) == 2
+
+
+# Relight on every one-sphere kernel (method x dtype x k; analytic geometry and a depth map,
+# one kernel each) and the any-scene exact, then the twin: approx's sample bound under the old
+# options (`relight.jit.KERNEL`, every fast-math flag). Saves the images and each kernel's
+# cache hits and misses.
+BITS = """
+import dataclasses, json, sys, numpy as np, relight
+from core.cameras import Camera, look_at
+from relight.api import allocate
+from relight.jit import KERNEL
+from relight.methods.approx import METHOD as APPROX
+from relight.methods.base import _BOUND
+from relight.params import ANALYTIC
+scene = relight.load_scene("scenes/default.toml")
+cam = Camera(look_at((2.8, -2.0, 2.2)), 96, 80)
+out = {}
+for dt in (np.float32, np.float64):
+    for k in (1, 2):
+        o, d = cam.rays(k, dtype=dt)
+        depth = relight.relight(scene, o, d, supersample=k)["shadow"]  # any positive map
+        depth = np.repeat(np.repeat(depth + 3, k, 0), k, 1).astype(dt)
+        for m in ("exact", "approx", "stylized"):
+            for g, kw in (("analytic", {}), ("depth", {"depth": depth})):
+                r = relight.relight(scene, o, d, method=m, supersample=k, **kw)
+                out.update({f"{m}_{g}_{np.dtype(dt).name}_k{k}_{c}": v for c, v in r.items()})
+two = relight.load_scene("scenes/two_spheres.toml")
+o, d = cam.rays(2, dtype=np.float32)
+out.update({f"exact_any_k2_{c}": v for c, v in
+            relight.relight(two, o, d, method="exact", supersample=2).items()})
+twin = dataclasses.replace(APPROX, name="approx_every_flag", options=KERNEL)
+o, d = cam.rays(2, dtype=np.float64)
+res = allocate(80, 96, np.float64)
+twin.run(scene, o, d, {}, ANALYTIC, 2, res)
+out.update({f"twin_{c}": v for c, v in res.items()})
+np.savez(sys.argv[1], **out)
+print(json.dumps({f.__name__: [sum(f.stats.cache_hits.values()),
+                               sum(f.stats.cache_misses.values())] for f in _BOUND.values()}))
+"""
+
+
+@pytest.fixture(scope="module")
+def compiled_and_loaded(tmp_path_factory):
+    """The images of `BITS` from a process that compiles every kernel into an empty cache and
+    from a second one that loads them all from it, with each process's hits and misses."""
+    import os
+
+    tmp = tmp_path_factory.mktemp("relight_bits")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp / "numba")}
+    runs = []
+    for name in ("compiled", "loaded"):
+        r = subprocess.run([sys.executable, "-c", BITS, str(tmp / f"{name}.npz")],
+                           capture_output=True, text=True, cwd=ROOT, env=env, timeout=900)
+        assert r.returncode == 0, r.stderr
+        with np.load(tmp / f"{name}.npz") as z:
+            runs.append(({c: z[c] for c in z.files},
+                         json.loads(r.stdout.strip().splitlines()[-1])))
+    return runs
+
+
+def differing(a: dict, b: dict) -> dict[str, int]:
+    """Array name -> how many bytes of ``a``'s and ``b``'s arrays of that name differ."""
+    assert a.keys() == b.keys()
+    out = {n: int(np.count_nonzero(a[n].view(np.uint8) != b[n].view(np.uint8))) for n in a}
+    return {n: c for n, c in out.items() if c}
+
+
+@pytest.mark.slow
+def test_a_kernel_loaded_from_the_cache_computes_the_bits_it_compiled_to(compiled_and_loaded):
+    (first, first_stats), (second, second_stats) = compiled_and_loaded
+    assert all(hits == 0 and misses >= 1 for hits, misses in first_stats.values()), first_stats
+    assert all(hits >= 1 and misses == 0 for hits, misses in second_stats.values()), second_stats
+    assert len(first_stats) == 8  # 3 methods x (k = 1, k > 1), the any-scene exact, the twin
+    names = [n for n in first if not n.startswith("twin_")]
+    assert len(names) == 3 * 2 * 2 * 2 * 6 + 6
+    assert {n.split("_")[0] for n in names} == {"exact", "approx", "stylized"}
+    assert differing({n: first[n] for n in names}, {n: second[n] for n in names}) == {}
+
+
+@pytest.mark.slow
+def test_the_twin_with_every_fast_math_flag_gets_other_bits_from_the_cache(compiled_and_loaded):
+    """The test above can fail: approx's sample under every fast-math flag (the options the
+    method had) computes other bits in the process that compiled it than in one that loads
+    it, in some pixels of its diffuse, composite and shadow."""
+    (first, _), (second, _) = compiled_and_loaded
+    twin = [n for n in first if n.startswith("twin_")]
+    diff = differing({n: first[n] for n in twin}, {n: second[n] for n in twin})
+    assert diff and set(diff) <= {"twin_diffuse", "twin_specular", "twin_composite",
+                                  "twin_shadow"}, diff

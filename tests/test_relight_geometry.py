@@ -2,11 +2,13 @@
 `relight.relight`, and the command ``python -m relight --prior none`` end to end.
 
 The NeRF is a stand-in module (``nerf`` with ``load_checkpoint``, ``render_camera``,
-``nerf.visibility.density_grid`` and ``nerf.visibility.transmittance``, the contract's
-signatures) that returns the closed form's depth, normal and labels, and a closed-form
-transmittance at the points it is given (pushed 1e-4 off the surface along the given normal);
-fed that, prior ``none`` must reproduce ``exact`` from analytic geometry. One test runs the
-real `nerf.visibility.transmittance` on a density grid of the sphere.
+``nerf.visibility.density_grid``, ``nerf.visibility.surface_front`` and
+``nerf.visibility.transmittance``, the contract's signatures) that returns the closed form's
+depth, normal and labels, the points themselves as their skin's front (the closed form's depth
+is the surface), and a closed-form transmittance at the points it is given (pushed 1e-4 off
+the surface along the given normal); fed that, prior ``none`` must reproduce ``exact`` from
+analytic geometry. One test runs the real `nerf.visibility.transmittance` on a density grid
+of the sphere.
 """
 
 from __future__ import annotations
@@ -70,9 +72,15 @@ def fake_nerf(monkeypatch, tmp_path):
         calls.append(("transmittance", grid, points.shape, normals is not None))
         return closed_form_transmittance(points, light, normals)
 
+    def surface_front(grid, points, dirs, *, normals=None, light=None):
+        # the stand-in's depth is the exact surface: its front is the point itself
+        calls.append(("front", grid, points.shape, normals is not None and light is not None))
+        return np.asarray(points, np.float32)
+
     nerf = types.ModuleType("nerf")
     vis = types.ModuleType("nerf.visibility")
     vis.transmittance = transmittance
+    vis.surface_front = surface_front
     nerf.visibility = vis
     nerf.load_checkpoint = lambda path: calls.append(("load",)) or Model()
     nerf.render_camera = render_camera
@@ -104,6 +112,7 @@ def test_nerf_source_prior_none(fake_nerf):
     n_hit = int((maps["depth"] > 0).sum())
     assert calls.count(("grid",)) == 1  # the density grid is built once
     assert ("transmittance", "grid", (n_hit, 3), True) in calls
+    assert ("front", "grid", (n_hit, 3), True) in calls  # from the skin's front, lit points
     assert 0 < vis.mean() < 1 and not np.array_equal(vis, vis2)
     o, d = CAM.rays(2, dtype=np.float32)
     got = relight.relight(SCENE, o, d, prior="none", supersample=2, visibility=vis, **maps)

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
-from relight.jit import SCALAR
+from relight.jit import SCALAR, SHADE_KERNEL
 from relight.methods.base import KernelMethod
 from relight.params import CX, CY, CZ, N_BASE, ONE, ZERO, pack
 from relight.shading import PLANE, SPHERE, shade, sphere_normal, to_light
@@ -101,6 +101,7 @@ def sample(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, nx, ny, nz, label, vis, prm
 METHOD = KernelMethod(
     name="approx",
     sample=sample,
+    options=SHADE_KERNEL,  # relight.jit: the same bits compiled or loaded from the cache
     params=params,
     domain_warnings=domain_warnings,
     summary="the report's tricks (view cone, terminator sigmoid, shadow ellipse) with "

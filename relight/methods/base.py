@@ -199,6 +199,8 @@ class KernelMethod:
     # ``any_priors`` accepted (the depth priors that take no shape from the scene file)
     any_scene: Callable[..., None] | None = None
     any_priors: tuple[str, ...] = ()
+    # numba options of the one-sphere kernels (`bind`'s ``options``; None: `relight.jit.KERNEL`)
+    options: dict | None = None
 
     def check_scene(self, scene: Scene, prior: str, with_depth: bool) -> None:
         """ValueError, one line naming ``scene`` or ``prior``, where this method is not
@@ -246,7 +248,8 @@ class KernelMethod:
         outs = (out["ambient"], out["diffuse"], out["specular"], out["composite"],
                 out["shadow"], out["mask"])
         if k == 1:
-            bind(_pixels1, self.name, self.sample)(o, d, *args, tuple(prm), *outs)
+            bind(_pixels1, self.name, self.sample, options=self.options)(o, d, *args,
+                                                                        tuple(prm), *outs)
         else:
-            bind(_pixels, self.name, self.sample)(o, d, *args, k, tuple(prm), *NO_SCENE, *outs,
-                                                 0, 0)
+            bind(_pixels, self.name, self.sample, options=self.options)(
+                o, d, *args, k, tuple(prm), *NO_SCENE, *outs, 0, 0)

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from core.scene import Scene
-from relight.jit import SCALAR
+from relight.jit import SCALAR, SHADE_KERNEL
 from relight.methods.base import KernelMethod
 from relight.params import (
     CX,
@@ -197,6 +197,7 @@ def sample(ox, oy, oz, dx, dy, dz, mode, t_in, a_in, nx, ny, nz, label, vis, prm
 METHOD = KernelMethod(
     name="stylized",
     sample=sample,
+    options=SHADE_KERNEL,  # relight.jit: the same bits compiled or loaded from the cache
     params=params,
     domain_warnings=domain_warnings,
     summary="the 2022 report's own look (flat colour, sigmoid shadow, display-space "

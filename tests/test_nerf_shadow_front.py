@@ -1,0 +1,72 @@
+"""Shadow rays from the front of a real NeRF's skin (`nerf.visibility.surface_front`), on a
+mesh scene, against Mitsuba.
+
+One module fixture renders a Mitsuba dataset of ``tests/mesh_scene.toml`` (a torus and a
+sphere; 100 x 100, 48 views: at 64 x 64 the NeRF's skin is too soft for the start to matter),
+trains the NeRF with its priors for a fixed step count, and relights two views 5-15 degrees
+from every training camera to a new light and a new torus colour (``exact``, prior ``none``:
+the NeRF's depth points, normals, labels and transmittance). The composite and the shadow are
+held to floors under the measured values; the twin starts the shadow rays from the depth
+points themselves, as before the front, and must fall below both: the opacity-0.3 depth lies
+about a third of a voxel inside the skin (docs/decisions.md).
+
+Measured: composite 31.70 dB, shadow 15.39 dB; the twin 29.97 and 12.92 dB. `STEPS` = 3000
+trained in 29 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from nerf_relit import relit_psnr
+from test_nerf_relight_mesh import NEW_ALBEDO, NEW_LIGHT, SCENE
+
+from benchmarks.nerf_relight import unseen_cameras
+from core.cameras import load_cameras
+from core.scene import load_scene
+from nerf.config import PRIORS
+
+STEPS = 3000
+DATA_RES, VIEWS = 100, 48
+RES, K = 48, 2
+MEASURED_DB, FLOOR_DB = 31.70, 30.8         # composite; the twin 29.97
+MEASURED_SHADOW_DB, SHADOW_FLOOR_DB = 15.39, 14.2  # shadow; the twin 12.92
+
+
+@pytest.fixture(scope="module")
+def relit(trained_nerf):
+    from reference.renderer import ReferenceRenderer
+    from relight.geometry import parse_geometry
+
+    scene = load_scene(SCENE)
+    root, stats = trained_nerf(scene, views=VIEWS, res=DATA_RES, k=2, seed=0, steps=STEPS,
+                               config=PRIORS)
+    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
+    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
+    train = load_cameras(root / "data" / "transforms_train.json")
+    cams = [c for c, _ in unseen_cameras(train, 2, RES)]
+    lit = scene.replace(light_position=NEW_LIGHT)
+    lit = replace(lit, meshes=(replace(lit.meshes[0], albedo=NEW_ALBEDO),))
+    ren = ReferenceRenderer(lit)
+    truths = [ren.render(c, k=K, components=("composite", "shadow")) for c in cams]
+    src = parse_geometry(f"nerf:{root / 'm.pt'}")
+    maps = [src.maps(c, K, "none") for c in cams]
+    return lit, cams, truths, src, maps
+
+
+@pytest.mark.slow
+def test_shadow_rays_from_the_front_hold_the_floors(relit):
+    comp, shadow = relit_psnr(relit, k=K), relit_psnr(relit, k=K, component="shadow")
+    print(f"from the front: composite {comp:.2f}, shadow {shadow:.2f} dB")
+    assert comp >= FLOOR_DB
+    assert shadow >= SHADOW_FLOOR_DB
+
+
+@pytest.mark.slow
+def test_shadow_rays_from_the_depth_fall_below_the_floors(relit):
+    comp = relit_psnr(relit, "no front", k=K)
+    shadow = relit_psnr(relit, "no front", k=K, component="shadow")
+    print(f"from the depth: composite {comp:.2f}, shadow {shadow:.2f} dB")
+    assert comp < FLOOR_DB
+    assert shadow < SHADOW_FLOOR_DB
