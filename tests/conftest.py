@@ -27,6 +27,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import pytest  # noqa: E402 (after the environment above)
 from drjit_history import kernel_history  # noqa: E402, F401 (a fixture for every test)
+from fake_nerf import fake_nerf  # noqa: E402, F401 (the stand-in ``nerf`` package)
 
 # Module fixtures whose tests are all `slow` by the marker's definition (pyproject.toml):
 # the browser (tests/test_browser.py, whose own marks miss three of its tests), Mitsuba

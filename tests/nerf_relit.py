@@ -4,11 +4,16 @@ tests/test_nerf_shadow_front.py)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from benchmarks.nerf_relight import pooled_psnr
 
 K = 2  # supersampling of the floors' renders
+MESH_SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"  # a torus and a sphere
+MESH_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
+MESH_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
 
 
 def turn(n: np.ndarray, deg: float) -> np.ndarray:

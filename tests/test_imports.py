@@ -117,3 +117,26 @@ def test_the_rules_bite_on_a_broken_graph():
     g["core.scene"] = g["core.scene"] | {"validation.config"}
     g["reference.dataset"] = g["reference.dataset"] | {"nerf.data"}
     assert upward(g) == ["core.scene -> validation.config", "reference.dataset -> nerf.data"]
+
+
+def imported_test_modules(source: str) -> set[str]:
+    """The ``test_*`` modules that ``source`` (a module's text) imports."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("test_")}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("test_"):
+            out.add(node.module)
+    return out
+
+
+
+
+def test_no_test_module_imports_another():
+    """What tests share lives in tests/conftest.py (fixtures) or a helper module (not
+    ``test_*``), so a test module's collection never runs another's module-level code."""
+    bad = {p.name: imported_test_modules(p.read_text())
+           for p in sorted((ROOT / "tests").glob("*.py"))}
+    assert {k: v for k, v in bad.items() if v} == {}
+    assert imported_test_modules("import numpy\nfrom test_x import y\n") == {"test_x"}  # it bites
+    assert imported_test_modules("import test_y as t\nfrom toy_field import f\n") == {"test_y"}

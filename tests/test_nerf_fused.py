@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_nerf_train_march import _field, _rays
+from toy_field import wall_field as _field
+from toy_field import wall_rays as _rays
 
 from nerf.bounds import Box
 from nerf.config import NerfConfig

@@ -13,16 +13,19 @@ rays start at the skin's front, searched up to a voxel before the depth
 (`nerf.visibility.surface_front`), which takes back a voxel of that 2.3-voxel error.
 
 Measured: 23.71 dB (`MEASURED_DB`); depth x 1.05: 16.54 dB. With the shadow rays from the
-skin's front: 22.97 dB (23.02 from the depth points); depth x 1.05 22.31, x 1.10 13.91 dB. `STEPS` = 800 trained in 57 s,
-inside the issue's 90 s limit. Earlier figures: docs/decisions.md, "tests".
+skin's front: 22.97 dB (23.02 from the depth points); depth x 1.05 22.31, x 1.10 13.91 dB.
+`STEPS` = 800 trained in 57 s, inside the issue's 90 s limit. Earlier figures:
+docs/decisions.md, "tests".
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
+from nerf_relit import MESH_ALBEDO as NEW_ALBEDO
+from nerf_relit import MESH_LIGHT as NEW_LIGHT
+from nerf_relit import MESH_SCENE as SCENE
 from nerf_relit import relit_psnr
 
 from benchmarks.nerf_relight import unseen_cameras
@@ -30,11 +33,8 @@ from core.cameras import load_cameras
 from core.scene import load_scene
 from nerf.config import PRIORS
 
-SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"
 STEPS = 800  # training in at most 90 s here (module docstring)
 RES, K = 48, 2
-NEW_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
-NEW_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
 MEASURED_DB = 23.71  # pooled composite PSNR of the two views, this fixture
 FLOOR_DB = 21.8      # 1.91 dB under it
 

@@ -19,8 +19,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
+from nerf_relit import MESH_ALBEDO as NEW_ALBEDO
+from nerf_relit import MESH_LIGHT as NEW_LIGHT
+from nerf_relit import MESH_SCENE as SCENE
 from nerf_relit import relit_psnr
-from test_nerf_relight_mesh import NEW_ALBEDO, NEW_LIGHT, SCENE
 
 from benchmarks.nerf_relight import unseen_cameras
 from core.cameras import load_cameras

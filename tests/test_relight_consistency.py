@@ -18,9 +18,9 @@ import sys
 
 import numpy as np
 import pytest
-import test_relight_geometry as geometry_tests
+from fake_nerf import CAM, SCENE, SCENE_FILE
+from perturb import turn
 from PIL import Image
-from test_relight_priors import turn
 
 import nerf.data  # noqa: F401  (the real loader, before the stand-in ``nerf`` replaces it)
 from core.cameras import Camera, look_at, write_cameras
@@ -28,9 +28,6 @@ from core.imageio import srgb_encode
 from reference import closed_form as cf
 from relight.consistency import CAP, FULL, OUTLIER_DB, CaptureCheck, capture_check, main, view_error
 from relight.geometry import parse_geometry
-
-fake_nerf = geometry_tests.fake_nerf  # the stand-in ``nerf`` fixture
-CAM, SCENE, SCENE_FILE = geometry_tests.CAM, geometry_tests.SCENE, geometry_tests.SCENE_FILE
 
 K = 2
 CAMS = [CAM, Camera(look_at((-1.5, 3.2, 1.6), (0.0, 0.0, 0.4)), CAM.w, CAM.h, name="r_1")]

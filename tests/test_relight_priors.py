@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from perturb import turn
 from skimage.metrics import peak_signal_noise_ratio
 
 import relight
@@ -63,15 +64,6 @@ def exact_inputs(scene: Scene, cam: Camera) -> dict[str, np.ndarray]:
     return {"depth": g["depth"].astype(np.float32), "normal": g["normal"].astype(np.float32),
             "labels": g["mask"].astype(np.uint8),
             "visibility": visibility(scene, o, d).astype(np.float32)}
-
-
-def turn(n: np.ndarray, degrees: float) -> np.ndarray:
-    """Every nonzero normal turned by ``degrees`` about an axis perpendicular to it."""
-    axis = np.cross(n, np.array([0.3, 0.5, 0.8]))
-    axis /= np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-12)
-    a = np.radians(degrees)
-    out = np.cos(a) * n + np.sin(a) * np.cross(axis, n)
-    return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0, out, 0.0).astype(n.dtype)
 
 
 def worst(scene, cam, **kw) -> tuple[float, str]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reference_accuracy import cameras, psnr
+from reference_views import cameras, psnr
 
 import relight
 from core.cameras import Camera, look_at, write_cameras

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reference_accuracy import cameras, psnr
-from test_shapes_mesh_reference import trace, views
+from mesh_trace import trace, views
+from reference_views import cameras, psnr
 
 from core.scene import load_scene
 from reference import closed_form as cf
@@ -110,7 +110,7 @@ def test_a_slightly_moved_torus_fails_the_mesh_floor(torus_reference):
 def test_bvh_closest_and_any_hit_equal_brute_force():
     """Random rays through the torus: the BVH finds the brute-force nearest triangle (and an
     any-hit exactly when there is one); an empty tree hits nothing (and returns)."""
-    from test_shapes_mesh_reference import moller_trumbore
+    from mesh_trace import moller_trumbore
 
     from relight.params import _empty_bvh
     from relight.shapes.bvh import any_hit, build_bvh, closest_hit

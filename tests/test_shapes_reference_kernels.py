@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reference_kernels import kernel_history, new_kernels  # noqa: F401 (fixture)
+from drjit_history import new_kernels
 
 from core.cameras import Camera, hemisphere_views
 from core.scene import load_scene
@@ -27,7 +27,7 @@ def recoloured(scene, i: int):
 
 
 @pytest.mark.slow
-def test_torus_scene_lights_and_colours_compile_nothing(kernel_history):  # noqa: F811
+def test_torus_scene_lights_and_colours_compile_nothing(kernel_history):
     from reference.renderer import ReferenceRenderer
 
     dr = kernel_history

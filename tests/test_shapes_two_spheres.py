@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_reference_accuracy import cameras, psnr
+from reference_views import cameras, psnr
 
 from core.scene import Scene, Sphere, load_scene
 from reference import closed_form as cf
