@@ -51,7 +51,7 @@ else:  # what numba imports only when it compiles
     torch_side=$!
     env -u PYTHONDONTWRITEBYTECODE .venv/bin/python -c "$importer" core.mitsuba_env \
         reference.renderer reference.dataset validation.pipeline validation.executors \
-        validation.outputs validation.recovery matplotlib.pyplot distributed \
+        validation.outputs validation.sources matplotlib.pyplot distributed \
         dask.distributed skimage.metrics skimage.util scipy.optimize scipy.stats \
         scipy.integrate scipy.interpolate imageio.v2 imageio.v3 PIL.PngImagePlugin \
         PIL.JpegImagePlugin PIL.GifImagePlugin PIL.BmpImagePlugin ||

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import base64
 import math
-from pathlib import Path
 
 import numpy as np
 
@@ -177,12 +176,9 @@ def _bench_images(kept: list[dict], aligns: list[str]) -> list[dict]:
 
 def benchmark_html(res: dict, summary: list[dict], meta: dict) -> str:
     """The benchmark form's page: raw and aligned side by side, with the gain."""
-    import jinja2
+    from validation.outputs.report import env
 
     aligns = meta["alignments"]
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(Path(__file__).resolve().parent / "templates"),
-        autoescape=jinja2.select_autoescape(["html", "j2"]), undefined=jinja2.StrictUndefined)
     rows = [{**r, "psnr": fmt_db(r["psnr"]), "ssim": fmt(r["ssim"]),
              "gain_db": fmt_gain(r["gain_db"])} for r in res["rows"]]
     return env().get_template(BENCH_TEMPLATE).render(
