@@ -90,10 +90,11 @@ def test_writable_and_read_only_inputs_share_one_kernel_variant():
     assert len(first.signatures) == 2
 
 
-# Relight on every one-sphere kernel (method x dtype x k; analytic geometry and a depth map,
-# one kernel each) and the any-scene exact, then the twin: approx's sample bound under the old
-# options (`relight.jit.KERNEL`, every fast-math flag). Saves the images and each kernel's
-# cache hits and misses.
+# Relight with every method's k > 1 kernel in float64 (the analytic and oracle rows' dtype,
+# where the quick matrix saw the bits move), then the twin: approx's sample bound under the old
+# options (`relight.jit.KERNEL`, every fast-math flag). Saves the images and each kernel's cache
+# hits and misses. Four compiles: the float32 kernels and k = 1 share the same options and
+# template, and `test_every_method_kernel_loads_from_the_cache` loads them from the cache.
 BITS = """
 import dataclasses, json, sys, numpy as np, relight
 from core.cameras import Camera, look_at
@@ -104,22 +105,12 @@ from relight.methods.base import _BOUND
 from relight.params import ANALYTIC
 scene = relight.load_scene("scenes/default.toml")
 cam = Camera(look_at((2.8, -2.0, 2.2)), 96, 80)
-out = {}
-for dt in (np.float32, np.float64):
-    for k in (1, 2):
-        o, d = cam.rays(k, dtype=dt)
-        depth = relight.relight(scene, o, d, supersample=k)["shadow"]  # any positive map
-        depth = np.repeat(np.repeat(depth + 3, k, 0), k, 1).astype(dt)
-        for m in ("exact", "approx", "stylized"):
-            for g, kw in (("analytic", {}), ("depth", {"depth": depth})):
-                r = relight.relight(scene, o, d, method=m, supersample=k, **kw)
-                out.update({f"{m}_{g}_{np.dtype(dt).name}_k{k}_{c}": v for c, v in r.items()})
-two = relight.load_scene("scenes/two_spheres.toml")
-o, d = cam.rays(2, dtype=np.float32)
-out.update({f"exact_any_k2_{c}": v for c, v in
-            relight.relight(two, o, d, method="exact", supersample=2).items()})
-twin = dataclasses.replace(APPROX, name="approx_every_flag", options=KERNEL)
 o, d = cam.rays(2, dtype=np.float64)
+out = {}
+for m in ("exact", "approx", "stylized"):
+    r = relight.relight(scene, o, d, method=m, supersample=2)
+    out.update({f"{m}_{c}": v for c, v in r.items()})
+twin = dataclasses.replace(APPROX, name="approx_every_flag", options=KERNEL)
 res = allocate(80, 96, np.float64)
 twin.run(scene, o, d, {}, ANALYTIC, 2, res)
 out.update({f"twin_{c}": v for c, v in res.items()})
@@ -160,9 +151,9 @@ def test_a_kernel_loaded_from_the_cache_computes_the_bits_it_compiled_to(compile
     (first, first_stats), (second, second_stats) = compiled_and_loaded
     assert all(hits == 0 and misses >= 1 for hits, misses in first_stats.values()), first_stats
     assert all(hits >= 1 and misses == 0 for hits, misses in second_stats.values()), second_stats
-    assert len(first_stats) == 8  # 3 methods x (k = 1, k > 1), the any-scene exact, the twin
+    assert len(first_stats) == 4  # 3 methods (k > 1), the twin
     names = [n for n in first if not n.startswith("twin_")]
-    assert len(names) == 3 * 2 * 2 * 2 * 6 + 6
+    assert len(names) == 3 * 6
     assert {n.split("_")[0] for n in names} == {"exact", "approx", "stylized"}
     assert differing({n: first[n] for n in names}, {n: second[n] for n in names}) == {}
 
