@@ -20,7 +20,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from core.scene import Scene, SceneError, SceneObject, Vec3, _vec3
+from core.fields import vec3
+from core.scene import Scene, SceneError, SceneObject, Vec3
 
 MATRIX_SECTIONS = ("matrix", "training", "speed", "sweeps", "fit")
 
@@ -122,10 +123,7 @@ def _items(data: dict[str, Any], sec: str) -> list[Any]:
 
 
 def _vec(field: str, v: Any, **bounds: float) -> Vec3:
-    try:
-        return _vec3(field, v, **bounds)
-    except SceneError as e:
-        raise ConditionsError(str(e)) from None
+    return vec3(field, v, **bounds, error=ConditionsError)
 
 
 def conditions_from_dict(data: dict[str, Any], scene: Scene) -> list[Condition]:

@@ -14,13 +14,19 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from core import fields
+from core.fields import SceneError
 from core.ply import PlyError, read_ply
-from core.scene_values import SceneError, _num, _vec3
+
+# the shared field checks (`core.fields`), raising SceneError
+number = partial(fields.number, error=SceneError)
+vec3 = partial(fields.vec3, error=SceneError)
 
 MESH_KEYS = ("file", "translate", "rotate_z_deg", "scale", "albedo", "specular", "shininess")
 
@@ -74,12 +80,12 @@ class Mesh:
 
     def __post_init__(self) -> None:
         s, n = object.__setattr__, self.name
-        s(self, "translate", _vec3(f"{n}.translate", self.translate))
-        s(self, "rotate_z_deg", _num(f"{n}.rotate_z_deg", self.rotate_z_deg))
-        s(self, "scale", _num(f"{n}.scale", self.scale, lo=0.0, lo_open=True))
-        s(self, "albedo", _vec3(f"{n}.albedo", self.albedo, lo=0.0, hi=1.0))
-        s(self, "specular", _num(f"{n}.specular", self.specular, lo=0.0))
-        s(self, "shininess", _num(f"{n}.shininess", self.shininess, lo=1.0))
+        s(self, "translate", vec3(f"{n}.translate", self.translate))
+        s(self, "rotate_z_deg", number(f"{n}.rotate_z_deg", self.rotate_z_deg))
+        s(self, "scale", number(f"{n}.scale", self.scale, lo=0.0, lo_open=True))
+        s(self, "albedo", vec3(f"{n}.albedo", self.albedo, lo=0.0, hi=1.0))
+        s(self, "specular", number(f"{n}.specular", self.specular, lo=0.0))
+        s(self, "shininess", number(f"{n}.shininess", self.shininess, lo=1.0))
         a = math.radians(self.rotate_z_deg)
         rot = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0],
                         [0.0, 0.0, 1.0]])
@@ -115,7 +121,7 @@ class Mesh:
 
 def load_mesh(spec: dict[str, Any], base: Path, name: str = "mesh[0]") -> Mesh:
     """A `Mesh` from one ``[[mesh]]`` table; ``file`` is relative to ``base`` (the scene
-    file's folder). Raises `core.scene_values.SceneError` naming ``<name>.<key>``."""
+    file's folder). Raises `core.fields.SceneError` naming ``<name>.<key>``."""
     if not isinstance(spec, dict):
         raise SceneError(f"{name}: expected a table, got {spec!r}")
     for k in spec:

@@ -20,12 +20,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from core import fields as checks
+from core.fields import SceneError, Vec3
 from core.mesh import Mesh, load_mesh
-from core.scene_values import SceneError, Vec3, _num, _vec3
 from core.tomlfile import read_toml
+
+# the shared field checks (`core.fields`), raising SceneError
+number = partial(checks.number, error=SceneError)
+vec3 = partial(checks.vec3, error=SceneError)
 
 CONTACT_TOL = 1e-5
 """How far below the plane an object's lowest point may reach and still rest on it: this
@@ -47,11 +53,11 @@ class Sphere:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "center", _vec3("sphere.center", self.center))
-        s(self, "radius", _num("sphere.radius", self.radius, lo=0.0, lo_open=True))
-        s(self, "albedo", _vec3("sphere.albedo", self.albedo, lo=0.0, hi=1.0))
-        s(self, "specular", _num("sphere.specular", self.specular, lo=0.0))
-        s(self, "shininess", _num("sphere.shininess", self.shininess, lo=1.0))
+        s(self, "center", vec3("sphere.center", self.center))
+        s(self, "radius", number("sphere.radius", self.radius, lo=0.0, lo_open=True))
+        s(self, "albedo", vec3("sphere.albedo", self.albedo, lo=0.0, hi=1.0))
+        s(self, "specular", number("sphere.specular", self.specular, lo=0.0))
+        s(self, "shininess", number("sphere.shininess", self.shininess, lo=1.0))
 
 
 @dataclass(frozen=True)
@@ -62,9 +68,9 @@ class Plane:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "height", _num("plane.height", self.height))
-        s(self, "extent", _num("plane.extent", self.extent, lo=0.0, lo_open=True))
-        s(self, "albedo", _vec3("plane.albedo", self.albedo, lo=0.0, hi=1.0))
+        s(self, "height", number("plane.height", self.height))
+        s(self, "extent", number("plane.extent", self.extent, lo=0.0, lo_open=True))
+        s(self, "albedo", vec3("plane.albedo", self.albedo, lo=0.0, hi=1.0))
 
 
 @dataclass(frozen=True)
@@ -74,8 +80,8 @@ class Light:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        s(self, "position", _vec3("light.position", self.position))
-        s(self, "intensity", _vec3("light.intensity", self.intensity, lo=0.0))
+        s(self, "position", vec3("light.position", self.position))
+        s(self, "intensity", vec3("light.intensity", self.intensity, lo=0.0))
 
 
 @dataclass(frozen=True)
@@ -83,7 +89,7 @@ class Ambient:
     radiance: Vec3 = (0.05, 0.05, 0.05)  # A; the ambient term is rho * A
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "radiance", _vec3("ambient.radiance", self.radiance, lo=0.0))
+        object.__setattr__(self, "radiance", vec3("ambient.radiance", self.radiance, lo=0.0))
 
 
 _SECTIONS = {"sphere": Sphere, "plane": Plane, "light": Light, "ambient": Ambient}

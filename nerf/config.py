@@ -28,9 +28,10 @@ A torch step with them does 3x the work; `nerf.fused`'s CPU step takes a third o
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import asdict, dataclass, fields
 from typing import Any
+
+from core.fields import boolean, integer, number
 
 # The three priors of the module docstring: the defaults (``nerf/priors.toml`` names them
 # explicitly); `PLAIN` (``--config nerf/plain.toml``) is the recipe without them.
@@ -98,35 +99,25 @@ class NerfConfig:
                 "batch_samples": 1, "min_batch_rays": 1,
                 "occ_every": 1, "occ_warmup": 0, "eval_views": 1, "eval_points": 1}
         for name, lo in ints.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-                raise ConfigError(f"config.{name}: expected an integer >= {lo}, got {v!r}")
+            integer(f"config.{name}", getattr(self, name), lo=lo, error=ConfigError)
         for name, lo, hi in (("sh_degree", 0, 3), ("coarse_levels", 0, 4)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not lo <= v <= hi:
-                raise ConfigError(f"config.{name}: expected an integer in [{lo}, {hi}], got {v!r}")
+            integer(f"config.{name}", getattr(self, name), lo=lo, hi=hi, error=ConfigError)
         positive = ("lr_density", "lr_features", "lr_head", "lr_decay", "step_ratio", "alpha_init",
                     "occ_threshold", "margin", "depth_huber")
         for name in positive:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
-                    math.isfinite(v) and v > 0):
-                raise ConfigError(f"config.{name}: expected a finite number > 0, got {v!r}")
+            number(f"config.{name}", getattr(self, name), lo=0.0, lo_open=True,
+                   error=ConfigError)
         for name in ("weight_threshold", "train_t_stop", "mask_weight", "depth_weight",
                      "linear_weight", "sparsity_weight", "view_weight", "tv_density",
                      "tv_features", "distortion_weight", "label_weight", "near_fraction"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (
-                    math.isfinite(v) and v >= 0):
-                raise ConfigError(f"config.{name}: expected a finite number >= 0, got {v!r}")
+            number(f"config.{name}", getattr(self, name), lo=0.0, error=ConfigError)
         if self.train_t_stop >= 1:
             raise ConfigError(f"config.train_t_stop: expected a number in [0, 1), got "
                               f"{self.train_t_stop!r}")
         if self.alpha_init >= 1:
             raise ConfigError(f"config.alpha_init: expected a number in (0, 1), got "
                               f"{self.alpha_init!r}")
-        if not isinstance(self.labels, bool):
-            raise ConfigError(f"config.labels: expected true or false, got {self.labels!r}")
+        boolean("config.labels", self.labels, error=ConfigError)
         try:
             box = tuple(float(x) for x in self.box)
         except (TypeError, ValueError):

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from core.scene import SceneError, _num, _vec3  # the scene's validators, shared
+from core.fields import FieldError, boolean, integer, number, vec3
 from core.tomlfile import read_toml
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -61,21 +61,22 @@ class ConfigError(ValueError):
     """An invalid matrix configuration; the message names the field."""
 
 
-# -- value checks: numbers and vectors are core.scene's own; the rest are the matrix's --------
-# core's checks raise SceneError; `config_from_dict` turns that into a ConfigError (one line).
+# -- value checks: numbers, integers, vectors and booleans are `core.fields`' (raising
+# ConfigError); the rest are the matrix's own
 def _int(name: str, v: Any, *, lo: int = 1, hi: int | None = None) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ConfigError(f"{name}: expected an integer, got {v!r}")
-    if v < lo or (hi is not None and v > hi):
-        bound = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise ConfigError(f"{name}: expected an integer {bound}, got {v}")
-    return v
+    return integer(name, v, lo=lo, hi=hi, error=ConfigError)
+
+
+def _num(name: str, v: Any, **bounds: Any) -> float:
+    return number(name, v, **bounds, error=ConfigError)
+
+
+def _vec3(name: str, v: Any, **bounds: Any) -> tuple[float, float, float]:
+    return vec3(name, v, **bounds, error=ConfigError)
 
 
 def _bool(name: str, v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise ConfigError(f"{name}: expected true or false, got {v!r}")
-    return v
+    return boolean(name, v, error=ConfigError)
 
 
 def _str(name: str, v: Any) -> str:
@@ -302,7 +303,7 @@ def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> MatrixConf
     the first bad field."""
     try:
         cfg = _from_dict(data, source)
-    except SceneError as e:  # core's number checks
+    except FieldError as e:  # a check of core's that raised its own type (the scene's)
         raise ConfigError(str(e)) from None
     if any(g in NERF_SOURCES for g in cfg.geometries):
         check_nerf_options(cfg.training)
