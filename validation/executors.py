@@ -277,6 +277,11 @@ def dask_client(workers: int = 0, scheduler: str | None = None) -> Iterator[Any]
         yield client
 
 
+def _value(x: Any) -> Any:
+    """``x``: a task whose result is its argument (`run_cells`' spec)."""
+    return x
+
+
 def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
               progress: bool = True, desc: str = "matrix") -> list[dict[str, Any]]:
     """Every cell's document, in the order of ``cells``; saved ones are not run again."""
@@ -297,7 +302,10 @@ def run_cells(cells: list[Cell], spec: Spec, folder: Path, client=None,
 
         threads = host_threads(client)
         spec = replace(spec, host_threads={_host(a): n for a, n in threads.items()})
-        spec_f = client.scatter(spec, broadcast=True)
+        # the spec as a task's result, not scattered data: a killed worker's copy is
+        # recomputed from the task, where scattered data would be lost with it (Dask:
+        # "caused the cluster to lose scattered data, which can't be recovered")
+        spec_f = client.submit(_value, spec, pure=False, key=f"{desc}-{spec.run_key}-spec")
         # each view's geometry (the costliest part: a NeRF render per source) is one task,
         # run first, spread over the workers; a cell waits for its view's and then loads
         # them from the work folder
