@@ -39,26 +39,11 @@ SLOW_FIXTURES = {"browser", "matrix_report", "score_report", "benchmark_report",
 SLOW_TESTS = {"tests/test_relight_cache.py::test_every_method_kernel_loads_from_the_cache"}
 
 
-# The longest files (a clean clone's run, kernels compiled as they go), run first: xdist's
-# ``--dist loadfile`` hands whole files to the workers in collection order, so a long file
-# collected last (the pipeline's, ``test_validation_*``) would keep one worker busy while the
-# other sits idle; longest first, the short files fill the gaps at the end.
-LONGEST_FIRST = ("test_validation_thresholds.py", "test_relight_shapes.py",
-                 "test_nerf_shadow_front.py", "test_browser.py", "test_relight_fit.py",
-                 "test_relight_cache.py", "test_sources.py", "test_nerf_relight_mesh.py",
-                 "test_validation_pipeline.py", "test_relight_closed_form.py",
-                 "test_validation_recovery.py", "test_relight_priors.py",
-                 "test_sweeps_degenerate.py", "test_nerf_relight_floor.py")
-
-
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if (SLOW_FIXTURES & set(getattr(item, "fixturenames", ()))
                 or item.nodeid.split("[")[0] in SLOW_TESTS):
             item.add_marker(pytest.mark.slow)
-    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda it: rank.get(it.nodeid.split("::")[0].rsplit("/", 1)[-1],
-                                       len(rank)))  # stable: a file's tests stay together
 
 
 def run_shared_dir(tmp_path_factory) -> Path:
