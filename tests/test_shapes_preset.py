@@ -57,7 +57,7 @@ def test_shapes_preset_lists_both_scenes_and_keeps_old_keys():
     priors = tomllib.loads((ROOT / "nerf" / "priors.toml").read_text())
     assert dict(cfg.training.nerf) == {}  # the default recipe, named by nothing, not copied
     assert all(getattr(NerfConfig(), k) == v for k, v in priors.items())  # it has the priors
-    assert cfg.training.views == 60
+    assert cfg.training.views == 80
     quick = load_preset("quick").to_dict()  # one-scene configs keep their keys (run keys)
     assert "scenes" not in quick and all("object" not in c for c in quick["colours"])
 
