@@ -33,10 +33,8 @@ screenshot: $(DEV_STAMP)
 	$(PY) scripts/screenshot.py --html out/quick/report.html --out docs/report.png
 
 # The tests on TEST_WORKERS processes (pytest-xdist), whole files to one process so a module's
-# fixture (a trained NeRF) is built once; 1 runs them in this process. Three on two cores, as
-# a worker often waits on a subprocess, a browser or a file lock (docs/decisions.md, "Three pytest workers").
-TEST_WORKERS ?= 3
-CHECK_WORKERS ?= 2
+# fixture (a trained NeRF) is built once; 1 runs them in this process.
+TEST_WORKERS ?= 2
 test: $(DEV_STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
@@ -45,7 +43,7 @@ test: $(DEV_STAMP)
 # pipeline run, no browser) for the edit-and-test loop: under a minute with numba's kernels
 # cached (a kernel whose sources changed compiles once, then is cached again).
 check: $(DEV_STAMP)
-	$(PY) -m pytest -q -m "not slow" $(if $(filter 1,$(CHECK_WORKERS)),,-n $(CHECK_WORKERS) --dist loadfile) --durations=10
+	$(PY) -m pytest -q -m "not slow" $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile) --durations=10
 
 lint: $(DEV_STAMP)
 	$(PY) -m ruff check .
