@@ -1,5 +1,7 @@
 """What the whole test run shares: how idle threads wait, the ``slow`` marker's rule for the
-browser tests, and one trained NeRF per scene and recipe, built once per run.
+browser tests, one trained NeRF per scene and recipe, built once per run, and the fixtures of
+the helper modules (``kernel_history`` from tests/drjit_history.py, ``fake_nerf`` from
+tests/fake_nerf.py). No test module imports another (tests/test_imports.py).
 
 Idle threads: OpenMP (torch's and numba's ``omp`` threading layer) spins a waiting thread for
 a while by default. With two xdist workers on two cores, each with two threads, and the
