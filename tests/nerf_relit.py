@@ -14,6 +14,39 @@ K = 2  # supersampling of the floors' renders
 MESH_SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"  # a torus and a sphere
 MESH_LIGHT = (1.8, -1.6, 2.8)  # the other side of the scene from the training light
 MESH_ALBEDO = (0.15, 0.55, 0.8)  # the torus recoloured (object 3, mesh[0])
+MESH_RES = 48  # the relit views' side
+
+
+def mesh_relit(trained_nerf, *, views: int, res: int, steps: int,
+               components: tuple[str, ...] = ("composite",), k: int = K):
+    """(scene, cameras, truths, source, maps) for `relit_psnr`: a NeRF of ``MESH_SCENE``
+    (`trained_nerf`: ``views`` Mitsuba views of ``res`` px, the default recipe for ``steps``
+    steps, RGBA and labels only), two views 5-15 degrees from every training camera at
+    ``MESH_RES``, the truth under ``MESH_LIGHT`` with the torus recoloured ``MESH_ALBEDO``
+    ({component: image} of ``components``), and the NeRF's prior-``none`` maps."""
+    from dataclasses import replace
+
+    from benchmarks.nerf_relight import unseen_cameras
+    from core.cameras import load_cameras
+    from core.scene import load_scene
+    from nerf.config import PRIORS
+    from reference.renderer import ReferenceRenderer
+    from relight.geometry import parse_geometry
+
+    scene = load_scene(MESH_SCENE)
+    root, stats = trained_nerf(scene, views=views, res=res, k=2, seed=0, steps=steps,
+                               config=PRIORS)
+    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
+    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
+    train = load_cameras(root / "data" / "transforms_train.json")
+    cams = [c for c, _ in unseen_cameras(train, 2, MESH_RES)]
+    lit = scene.replace(light_position=MESH_LIGHT)
+    lit = replace(lit, meshes=(replace(lit.meshes[0], albedo=MESH_ALBEDO),))
+    ren = ReferenceRenderer(lit)
+    truths = [ren.render(c, k=k, components=components) for c in cams]
+    src = parse_geometry(f"nerf:{root / 'm.pt'}")
+    maps = [src.maps(c, k, "none") for c in cams]
+    return lit, cams, truths, src, maps
 
 
 def turn(n: np.ndarray, deg: float) -> np.ndarray:

@@ -20,44 +20,18 @@ docs/decisions.md, "tests".
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
-from nerf_relit import MESH_ALBEDO as NEW_ALBEDO
-from nerf_relit import MESH_LIGHT as NEW_LIGHT
-from nerf_relit import MESH_SCENE as SCENE
-from nerf_relit import relit_psnr
-
-from benchmarks.nerf_relight import unseen_cameras
-from core.cameras import load_cameras
-from core.scene import load_scene
-from nerf.config import PRIORS
+from nerf_relit import mesh_relit, relit_psnr
 
 STEPS = 800  # training in at most 90 s here (module docstring)
-RES, K = 48, 2
+K = 2
 MEASURED_DB = 23.71  # pooled composite PSNR of the two views, this fixture
 FLOOR_DB = 21.8      # 1.91 dB under it
 
 
 @pytest.fixture(scope="module")
 def relit(trained_nerf):
-    from reference.renderer import ReferenceRenderer
-    from relight.geometry import parse_geometry
-
-    scene = load_scene(SCENE)
-    root, stats = trained_nerf(scene, views=36, res=64, k=2, seed=0, steps=STEPS,
-                               config=PRIORS)
-    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
-    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
-    train = load_cameras(root / "data" / "transforms_train.json")
-    cams = [c for c, _ in unseen_cameras(train, 2, RES)]
-    lit = scene.replace(light_position=NEW_LIGHT)
-    lit = replace(lit, meshes=(replace(lit.meshes[0], albedo=NEW_ALBEDO),))
-    ren = ReferenceRenderer(lit)
-    truths = [ren.render(c, k=K, components=("composite",))["composite"] for c in cams]
-    src = parse_geometry(f"nerf:{root / 'm.pt'}")
-    maps = [src.maps(c, K, "none") for c in cams]
-    return lit, cams, truths, src, maps
+    return mesh_relit(trained_nerf, views=36, res=64, steps=STEPS)
 
 
 @pytest.mark.slow

@@ -16,45 +16,20 @@ trained in 29 s.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
-from nerf_relit import MESH_ALBEDO as NEW_ALBEDO
-from nerf_relit import MESH_LIGHT as NEW_LIGHT
-from nerf_relit import MESH_SCENE as SCENE
-from nerf_relit import relit_psnr
-
-from benchmarks.nerf_relight import unseen_cameras
-from core.cameras import load_cameras
-from core.scene import load_scene
-from nerf.config import PRIORS
+from nerf_relit import mesh_relit, relit_psnr
 
 STEPS = 3000
 DATA_RES, VIEWS = 100, 48
-RES, K = 48, 2
+K = 2
 MEASURED_DB, FLOOR_DB = 31.70, 30.8         # composite; the twin 29.97
 MEASURED_SHADOW_DB, SHADOW_FLOOR_DB = 15.39, 14.2  # shadow; the twin 12.92
 
 
 @pytest.fixture(scope="module")
 def relit(trained_nerf):
-    from reference.renderer import ReferenceRenderer
-    from relight.geometry import parse_geometry
-
-    scene = load_scene(SCENE)
-    root, stats = trained_nerf(scene, views=VIEWS, res=DATA_RES, k=2, seed=0, steps=STEPS,
-                               config=PRIORS)
-    print(f"trained {stats['steps']} steps in {stats['seconds']:.1f} s")
-    assert stats["inputs"] == {"rgba": True, "depth": False, "labels": True}
-    train = load_cameras(root / "data" / "transforms_train.json")
-    cams = [c for c, _ in unseen_cameras(train, 2, RES)]
-    lit = scene.replace(light_position=NEW_LIGHT)
-    lit = replace(lit, meshes=(replace(lit.meshes[0], albedo=NEW_ALBEDO),))
-    ren = ReferenceRenderer(lit)
-    truths = [ren.render(c, k=K, components=("composite", "shadow")) for c in cams]
-    src = parse_geometry(f"nerf:{root / 'm.pt'}")
-    maps = [src.maps(c, K, "none") for c in cams]
-    return lit, cams, truths, src, maps
+    return mesh_relit(trained_nerf, views=VIEWS, res=DATA_RES, steps=STEPS,
+                      components=("composite", "shadow"))
 
 
 @pytest.mark.slow
