@@ -352,6 +352,33 @@ def _prepared(grid: DensityGrid) -> tuple[np.ndarray, np.ndarray]:
 
 # -- API --------------------------------------------------------------------------------------
 
+def _grid_points(grid, points) -> tuple[np.ndarray, tuple[int, ...]]:
+    """``points`` as an array and its leading shape, after checking ``grid`` is a
+    `DensityGrid` and ``points`` a numeric (..., 3) array (ValueError naming the argument)."""
+    if not isinstance(grid, DensityGrid):
+        raise ValueError(f"grid: expected a DensityGrid, got {type(grid).__name__}")
+    pts = np.asarray(points)
+    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
+        raise ValueError(f"points: expected a (..., 3) numeric array, got shape {pts.shape}")
+    return pts, pts.shape[:-1]
+
+
+def _light(light) -> np.ndarray:
+    """``light`` as a (3,) float64 position, or ValueError naming it."""
+    lt = np.asarray(light, dtype=np.float64) if np.ndim(light) == 1 else None
+    if lt is None or lt.shape != (3,) or not np.all(np.isfinite(lt)):
+        raise ValueError(f"light: expected 3 finite numbers, got {light!r}")
+    return lt
+
+
+def _normals(normals, lead: tuple[int, ...]) -> np.ndarray:
+    """``normals`` as an array of shape ``lead + (3,)``, or ValueError naming it."""
+    nrm = np.asarray(normals)
+    if nrm.shape != lead + (3,) or not np.issubdtype(nrm.dtype, np.number):
+        raise ValueError(f"normals: expected shape {lead + (3,)} like points, got {nrm.shape}")
+    return nrm
+
+
 def _positive(name: str, value, default: float) -> float:
     if value is None:
         return default
@@ -381,26 +408,15 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
       at T < 0.5 for 99.8 % with ``"ray"``, 98.7 % with ``"normal"``, offset 1.5 voxels).
     Returns exp(-integral of sigma) over the segment from the pushed point to the light.
     """
-    if not isinstance(grid, DensityGrid):
-        raise ValueError(f"grid: expected a DensityGrid, got {type(grid).__name__}")
-    pts = np.asarray(points)
-    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
-        raise ValueError(f"points: expected a (..., 3) numeric array, got shape {pts.shape}")
-    lead = pts.shape[:-1]
+    pts, lead = _grid_points(grid, points)
     pts = np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float32)
     if not np.all(np.isfinite(pts)):
         raise ValueError("points: expected finite values")
-    lt = np.asarray(light, dtype=np.float64) if np.ndim(light) == 1 else None
-    if lt is None or lt.shape != (3,) or not np.all(np.isfinite(lt)):
-        raise ValueError(f"light: expected 3 finite numbers, got {light!r}")
+    lt = _light(light)
     if normals is None:
         nrm, has_nrm = np.zeros((1, 3), dtype=np.float32), False
     else:
-        nrm = np.asarray(normals)
-        if nrm.shape != lead + (3,) or not np.issubdtype(nrm.dtype, np.number):
-            raise ValueError(f"normals: expected shape {lead + (3,)} like points, got "
-                             f"{nrm.shape}")
-        nrm = np.ascontiguousarray(nrm.reshape(-1, 3), dtype=np.float32)
+        nrm = np.ascontiguousarray(_normals(normals, lead).reshape(-1, 3), dtype=np.float32)
         if not np.all(np.isfinite(nrm)):
             raise ValueError("normals: expected finite values")
         has_nrm = True
@@ -457,12 +473,7 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     such points lit from the depth point, 713 from the front), so with ``normals`` and
     ``light`` those points stay where they are.
     """
-    if not isinstance(grid, DensityGrid):
-        raise ValueError(f"grid: expected a DensityGrid, got {type(grid).__name__}")
-    pts = np.asarray(points)
-    if pts.ndim < 1 or pts.shape[-1] != 3 or not np.issubdtype(pts.dtype, np.number):
-        raise ValueError(f"points: expected a (..., 3) numeric array, got shape {pts.shape}")
-    lead = pts.shape[:-1]
+    pts, lead = _grid_points(grid, points)
     dr = np.asarray(dirs)
     if dr.shape != pts.shape or not np.issubdtype(dr.dtype, np.number):
         raise ValueError(f"dirs: expected shape {pts.shape} like points, got {dr.shape}")
@@ -476,20 +487,15 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     bk = _positive("back", back, FRONT_BACK_VOXELS)
     if (normals is None) != (light is None):
         raise ValueError("normals, light: expected both or neither")
+    if normals is not None:
+        nrm = _normals(normals, lead).reshape(-1, 3).astype(np.float64)
+        lt = _light(light)
     _, logs = _prepared(grid)
     move = np.zeros(pts.shape[0], dtype=np.float64)
     if pts.shape[0] and bk > 0:
         _front(grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel, float(level),
                bk, FRONT_STEPS, move)
     if normals is not None:
-        nrm = np.asarray(normals)
-        if nrm.shape != lead + (3,) or not np.issubdtype(nrm.dtype, np.number):
-            raise ValueError(f"normals: expected shape {lead + (3,)} like points, got "
-                             f"{nrm.shape}")
-        lt = np.asarray(light, dtype=np.float64) if np.ndim(light) == 1 else None
-        if lt is None or lt.shape != (3,) or not np.all(np.isfinite(lt)):
-            raise ValueError(f"light: expected 3 finite numbers, got {light!r}")
-        nrm = nrm.reshape(-1, 3).astype(np.float64)
         move = np.where(np.einsum("ni,ni->n", nrm, lt - pts) > 0.0, move, 0.0)
     unit = dr / np.maximum(np.linalg.norm(dr, axis=-1, keepdims=True), 1e-300)
     return (pts - move[:, None] * unit).astype(np.float32).reshape(lead + (3,))
