@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.nerf_relight import pooled_psnr
+from benchmarks.nerf_relight import pooled_psnr, transmittance
 
 K = 2  # supersampling of the floors' renders
 MESH_SCENE = Path(__file__).resolve().parent / "mesh_scene.toml"  # a torus and a sphere
@@ -58,20 +58,6 @@ def turn(n: np.ndarray, deg: float) -> np.ndarray:
     return np.where(np.linalg.norm(n, axis=-1, keepdims=True) > 0.5, out, n).astype(np.float32)
 
 
-def no_front_visibility(src, cam, k: int, maps: dict, light) -> np.ndarray:
-    """`relight.geometry.Nerf.visibility` with the shadow rays started from the depth points
-    themselves, not the front of the density's skin (`nerf.visibility.surface_front`)."""
-    import nerf.visibility as nv
-
-    o, d = cam.rays(k)
-    depth = maps["depth"]
-    hit = depth > 0.0
-    vis = np.ones(depth.shape, np.float32)
-    vis[hit] = nv.transmittance(src.grid(), o[hit] + depth[hit][:, None] * d[hit],
-                                np.asarray(light, np.float64), normals=maps["normal"][hit])
-    return vis
-
-
 def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None,
                component: str = "composite", depth_scale: float = 1.05) -> float:
     """Pooled ``component`` PSNR of ``relit`` (scene, cameras, truths: {component: image}
@@ -93,9 +79,11 @@ def relit_psnr(relit, perturb: str | None = None, k: int = K, capture=None,
             m["depth"] = (m["depth"] * depth_scale).astype(np.float32)
         elif perturb == "normal":
             m["normal"] = turn(m["normal"], 10.0)
-        m["visibility"] = (no_front_visibility(src, cam, k, m, scene.light.position)
-                           if perturb == "no front" else
-                           src.visibility(cam, k, m, scene.light.position))
+        if perturb == "no front":  # the benchmark's transmittance from the depth points
+            m["visibility"] = transmittance(src, *cam.rays(k), m, scene.light.position,
+                                            front=False)
+        else:
+            m["visibility"] = src.visibility(cam, k, m, scene.light.position)
         o, d = cam.rays(k, dtype=np.float32)
         out = relight.relight(scene, o, d, method="exact", prior="none", supersample=k, **m)
         pairs.append((truth[component] if isinstance(truth, dict) else truth, out[component]))
