@@ -54,6 +54,9 @@ if os.environ.get("COMPILE_LOG"):
                     name = (f"{f.__module__}.{f.__qualname__}" if f is not None
                             else str(d.get("dispatcher")))
                     _tot["kernels"][name] = _tot["kernels"].get(name, 0.0) + dt
+                    sig = name + str(tuple(str(a) for a in d.get("args", ())))
+                    _tot.setdefault("signatures", {})
+                    _tot["signatures"][sig] = _tot["signatures"].get(sig, 0.0) + dt
 
         ev.register("numba:compile", Outermost())
 

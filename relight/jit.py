@@ -2,27 +2,26 @@
 
 Scalar helpers are inlined (at Numba's level: LLVM does not inline across separately
 compiled functions, and without it the kernels run 6x slower) into per-pixel kernels that
-run one ``prange`` over image rows. Everything is compiled with ``fastmath`` and
-``error_model = "numpy"`` (no zero-division checks) and cached on disk, in each package
-folder's ``__pycache__``: compiling costs seconds once per kernel and dtype, later processes
-load it in well under a second. Two sets: ``SCALAR``/``KERNEL`` with every fast-math flag
-(the one-sphere kernels), and ``TRACE_SCALAR``/``TRACE_KERNEL`` whose fast math keeps NaN
-and infinity semantics (``nnan``/``ninf`` off): the BVH's bounding-box tests rely on them,
-so the any-scene kernel and the ray casting of `relight.shapes.bvh` use these. Flags are
-the kernel's: an inlined helper is compiled with its caller's.
+loop over image rows serially; `core.threads.over_rows` runs a kernel on bands of rows in
+as many threads as numba's thread count (``nogil``: the kernels release the GIL; ``_nrt``
+off: no reference counting of the arrays a pixel touches, and no allocation, so scratch
+such as a BVH stack comes in as an argument). A serial kernel compiles in about half the
+CPU seconds of the same ``prange`` kernel (numba compiles a ``prange`` body as a gufunc, then
+links a copy into the kernel and optimises it again; ``python -m benchmarks.compile``) and
+computes the same bits. Everything is compiled with ``fastmath`` and ``error_model =
+"numpy"`` (no zero-division checks) and cached on disk, in each package folder's
+``__pycache__``: compiling costs seconds once per kernel and dtype, later processes load it
+in well under a second. Two sets: ``SCALAR``/``KERNEL`` with every fast-math flag (the
+one-sphere kernels), and ``TRACE_SCALAR``/``TRACE_KERNEL`` whose fast math keeps NaN and
+infinity semantics (``nnan``/``ninf`` off): the BVH's bounding-box tests rely on them, so
+the any-scene kernel and the ray casting of `relight.shapes.bvh` use these. Flags are the
+kernel's: an inlined helper is compiled with its caller's.
 
 A third set, ``SHADE_KERNEL`` (`SHADE_FASTMATH`: every flag but ``nsz``), compiles the
-``approx`` and ``stylized`` kernels, so that a process that compiles them and one that loads
-them from the cache compute the same bits. numba runs the ``prange`` body as a gufunc
-compiled and loaded on its own, then links a copy of it into the kernel and optimises it
-again: the process that compiled the kernel calls the copy it loaded first (optimised once),
-a process that loads the cached kernel calls the kernel's own copy (optimised twice). With
-``nsz``, ``reassoc`` and ``contract`` together the second optimisation regroups sums and
-negations into other fused multiply-adds in these two kernels (ulps in a few per cent of
-their pixels); without any one of the three both copies compute the same bits
-(docs/decisions.md). ``exact`` keeps every flag: it computes the same bits either way, and
-its images are the ones checked bit for bit (``tests/test_relight_cache.py`` checks all
-three).
+``approx`` and ``stylized`` kernels, keeping their images to the bits the matrix's results
+were computed with (every flag moves them by float32 ulps in a few per cent of their
+pixels; docs/decisions.md). A kernel loaded from the cache computes the bits it compiled to
+under every set (``tests/test_relight_cache.py``).
 
 Numba keys a cached kernel on its own file only, not on the helpers inlined into it, so
 `invalidate_stale_cache` (run on import) drops `relight`'s cached kernels whenever any of its
@@ -37,7 +36,7 @@ from pathlib import Path
 from core.source_digest import source_digest as _code_digest
 
 SCALAR = {"inline": "always", "fastmath": True, "error_model": "numpy", "cache": True}
-KERNEL = {"parallel": True, "fastmath": True, "error_model": "numpy", "cache": True}
+KERNEL = {"nogil": True, "fastmath": True, "error_model": "numpy", "cache": True, "_nrt": False}
 TRACE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 SHADE_FASTMATH = {"nnan", "ninf", "arcp", "contract", "afn", "reassoc"}
 SHADE_KERNEL = {**KERNEL, "fastmath": SHADE_FASTMATH}

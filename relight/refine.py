@@ -28,9 +28,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from core.scene import Scene
+from core.threads import over_rows
 from relight import params
 from relight.arrays import to_numpy
 from relight.checks import finite_range
@@ -63,7 +64,7 @@ def _residual(label, n0x, n0y, n0z, t1x, t1y, t1z, t2x, t2y, t2z, a, b, vx, vy, 
 @njit(**KERNEL)
 def _refine(normal, point, view, labels, rgb, vis, prm, n_labels, weight, iters, out):
     n = normal.shape[0]
-    for i in prange(n):
+    for i in range(n):
         n0x, n0y, n0z = normal[i, 0], normal[i, 1], normal[i, 2]
         out[i, 0], out[i, 1], out[i, 2] = n0x, n0y, n0z
         lab = labels[i]
@@ -166,7 +167,8 @@ def refine_normals(normal, point, view, labels, rgb, visibility, capture: Scene,
         flat[name] = a.reshape((-1,) + shp)
     out = np.empty((int(np.prod(lead, dtype=np.int64)), 3), np.float64)
     prm = params.pack(capture, np.float64)
-    _refine(nrm.reshape(-1, 3), flat["point"], flat["view"],
-            flat["labels"].astype(np.int64), flat["rgb"], flat["visibility"], prm,
-            params.n_labels(capture), float(weight), int(iters), out)
+    args = (nrm.reshape(-1, 3), flat["point"], flat["view"], flat["labels"].astype(np.int64),
+            flat["rgb"], flat["visibility"], prm, params.n_labels(capture),
+            float(weight), int(iters), out)
+    over_rows(_refine, out.shape[0], args, (1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1))
     return out.reshape(lead + (3,)).astype(np.float32)

@@ -90,9 +90,8 @@ def test_writable_and_read_only_inputs_share_one_kernel_variant():
     assert len(first.signatures) == 2
 
 
-# Relight with every method's k > 1 kernel in float64 (the analytic and oracle rows' dtype,
-# where the quick matrix saw the bits move), then the twin: approx's sample bound under the old
-# options (`relight.jit.KERNEL`, every fast-math flag). Saves the images and each kernel's cache
+# Relight with every method's k > 1 kernel in float64 (the analytic and oracle rows' dtype),
+# then the twin: approx's sample bound under `relight.jit.KERNEL` (every fast-math flag). Saves the images and each kernel's cache
 # hits and misses. Four compiles: the float32 kernels and k = 1 share the same options and
 # template, and `test_every_method_kernel_loads_from_the_cache` loads them from the cache.
 BITS = """
@@ -159,12 +158,17 @@ def test_a_kernel_loaded_from_the_cache_computes_the_bits_it_compiled_to(compile
 
 
 @pytest.mark.slow
-def test_the_twin_with_every_fast_math_flag_gets_other_bits_from_the_cache(compiled_and_loaded):
-    """The test above can fail: approx's sample under every fast-math flag (the options the
-    method had) computes other bits in the process that compiled it than in one that loads
-    it, in some pixels of its diffuse, composite and shadow."""
+def test_the_twin_with_every_fast_math_flag_gets_other_bits(compiled_and_loaded):
+    """The test above can fail: approx's sample under every fast-math flag computes other
+    bits than approx's own options in some pixels of its diffuse, specular, composite and
+    shadow, and the same comparison finds them (in the compiling process and in the loading
+    one). Compiled serially (`core.threads`), the twin too gives one set of bits whether it
+    was compiled or loaded."""
     (first, _), (second, _) = compiled_and_loaded
+    comps = [n[len("twin_"):] for n in first if n.startswith("twin_")]
+    for run in (first, second):
+        diff = differing({c: run[f"approx_{c}"] for c in comps},
+                         {c: run[f"twin_{c}"] for c in comps})
+        assert diff and set(diff) <= {"diffuse", "specular", "composite", "shadow"}, diff
     twin = [n for n in first if n.startswith("twin_")]
-    diff = differing({n: first[n] for n in twin}, {n: second[n] for n in twin})
-    assert diff and set(diff) <= {"twin_diffuse", "twin_specular", "twin_composite",
-                                  "twin_shadow"}, diff
+    assert differing({n: first[n] for n in twin}, {n: second[n] for n in twin}) == {}

@@ -256,11 +256,16 @@ def test_the_input_scan_is_numpys_checks_in_one_pass():
         y[-1, -1, -1] = bad
         fin = y[np.isfinite(y)]
         assert finite_range(y) == (False, fin.min(), fin.max())
-    # the threaded build (big inputs) and the serial one (small ones) give the same answer
-    from relight.checks import _scan_par, _scan_ser
+    # one band or several (big inputs on every thread, small ones on one): the same answer
+    from core.threads import over_rows
+    from relight.checks import _scan
 
     flat = y.reshape(-1)
-    assert _scan_par(flat) == _scan_ser(flat) == (1, fin.min(), fin.max())
+    for threads in (1, 2, 3):
+        parts = over_rows(_scan, flat.size, (flat,), (1,), threads=threads)
+        assert len(parts) == (1 if threads == 1 else 2 * threads)
+        assert (sum(p[0] for p in parts), min(p[1] for p in parts),
+                max(p[2] for p in parts)) == (1, fin.min(), fin.max())
 
 
 def test_odd_shaped_grid_is_refused_for_supersampling():

@@ -16,7 +16,8 @@ outputs). ``domain_warnings(scene)`` says where the scene leaves the method's va
 (empty: valid); ``priors``, the depth priors it implements. Output is finite.
 
 The loop (`_pixels1` for k = 1, `_pixels` box-averaging k x k sub-samples) is written once
-here and compiled per binding (`bind`): a new function object over the same code, its global
+here, runs serially over its rows (`KernelMethod.run` hands bands of rows to threads,
+`core.threads.over_rows`) and is compiled per binding (`bind`): a new function object over the same code, its global
 ``sample`` and `HOOKS` the binding's, named ``pixels_<name>_<hash of the sample's file>``, so
 numba inlines them and caches each kernel in its own file. The any-scene ``exact`` binds
 `_pixels` with hooks of its own (`relight.methods.exact.ANY`: float64 rays, a BVH stack per
@@ -33,9 +34,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from core.scene import Scene
+from core.threads import over_rows
 from relight.arrays import readonly
 from relight.intersect import unit
 from relight.jit import KERNEL, SCALAR
@@ -60,9 +62,9 @@ def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, p
 
 
 @njit(**SCALAR)
-def begin_row(prm):
-    """The row's scratch handed to every ``shade_sample`` of it (a binding's BVH stack and shadow
-    hint); the one-sphere methods need none: (0, 0)."""
+def begin_row(prm, scratch, i):
+    """Row i's scratch handed to every ``shade_sample`` of it (a binding's BVH stack and shadow
+    hint, views of ``scratch``); the one-sphere methods need none: (0, 0)."""
     return 0, 0
 
 
@@ -113,7 +115,7 @@ def _pixels1(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, prm,
     they are unused; outputs amb, dif, spe, com (H, W, 3), shd (H, W), mask (H, W) uint8,
     written in place. `_pixels` less its hooks (which cost this kernel compile time)."""
     h, w = shd.shape
-    for i in prange(h):
+    for i in range(h):
         for j in range(w):
             ox, oy, oz, dx, dy, dz, t, a, nx, ny, nz, lab, v = inputs(
                 o, d, depth, opacity, normal, labels, vis, mode, has_opacity, i, j, prm)
@@ -123,18 +125,18 @@ def _pixels1(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, prm,
 
 def _pixels(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, k, prm,
             sph, sph_id, mat, light, ambient, plane, lo, hi, first, count, v0, e1, e2,
-            tri_obj, tri_n, amb, dif, spe, com, shd, mask, hit_t, hit_n):
+            tri_obj, tri_n, amb, dif, spe, com, shd, mask, hit_t, hit_n, scratch):
     """Shade k x k sub-samples per pixel and box-average: inputs as `_pixels1`'s at
     (H*k, W*k); ``sph`` .. ``tri_n`` the scene arrays of `relight.params.Packed`, arguments
     of their own (0 each where unused; a tuple of arrays is slower, docs/decisions.md);
     ``pick`` sees the (k//2, k//2) sub-sample: it keeps its region, or stores what the
     binding records of it in ``mask``, ``hit_t`` (H, W) and ``hit_n`` (H, W, 3) (0 when
-    unused; arrays of their own too: numba drops a ``prange`` body's writes into arrays
-    held in a tuple)."""
+    unused); ``scratch`` what `begin_row` makes each row's scratch of (0 when unused: the
+    kernels allocate nothing, `relight.jit`)."""
     h, w = shd.shape
     mid = k // 2
-    for i in prange(h):
-        stack, hint = begin_row(prm)
+    for i in range(h):
+        stack, hint = begin_row(prm, scratch, i)
         for j in range(w):
             z = zero(prm)
             acc = (z, z, z, z, z, z, z, z, z, z)
@@ -247,9 +249,13 @@ class KernelMethod:
                 int(mode), maps.get("opacity") is not None)
         outs = (out["ambient"], out["diffuse"], out["specular"], out["composite"],
                 out["shadow"], out["mask"])
+        inputs = (o, d, *args[:5])  # per sub-sample: sliced k rows a row where not a dummy
+        scale = tuple(k if a.shape[0] == d.shape[0] else 0 for a in inputs)
+        h = outs[0].shape[0]
         if k == 1:
-            bind(_pixels1, self.name, self.sample, options=self.options)(o, d, *args,
-                                                                        tuple(prm), *outs)
+            over_rows(bind(_pixels1, self.name, self.sample, options=self.options), h,
+                      (*inputs, *args[5:], tuple(prm), *outs), (*scale, 0, 0, 0, *(1,) * 6))
         else:
-            bind(_pixels, self.name, self.sample, options=self.options)(
-                o, d, *args, k, tuple(prm), *NO_SCENE, *outs, 0, 0)
+            over_rows(bind(_pixels, self.name, self.sample, options=self.options), h,
+                      (*inputs, *args[5:], k, tuple(prm), *NO_SCENE, *outs, 0, 0, 0),
+                      (*scale, 0, 0, 0, 0, *(0,) * 15, *(1,) * 6, 0, 0, 0))

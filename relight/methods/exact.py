@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from core.scene import Scene
+from core.threads import over_rows
 from relight.arrays import readonly
 from relight.intersect import first_hit, lit_by, plane_t, segment_blocked, sphere_t
 from relight.jit import SCALAR, TRACE_KERNEL, TRACE_SCALAR
@@ -160,10 +161,11 @@ def inputs_any(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, 
 
 
 @njit(**TRACE_SCALAR)
-def begin_row_any(prm):
-    """The row's BVH stack and shadow hint (its last blocker,
-    `relight.shapes.bvh.any_hit_hinted`)."""
-    return np.empty(STACK, np.int32), np.full(1, -1, np.int32)
+def begin_row_any(prm, scratch, i):
+    """Row i's BVH stack and shadow hint (its last blocker, `relight.shapes.bvh.any_hit_hinted`;
+    none yet: -1), views of ``scratch`` (H, STACK + 1) int32."""
+    scratch[i, STACK] = -1
+    return scratch[i, :STACK], scratch[i, STACK:]
 
 
 @njit(**TRACE_SCALAR)
@@ -267,11 +269,13 @@ def any_scene(scene: Scene, o, d, k: int, out: dict, depth=None, normal=None) ->
     depth = np.zeros((hh, ww), np.float32) if depth is None else depth
     normal = np.zeros((hh, ww, 3), np.float32) if normal is None else normal
     dummy = readonly(np.zeros((1, 1), d.dtype))
-    bind(_pixels, "exact_any", sample_any, ANY, TRACE_KERNEL)(
-        readonly(o), readonly(d), dummy, dummy, readonly(np.zeros((1, 1, 3), d.dtype)),
-        readonly(np.zeros((1, 1), np.uint8)), dummy, ANALYTIC, False, int(k), tuple(prm), *geo,
-        out["ambient"], out["diffuse"], out["specular"], out["composite"], out["shadow"],
-        out["mask"], depth, normal)
+    over_rows(bind(_pixels, "exact_any", sample_any, ANY, TRACE_KERNEL), hh,
+              (readonly(o), readonly(d), dummy, dummy, readonly(np.zeros((1, 1, 3), d.dtype)),
+               readonly(np.zeros((1, 1), np.uint8)), dummy, ANALYTIC, False, int(k),
+               tuple(prm), *geo, out["ambient"], out["diffuse"], out["specular"],
+               out["composite"], out["shadow"], out["mask"], depth, normal,
+               np.empty((hh, STACK + 1), np.int32)),
+              (k, k, 0, 0, 0, 0, 0, 0, 0, 0, 0, *(0,) * 15, *(1,) * 9))
 
 
 def domain_warnings(scene: Scene) -> list[str]:

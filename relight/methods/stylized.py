@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from core.scene import Scene
 from relight.jit import SCALAR, SHADE_KERNEL
@@ -81,13 +81,14 @@ def report_ellipse(scene: Scene) -> tuple[float, float, float, float, float, flo
 _AXIS_BLOCK = 65536  # rays a block of the sum: fixed, so the bits do not depend on threads
 
 
-@njit(parallel=True, cache=True)
+@njit(cache=True)
 def _ray_sum(d):
-    """(3,) float64 sum of the rows of ``d`` (n, 3): blocks in parallel, then in order."""
+    """(3,) float64 sum of the rows of ``d`` (n, 3): in fixed blocks, then the blocks in
+    order (the bits of the threaded sum it replaced: one compile instead of a gufunc's two)."""
     n = d.shape[0]
     nb = (n + _AXIS_BLOCK - 1) // _AXIS_BLOCK
     part = np.zeros((nb, 3))
-    for b in prange(nb):
+    for b in range(nb):
         x = 0.0
         y = 0.0
         z = 0.0

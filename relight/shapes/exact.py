@@ -20,9 +20,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from core.scene import Scene
+from core.threads import over_rows
 from relight.arrays import readonly
 from relight.intersect import first_hit
 from relight.jit import TRACE_KERNEL
@@ -33,13 +34,14 @@ from relight.shapes.bvh import STACK
 
 @njit(**TRACE_KERNEL)
 def cast_kernel(o, d, sph, sph_id, plane, lo, hi, first, count, v0, e1, e2, tri_obj, tri_n,
-                mask, depth):
+                mask, depth, scratch):
     """First hits only (the ray casting of ``exact``'s any-scene sample, timed on its own by
     ``benchmarks.shapes``): o, d (H, W, 3) rays;
-    mask (H, W) uint8 and depth (H, W) float32 written in place."""
+    mask (H, W) uint8 and depth (H, W) float32 written in place; scratch (H, STACK) int32,
+    each row's BVH stack."""
     h, w = depth.shape
-    for i in prange(h):
-        stack = np.empty(STACK, np.int32)
+    for i in range(h):
+        stack = scratch[i]
         for j in range(w):
             dx, dy, dz = float(d[i, j, 0]), float(d[i, j, 1]), float(d[i, j, 2])
             inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -59,8 +61,10 @@ def cast(scene: Scene, rays_o, rays_d) -> tuple[np.ndarray, np.ndarray]:
     b = p.bvh
     mask = np.zeros(d.shape[:2], np.uint8)
     depth = np.zeros(d.shape[:2], np.float32)
-    cast_kernel(o, d, p.spheres, p.sphere_ids, p.plane, b.lo, b.hi, b.first, b.count, b.v0,
-                b.e1, b.e2, p.tri_obj, p.tri_n, mask, depth)
+    over_rows(cast_kernel, d.shape[0],
+              (o, d, p.spheres, p.sphere_ids, p.plane, b.lo, b.hi, b.first, b.count, b.v0, b.e1,
+               b.e2, p.tri_obj, p.tri_n, mask, depth, np.empty((d.shape[0], STACK), np.int32)),
+              (1, 1, *(0,) * 12, 1, 1, 1))
     return mask, depth
 
 
