@@ -37,9 +37,10 @@ def _pool() -> ThreadPoolExecutor:
 
 
 def over_rows(kernel: Callable[..., Any], h: int, args: Sequence, rows: Sequence[int],
-              threads: int | None = None) -> list[Any]:
-    """``kernel(*args)`` over bands of ``h`` rows on ``threads`` threads (default
-    ``numba.get_num_threads()``); returns each band's return value, in row order.
+              threads: int | None = None, bands: int | None = None) -> list[Any]:
+    """``kernel(*args)`` over ``bands`` bands of ``h`` rows (default ``BANDS_PER_THREAD`` a
+    thread) on ``threads`` threads (default ``numba.get_num_threads()``); returns each band's
+    return value, in row order.
     ``rows[i]`` = s slices ``args[i]`` to the band's rows times s along its first axis (1: an
     array of h rows, k: a grid of k sub-samples a row), 0 passes it whole."""
     if len(rows) != len(args):
@@ -47,7 +48,7 @@ def over_rows(kernel: Callable[..., Any], h: int, args: Sequence, rows: Sequence
     n = min(numba.get_num_threads() if threads is None else threads, h)
     if n <= 1:
         return [kernel(*args)]
-    edges = np.linspace(0, h, min(h, n * BANDS_PER_THREAD) + 1).astype(int).tolist()
+    edges = np.linspace(0, h, min(h, bands or n * BANDS_PER_THREAD) + 1).astype(int).tolist()
     todo = iter(range(len(edges) - 1))
     out: list[Any] = [None] * (len(edges) - 1)
     lock = threading.Lock()

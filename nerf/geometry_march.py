@@ -30,8 +30,9 @@ import math
 
 import numpy as np
 import torch
-from numba import njit, prange
+from numba import njit
 
+from core.threads import over_rows
 from nerf.field import RadianceField
 from nerf.grid import MAX_LOG
 from nerf.inference import (
@@ -136,7 +137,7 @@ def _sh_encode(x, y, z, degree, out):  # pragma: no cover - compiled
         out[15] = C3[6] * x * (xx - 3 * yy)
 
 
-@njit(parallel=True, cache=True)
+@njit(nogil=True, cache=True)
 def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ_c,
            feats, w1, b1, w2, b2, has_labels, cw1, cb1, cw2, cb2, sh_degree, has_rgb,
            heavy, ggrid, per_label, has_normals, label_min, depth_min, tau_q, tau_m,
@@ -162,7 +163,7 @@ def _march(raw, shift, voxel, lo, near, step, m, block, window, t_stop, occ, occ
     nhc = cb1.shape[0]
     n_dir = (sh_degree + 1) ** 2
     n_blocks = (n + _BLOCK - 1) // _BLOCK
-    for blk in prange(n_blocks):
+    for blk in range(n_blocks):
         lsum = np.zeros(max(nl, 1))
         f = np.zeros(max(nc, 1))
         hid = np.zeros(max(nh, 1))
@@ -400,17 +401,20 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     lab = np.empty(n, np.uint8)
     colour = np.empty((n, 3), np.float32)
     if n:
-        _march(raw, float(field.shift), float(field.voxel),
-               np.asarray(field.lo.detach().cpu(), np.float64), float(field.near),
-               float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
-               float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
-               cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
-               per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
-               tau_q, surface_tau(MEDIAN_OPACITY),
-               float(onset_log_sigma() - field.shift), float(ONSET_FROM * field.voxel),
-               int(round((ONSET_TO - ONSET_FROM) / ONSET_STEP)) + 1,
-               float(ONSET_STEP * field.voxel), o, d, depth, median, opacity, point,
-               normal, lab, colour)
+        args = (raw, float(field.shift), float(field.voxel),
+                np.asarray(field.lo.detach().cpu(), np.float64), float(field.near),
+                float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
+                float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
+                cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,
+                per_label, bool(normals), float(LABEL_MIN_OPACITY), float(DEPTH_MIN_OPACITY),
+                tau_q, surface_tau(MEDIAN_OPACITY),
+                float(onset_log_sigma() - field.shift), float(ONSET_FROM * field.voxel),
+                int(round((ONSET_TO - ONSET_FROM) / ONSET_STEP)) + 1,
+                float(ONSET_STEP * field.voxel))
+        rays = (o, d, depth, median, opacity, point, normal, lab, colour)
+        # bands of whole blocks of rays, in threads (`core.threads`)
+        over_rows(_march, (n + _BLOCK - 1) // _BLOCK, (*args, *rays),
+                  (*(0,) * len(args), *(_BLOCK,) * len(rays)))
     out = {"depth": depth.reshape(lead), "median_depth": median.reshape(lead),
            "opacity": opacity.reshape(lead), "point": point.reshape(lead + (3,))}
     if normals:

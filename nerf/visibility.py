@@ -30,7 +30,9 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
+
+from core.threads import over_rows
 
 MACRO = 4        # cells per empty-space skipping block, per axis
 T_STOP = 1e-4    # a ray stops once its transmittance is below this
@@ -45,8 +47,7 @@ FRONT_BACK_VOXELS = 1.0  # `surface_front` searches this far before the depth, i
 FRONT_STEPS = 16         # ... in this many steps
 COS_MIN = 0.25       # push "ray": the shadow ray's start is offset / max(n.l, COS_MIN) out
 _LOG_FLOOR = -1e30   # log sigma of a zero point (exp of any positive share of it is 0)
-_TASKS = 64          # interleaved work items of the kernel (load balance across threads)
-_BLOCK = 256         # contiguous points per work item block
+_TASKS = 64          # bands of points taken in turn by the threads (`core.threads`: balance)
 # fastmath without nnan / ninf: the kernel uses large finite stand-ins, never inf, but keep
 # the comparisons honest anyway
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -138,7 +139,7 @@ def density_grid(field, *, log_interp: bool = True) -> DensityGrid:
 
 # -- kernels ----------------------------------------------------------------------------------
 
-@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+@njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
     """Block occupancy (uint8, ceil((n - 1) / block) per axis: 1 where a point of the block's
     closure is > 0) and, with ``log_interp``, log sigma (_LOG_FLOOR at zeros)."""
@@ -147,7 +148,7 @@ def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
     my = (ny - 2) // block + 1
     mz = (nz - 2) // block + 1
     macro = np.zeros((mx, my, mz), dtype=np.uint8)
-    for a in prange(mx):
+    for a in range(mx):
         for b in range(my):
             for c in range(mz):
                 hit = 0
@@ -164,7 +165,7 @@ def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
                 macro[a, b, c] = hit
     if log_interp:
         logs = np.empty_like(sigma)
-        for i in prange(nx):
+        for i in range(nx):
             for j in range(ny):
                 for k in range(nz):
                     v = sigma[i, j, k]
@@ -186,7 +187,7 @@ def _clip(o, d, e, t0, t1):  # pragma: no cover - compiled
     return max(t0, min(ta, tb)), min(t1, max(ta, tb))
 
 
-@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+@njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_normal, light, lo,
            voxel, offset, step, out):  # pragma: no cover - compiled
     """out[i] = transmittance from pts[i] (N, 3) to light (3,); see `transmittance`."""
@@ -201,95 +202,91 @@ def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_norma
     h = step * inv_v
     tau_stop = -math.log(T_STOP) * inv_v          # in sigma x voxel units
     big = 1e30
-    n = pts.shape[0]
-    n_blocks = (n + _BLOCK - 1) // _BLOCK
-    for task in prange(_TASKS):
-        for blk in range(task, n_blocks, _TASKS):
-            for p in range(blk * _BLOCK, min((blk + 1) * _BLOCK, n)):
-                px = (pts[p, 0] - lo[0]) * inv_v
-                py = (pts[p, 1] - lo[1]) * inv_v
-                pz = (pts[p, 2] - lo[2]) * inv_v
-                dx, dy, dz = lx - px, ly - py, lz - pz
-                dl = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if dl > 0.0:
-                    ux, uy, uz = dx / dl, dy / dl, dz / dl
+    for p in range(pts.shape[0]):
+        px = (pts[p, 0] - lo[0]) * inv_v
+        py = (pts[p, 1] - lo[1]) * inv_v
+        pz = (pts[p, 2] - lo[2]) * inv_v
+        dx, dy, dz = lx - px, ly - py, lz - pz
+        dl = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dl > 0.0:
+            ux, uy, uz = dx / dl, dy / dl, dz / dl
+        else:
+            ux, uy, uz = 0.0, 0.0, 0.0
+        # push off the surface (see `transmittance`)
+        qx, qy, qz, s = ux, uy, uz, off
+        on_ray = True
+        if has_nrm:
+            ax, ay, az = nrm[p, 0], nrm[p, 1], nrm[p, 2]
+            al = math.sqrt(ax * ax + ay * ay + az * az)
+            if al > 0.0:
+                ax, ay, az = ax / al, ay / al, az / al
+                if along_normal:
+                    qx, qy, qz = ax, ay, az
+                    on_ray = False
                 else:
-                    ux, uy, uz = 0.0, 0.0, 0.0
-                # push off the surface (see `transmittance`)
-                qx, qy, qz, s = ux, uy, uz, off
-                on_ray = True
-                if has_nrm:
-                    ax, ay, az = nrm[p, 0], nrm[p, 1], nrm[p, 2]
-                    al = math.sqrt(ax * ax + ay * ay + az * az)
-                    if al > 0.0:
-                        ax, ay, az = ax / al, ay / al, az / al
-                        if along_normal:
-                            qx, qy, qz = ax, ay, az
-                            on_ray = False
-                        else:
-                            cos = ax * ux + ay * uy + az * uz
-                            if cos > 0.0:
-                                s = off / max(cos, COS_MIN)
-                if on_ray:
-                    s = min(s, dl)  # not past the light
-                ox, oy, oz = px + s * qx, py + s * qy, pz + s * qz
-                dx, dy, dz = lx - ox, ly - oy, lz - oz
-                length = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if not length > 0.0:
-                    out[p] = 1.0
-                    continue
-                dx, dy, dz = dx / length, dy / length, dz / length
-                # clip [0, length] to the box of points, per axis
-                t0, t1 = _clip(ox, dx, ex, 0.0, length)
-                t0, t1 = _clip(oy, dy, ey, t0, t1)
-                t0, t1 = _clip(oz, dz, ez, t0, t1)
-                rx = 1.0 / dx if abs(dx) >= 1e-12 else big
-                ry = 1.0 / dy if abs(dy) >= 1e-12 else big
-                rz = 1.0 / dz if abs(dz) >= 1e-12 else big
-                tau = 0.0
-                t = t0
-                while t < t1:
-                    x, y, z = ox + t * dx, oy + t * dy, oz + t * dz
-                    ci = min(max(int(x / block), 0), mx - 1)
-                    cj = min(max(int(y / block), 0), my - 1)
-                    ck = min(max(int(z / block), 0), mz - 1)
-                    if macro[ci, cj, ck] == 0:
-                        # jump to where the ray leaves this empty block
-                        bx = (ci + 1.0) * block if dx > 0.0 else ci * 1.0 * block
-                        by = (cj + 1.0) * block if dy > 0.0 else cj * 1.0 * block
-                        bz = (ck + 1.0) * block if dz > 0.0 else ck * 1.0 * block
-                        tx = (bx - ox) * rx if abs(dx) >= 1e-12 else big
-                        ty = (by - oy) * ry if abs(dy) >= 1e-12 else big
-                        tz = (bz - oz) * rz if abs(dz) >= 1e-12 else big
-                        t = max(min(tx, min(ty, tz)), t) + 1e-4
-                        continue
-                    dt = min(h, t1 - t)
-                    tm = t + 0.5 * dt
-                    x = min(max(ox + tm * dx, 0.0), ex)
-                    y = min(max(oy + tm * dy, 0.0), ey)
-                    z = min(max(oz + tm * dz, 0.0), ez)
-                    i0 = min(int(x), nx - 2)
-                    j0 = min(int(y), ny - 2)
-                    k0 = min(int(z), nz - 2)
-                    fx, fy, fz = x - i0, y - j0, z - k0
-                    gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
-                    g = logs if log_interp else sigma
-                    v = (gx * (gy * (gz * g[i0, j0, k0] + fz * g[i0, j0, k0 + 1])
-                               + fy * (gz * g[i0, j0 + 1, k0] + fz * g[i0, j0 + 1, k0 + 1]))
-                         + fx * (gy * (gz * g[i0 + 1, j0, k0] + fz * g[i0 + 1, j0, k0 + 1])
-                                 + fy * (gz * g[i0 + 1, j0 + 1, k0]
-                                         + fz * g[i0 + 1, j0 + 1, k0 + 1])))
-                    if log_interp:
-                        v = math.exp(v) if v > -80.0 else 0.0
-                    tau += v * dt
-                    t += dt
-                    if tau > tau_stop:
-                        break
-                out[p] = math.exp(-tau * voxel)
+                    cos = ax * ux + ay * uy + az * uz
+                    if cos > 0.0:
+                        s = off / max(cos, COS_MIN)
+        if on_ray:
+            s = min(s, dl)  # not past the light
+        ox, oy, oz = px + s * qx, py + s * qy, pz + s * qz
+        dx, dy, dz = lx - ox, ly - oy, lz - oz
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not length > 0.0:
+            out[p] = 1.0
+            continue
+        dx, dy, dz = dx / length, dy / length, dz / length
+        # clip [0, length] to the box of points, per axis
+        t0, t1 = _clip(ox, dx, ex, 0.0, length)
+        t0, t1 = _clip(oy, dy, ey, t0, t1)
+        t0, t1 = _clip(oz, dz, ez, t0, t1)
+        rx = 1.0 / dx if abs(dx) >= 1e-12 else big
+        ry = 1.0 / dy if abs(dy) >= 1e-12 else big
+        rz = 1.0 / dz if abs(dz) >= 1e-12 else big
+        tau = 0.0
+        t = t0
+        while t < t1:
+            x, y, z = ox + t * dx, oy + t * dy, oz + t * dz
+            ci = min(max(int(x / block), 0), mx - 1)
+            cj = min(max(int(y / block), 0), my - 1)
+            ck = min(max(int(z / block), 0), mz - 1)
+            if macro[ci, cj, ck] == 0:
+                # jump to where the ray leaves this empty block
+                bx = (ci + 1.0) * block if dx > 0.0 else ci * 1.0 * block
+                by = (cj + 1.0) * block if dy > 0.0 else cj * 1.0 * block
+                bz = (ck + 1.0) * block if dz > 0.0 else ck * 1.0 * block
+                tx = (bx - ox) * rx if abs(dx) >= 1e-12 else big
+                ty = (by - oy) * ry if abs(dy) >= 1e-12 else big
+                tz = (bz - oz) * rz if abs(dz) >= 1e-12 else big
+                t = max(min(tx, min(ty, tz)), t) + 1e-4
+                continue
+            dt = min(h, t1 - t)
+            tm = t + 0.5 * dt
+            x = min(max(ox + tm * dx, 0.0), ex)
+            y = min(max(oy + tm * dy, 0.0), ey)
+            z = min(max(oz + tm * dz, 0.0), ez)
+            i0 = min(int(x), nx - 2)
+            j0 = min(int(y), ny - 2)
+            k0 = min(int(z), nz - 2)
+            fx, fy, fz = x - i0, y - j0, z - k0
+            gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
+            g = logs if log_interp else sigma
+            v = (gx * (gy * (gz * g[i0, j0, k0] + fz * g[i0, j0, k0 + 1])
+                       + fy * (gz * g[i0, j0 + 1, k0] + fz * g[i0, j0 + 1, k0 + 1]))
+                 + fx * (gy * (gz * g[i0 + 1, j0, k0] + fz * g[i0 + 1, j0, k0 + 1])
+                         + fy * (gz * g[i0 + 1, j0 + 1, k0]
+                                 + fz * g[i0 + 1, j0 + 1, k0 + 1])))
+            if log_interp:
+                v = math.exp(v) if v > -80.0 else 0.0
+            tau += v * dt
+            t += dt
+            if tau > tau_stop:
+                break
+        out[p] = math.exp(-tau * voxel)
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=_FAST, error_model="numpy")
+@njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 def _front(sigma, logs, log_interp, pts, dirs, lo, voxel, level, back, n_steps,
            out):  # pragma: no cover - compiled
     """out[i] = how far to move pts[i] back along -dirs[i] (world): see `surface_front`."""
@@ -298,7 +295,7 @@ def _front(sigma, logs, log_interp, pts, dirs, lo, voxel, level, back, n_steps,
     inv_v = 1.0 / voxel
     h = back / n_steps
     g = logs if log_interp else sigma
-    for p in prange(pts.shape[0]):
+    for p in range(pts.shape[0]):
         px = (pts[p, 0] - lo[0]) * inv_v
         py = (pts[p, 1] - lo[1]) * inv_v
         pz = (pts[p, 2] - lo[2]) * inv_v
@@ -429,8 +426,11 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
     macro, logs = _prepared(grid)
     out = np.empty(pts.shape[0], dtype=np.float32)
     if pts.shape[0]:
-        _march(grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
-               push == "normal", lt, grid.lo, grid.voxel, off, stp, out)
+        over_rows(_march, pts.shape[0],
+                  (grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
+                   push == "normal", lt, grid.lo, grid.voxel, off, stp, out),
+                  (0, 0, 0, 0, 0, 1, 1 if nrm.shape[0] == pts.shape[0] else 0, *(0,) * 7, 1),
+                  bands=_TASKS)
     return out.reshape(lead)
 
 
@@ -493,8 +493,10 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     _, logs = _prepared(grid)
     move = np.zeros(pts.shape[0], dtype=np.float64)
     if pts.shape[0] and bk > 0:
-        _front(grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel, float(level),
-               bk, FRONT_STEPS, move)
+        over_rows(_front, pts.shape[0],
+                  (grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel,
+                   float(level), bk, FRONT_STEPS, move), (0, 0, 0, 1, 1, *(0,) * 5, 1),
+                  bands=_TASKS)
     if normals is not None:
         move = np.where(np.einsum("ni,ni->n", nrm, lt - pts) > 0.0, move, 0.0)
     unit = dr / np.maximum(np.linalg.norm(dr, axis=-1, keepdims=True), 1e-300)

@@ -91,9 +91,10 @@ def test_writable_and_read_only_inputs_share_one_kernel_variant():
 
 
 # Relight with every method's k > 1 kernel in float64 (the analytic and oracle rows' dtype),
-# then the twin: approx's sample bound under `relight.jit.KERNEL` (every fast-math flag). Saves the images and each kernel's cache
-# hits and misses. Four compiles: the float32 kernels and k = 1 share the same options and
-# template, and `test_every_method_kernel_loads_from_the_cache` loads them from the cache.
+# then the twin: approx's sample bound under `relight.jit.KERNEL` (every fast-math flag).
+# Saves the images and each kernel's cache hits and misses. Four compiles: the float32 kernels
+# and k = 1 share the same options and template, and
+# `test_every_method_kernel_loads_from_the_cache` loads them from the cache.
 BITS = """
 import dataclasses, json, sys, numpy as np, relight
 from core.cameras import Camera, look_at

@@ -17,13 +17,13 @@ outputs). ``domain_warnings(scene)`` says where the scene leaves the method's va
 
 The loop (`_pixels1` for k = 1, `_pixels` box-averaging k x k sub-samples) is written once
 here, runs serially over its rows (`KernelMethod.run` hands bands of rows to threads,
-`core.threads.over_rows`) and is compiled per binding (`bind`): a new function object over the same code, its global
-``sample`` and `HOOKS` the binding's, named ``pixels_<name>_<hash of the sample's file>``, so
-numba inlines them and caches each kernel in its own file. The any-scene ``exact`` binds
-`_pixels` with hooks of its own (`relight.methods.exact.ANY`: float64 rays, a BVH stack per
-row, the scene's arrays, hit depth and normal kept). The mode is a runtime argument: every
-prior runs in one kernel (evidence: ``benchmarks.relight``, ``benchmarks.shapes``).
-"""
+`core.threads.over_rows`) and is compiled per binding (`bind`): a new function object over
+the same code, its global ``sample`` and `HOOKS` the binding's, named ``pixels_<name>_<hash
+of the sample's file>``, so numba inlines them and caches each kernel in its own file. The
+any-scene ``exact`` binds `_pixels` with hooks of its own (`relight.methods.exact.ANY`:
+float64 rays, a BVH stack per row, the scene's arrays, hit depth and normal kept). The mode
+is a runtime argument: every prior runs in one kernel (evidence: ``benchmarks.relight``,
+``benchmarks.shapes``)."""
 
 from __future__ import annotations
 
