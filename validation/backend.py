@@ -23,12 +23,12 @@ from core.source_digest import source_digest as _code_digest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
-# A NeRF's geometry is relit in float32, the precision of its maps (and of the reference,
-# Mitsuba's llvm_ad_rgb): 20-30 % faster than float64 at 800x800, k = 3, and the maps pass
-# without a copy; the full preset's pooled composites are unchanged to 4 decimals. The controls
-# (analytic geometry, oracle depth) stay float64, bit for bit: they agree with the reference to
-# 60-180 dB, where float32 shows (docs/decisions.md; README, "The matrix's cost").
-NERF_DTYPE = np.dtype(np.float32)
+# A NeRF's geometry is relit in float64, as the controls (analytic geometry, oracle depth,
+# which agree with the reference to 60-180 dB, where float32 shows): one dtype, so a fresh run
+# compiles each method's pixel kernel once, not twice (about 18 s of CPU; python -m
+# benchmarks.compile). float32 relit 7 NeRF cases of 800x800 at k = 3 in 0.97 s against 1.26 s
+# (docs/decisions.md).
+NERF_DTYPE = np.dtype(np.float64)
 WARM_UP_PARTS = ("relight", "metrics", "nerf")  # what `compile_kernels` can compile
 
 
@@ -165,8 +165,8 @@ class RealBackend:
 
     def _as(self, a: np.ndarray, dtype: np.dtype) -> np.ndarray:
         """``a`` as C-contiguous ``dtype``, converted once per array object of this view (the
-        cases of a cell, and the cells of a view, pass the same geometry maps; a NeRF's maps
-        are float32 already and pass as they are)."""
+        cases of a cell, and the cells of a view, pass the same geometry maps: a NeRF's
+        float32 maps are converted once per view)."""
         a = np.asarray(a)
         if a.dtype == dtype and a.flags.c_contiguous:
             return a
@@ -257,6 +257,20 @@ class RealBackend:
         stats = nerf.train(data_dir, out_path, budget_s=budget, seed=seed, config=config,
                            progress=self.progress, **kw)
         return _jsonable(stats)
+
+    def warm_train(self, data_dir: Path, config: dict[str, Any], seed: int) -> None:
+        """Compile (or load from numba's disk cache) the trainer's kernels: `train_nerf` for
+        two steps of ``config`` into a temporary folder. Run before the processes that
+        train side by side start, so that they load the kernels instead of each compiling
+        them (``python -m benchmarks.compile``)."""
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="warm-train-") as tmp:
+            progress, self.progress = self.progress, False
+            try:
+                self.train_nerf(data_dir, Path(tmp) / "m.pt", 0, seed, {**config, "steps": 2})
+            finally:
+                self.progress = progress
 
     def load_nerf(self, path: Path):
         """The NeRF at ``path`` as relighting reads it: a `relight.geometry.Nerf` (its field
@@ -361,7 +375,7 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
 
         for m in methods:
             relight.relight(Scene(), o, d, method=m, supersample=2)
-            for dt in (np.float64, NERF_DTYPE):
+            for dt in sorted({np.dtype(np.float64), NERF_DTYPE}, key=str):
                 relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
                                 depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
     if "metrics" in parts:

@@ -388,8 +388,13 @@ def build_sources(cfg: MatrixConfig, capture: Scene, backend: Backend, sources: 
     children = {}
     try:
         if parallel:
+            others = [s for s in todo if s != here]
+            if others and hasattr(backend, "warm_train"):
+                # the trainer's kernels compiled once, here, for the children to load
+                backend.warm_train(get_dataset(cfg, capture, backend, log)[0] / "data",
+                                   cfg.training.nerf_options(others[0]), cfg.training.seed)
             children = {s: Child(_build_in_child, (cfg, capture, s), f"building {s}")
-                        for s in todo if s != here}
+                        for s in others}
         for s in [here, *sources]:  # this process's own first, then what is left
             if s is not None and s not in children and s not in results:
                 results[s] = build_source(cfg, capture, backend, s, log)
