@@ -6,10 +6,11 @@ It clones this checkout's HEAD into a temporary folder (no numba cache, no NeRF 
 user's first run meets), runs ``python -m validation --preset P`` there with a
 ``sitecustomize`` that listens to numba's ``numba:compile`` events in every process the run
 starts (the matrix, its NeRF sources' children, its warm-up children), and sums, per process
-and per kernel, the CPU seconds spent compiling: the outermost event of each thread only, so a
-kernel that compiles the functions it calls is counted once. Kernels loaded from the disk
-cache fire no event. The run's wall seconds and every process's CPU seconds are given beside
-it (the run's own ``resource.getrusage`` of its children).
+and per kernel (and per signature, in ``--keep``'s ``compile.jsonl``), the CPU seconds spent
+compiling, and in how many processes each kernel was compiled: the outermost event of each
+thread only, so a kernel that compiles the functions it calls is counted once. Kernels loaded
+from the disk cache fire no event. The run's wall seconds and every process's CPU seconds are
+given beside it (the run's own ``resource.getrusage`` of its children).
 """
 
 from __future__ import annotations
@@ -106,13 +107,16 @@ def run(preset: str, keep: str | None) -> dict:
     wall = time.perf_counter() - t0
     procs = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
     kernels: dict[str, float] = {}
+    where: dict[str, int] = {}  # kernel -> processes that compiled it (1: compiled once)
     for p in procs:
         for k, v in p["kernels"].items():
             kernels[k] = kernels.get(k, 0.0) + v
+            where[k] = where.get(k, 0) + 1
     return {"wall_s": wall,
             "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
             "compile_s": sum(p["compile_s"] for p in procs), "processes": procs,
             "kernels": dict(sorted(kernels.items(), key=lambda kv: -kv[1])),
+            "processes_per_kernel": where,
             "folder": str(tmp)}
 
 
@@ -125,9 +129,13 @@ def table(res: dict, preset: str) -> str:
     for p in sorted(res["processes"], key=lambda p: -p["compile_s"]):
         lines.append(f"| `{' '.join(p['argv'])[:60]}` (pid {p['pid']}) | {p['compile_s']:.1f} "
                      f"| {p['events']} |")
-    lines += ["", "| kernel | compile CPU s |", "|---|---:|"]
+    twice = sorted(k for k, n in res["processes_per_kernel"].items() if n > 1)
+    lines += ["", f"{len(res['kernels'])} kernels compiled, "
+              f"{len(twice)} of them in more than one process"
+              + (f" ({', '.join(f'`{k}`' for k in twice)})" if twice else "") + ".", "",
+              "| kernel | compile CPU s | processes |", "|---|---:|---:|"]
     for k, v in list(res["kernels"].items())[:15]:
-        lines.append(f"| `{k}` | {v:.1f} |")
+        lines.append(f"| `{k}` | {v:.1f} | {res['processes_per_kernel'][k]} |")
     return "\n".join(lines)
 
 

@@ -192,10 +192,9 @@ def prepass(raw: np.ndarray, t_lin: np.ndarray, t_d: np.ndarray, shadow: bool,
     `outputs` for this shape to write into (a caller measuring many images reuses them:
     fresh 25 MB a call at 800x800 costs the page faults of new memory, 10 to 15 ms), else
     new ones."""
-    raw = np.asarray(raw)
-    if raw.dtype not in (np.float32, np.float64):
-        raw = raw.astype(np.float64)
-    r3 = np.ascontiguousarray(_hwc(raw))
+    # float64 whatever it came as: the kernel reads every value as float64 anyway, so one
+    # compiled signature serves a NeRF's float32 colour and the relit float64 images alike
+    r3 = np.ascontiguousarray(_hwc(np.asarray(raw, np.float64)))
     t3 = np.ascontiguousarray(_hwc(np.asarray(t_lin, np.float64)))
     d3 = np.ascontiguousarray(_hwc(np.asarray(t_d, np.float64)))
     h, w, c = r3.shape
