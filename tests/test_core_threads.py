@@ -76,7 +76,8 @@ def test_relight_gives_the_same_bits_on_one_thread_and_on_two():
     from core.cameras import Camera, look_at
     from core.scene import Scene, load_scene
 
-    o, d = Camera(look_at((2.8, -2.0, 2.2)), 40, 30).rays(2, dtype=np.float32)
+    # k = 1 float32 camera rays: the kernels most tests compile (one-sphere `_pixels1`)
+    o, d = Camera(look_at((2.8, -2.0, 2.2)), 80, 60).rays(1, dtype=np.float32)
     root = Path(__file__).resolve().parents[1]
     scenes = {"default": Scene(), "two_spheres": load_scene(root / "scenes" / "two_spheres.toml")}
     was = numba.get_num_threads()
@@ -84,7 +85,7 @@ def test_relight_gives_the_same_bits_on_one_thread_and_on_two():
     try:
         for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(threads)
-            runs.append({(name, m): relight.relight(sc, o, d, method=m, supersample=2)
+            runs.append({(name, m): relight.relight(sc, o, d, method=m)
                          for name, sc in scenes.items()
                          for m in (("exact", "approx", "stylized") if name == "default"
                                    else ("exact",))})
