@@ -26,8 +26,8 @@ CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two 
 # A NeRF's geometry is relit in float64, as the controls (analytic geometry, oracle depth,
 # which agree with the reference to 60-180 dB, where float32 shows): one dtype, so a fresh run
 # compiles each method's pixel kernel once, not twice (about 18 s of CPU; python -m
-# benchmarks.compile). float32 relit 7 NeRF cases of 800x800 at k = 3 in 0.97 s against 1.26 s
-# (docs/decisions.md).
+# benchmarks.compile). float32 would relight one source's five cases of an 800x800 view at
+# k = 3 in 0.33-0.40 s against 0.47-0.49 s (docs/decisions.md).
 NERF_DTYPE = np.dtype(np.float64)
 WARM_UP_PARTS = ("relight", "metrics", "nerf")  # what `compile_kernels` can compile
 
