@@ -429,7 +429,7 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
         over_rows(_march, pts.shape[0],
                   (grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
                    push == "normal", lt, grid.lo, grid.voxel, off, stp, out),
-                  (0, 0, 0, 0, 0, 1, 1 if nrm.shape[0] == pts.shape[0] else 0, *(0,) * 7, 1),
+                  (0, 0, 0, 0, 0, 1, int(has_nrm), *(0,) * 7, 1),
                   bands=_TASKS)
     return out.reshape(lead)
 

@@ -375,7 +375,7 @@ def compile_kernels(methods: list[str], resolution: int | None = None,
 
         for m in methods:
             relight.relight(Scene(), o, d, method=m, supersample=2)
-            for dt in sorted({np.dtype(np.float64), NERF_DTYPE}, key=str):
+            for dt in dict.fromkeys((np.dtype(np.float64), NERF_DTYPE)):  # each dtype once
                 relight.relight(Scene(), o.astype(dt), d.astype(dt), method=m, supersample=2,
                                 depth=depth.astype(dt), opacity=np.ones_like(depth, dtype=dt))
     if "metrics" in parts:

@@ -382,7 +382,8 @@ def build_sources(cfg: MatrixConfig, capture: Scene, backend: Backend, sources: 
     todo = [s for s in sources if not is_cached(cfg, capture, backend, s)]
     # the shared dataset first, here: no child builds it (and this process's renderer has
     # its kernels compiled)
-    stages["dataset_build_s"] = get_dataset(cfg, capture, backend, log)[1] if todo else 0.0
+    data, stages["dataset_build_s"] = (get_dataset(cfg, capture, backend, log) if todo
+                                       else (None, 0.0))
     here = todo[0] if todo else None
     results: dict[str, tuple[TrainedNerf, Fitted | None, dict[str, float]]] = {}
     children = {}
@@ -391,8 +392,8 @@ def build_sources(cfg: MatrixConfig, capture: Scene, backend: Backend, sources: 
             others = [s for s in todo if s != here]
             if others and hasattr(backend, "warm_train"):
                 # the trainer's kernels compiled once, here, for the children to load
-                backend.warm_train(get_dataset(cfg, capture, backend, log)[0] / "data",
-                                   cfg.training.nerf_options(others[0]), cfg.training.seed)
+                backend.warm_train(data / "data", cfg.training.nerf_options(others[0]),
+                                   cfg.training.seed)
             children = {s: Child(_build_in_child, (cfg, capture, s), f"building {s}")
                         for s in others}
         for s in [here, *sources]:  # this process's own first, then what is left
