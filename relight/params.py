@@ -11,8 +11,9 @@ Both hold the one material table by object id (`materials`; DESIGN.md: 0 nothing
 first sphere, 2 the plane, 3, 4, ... other objects, `core.scene.Scene.objects`): row ``i``
 is rho (3), the Phong factor k_s (N + 2)/(2 pi) (0: Lambertian, the plane) and N; flat at
 ``MAT + i * MAT_STRIDE`` (``material(i)``), as ``Packed.mat[i]``. A scene of more objects
-(`n_labels`) adds rows 3, 4, ..., so the flat array grows by 5 values per object and a
-method's extra constants (``extra``, at ``N_BASE``) exist only for one-sphere scenes.
+(`n_labels`) adds rows 3, 4, ...; the flat array pads its table to a multiple of
+`ROW_BLOCK` rows (one kernel signature for scenes of one to four objects), and a method's
+extra constants (``extra``, at ``N_BASE``) exist only for one-sphere scenes.
 
 Geometry modes (how a sample's point, normal and visibility are found), passed to every
 kernel as one integer: ``ANALYTIC`` (no depth: intersect the known shapes), then the depth
@@ -48,7 +49,11 @@ UNIT_TOL = 31  # |d|^2 within this of 1 counts as unit length (skips a sqrt and 
 MAT, MAT_STRIDE = 32, 5
 M_R, M_G, M_B, M_PHONG, M_N = 0, 1, 2, 3, 4  # offsets within a row
 N_LABELS = 3  # ids 0 (nothing: black), 1 (first sphere), 2 (plane): one sphere's table
-N_BASE = MAT + N_LABELS * MAT_STRIDE  # a method's extra constants start here (one sphere only)
+# `pack` pads the table to a whole number of blocks of rows, so that scenes of one to four
+# objects pack to one length and share one compiled kernel (a tuple's length is part of a
+# kernel's signature); the padding rows are never read
+ROW_BLOCK = 4
+N_BASE = MAT + ROW_BLOCK * MAT_STRIDE  # a method's extra constants start here (one sphere only)
 
 ANALYTIC, SHAPES, CENTRE, NONE = 0, 1, 2, 3
 PRIORS = {"shapes": SHAPES, "centre": CENTRE, "none": NONE}
@@ -77,9 +82,15 @@ def materials(scene: Scene) -> list[float]:
     return vals
 
 
+def packed_rows(scene: Scene) -> int:
+    """Rows of ``scene``'s material table in `pack`: `n_labels` rounded up to `ROW_BLOCK`."""
+    return -(-n_labels(scene) // ROW_BLOCK) * ROW_BLOCK
+
+
 def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.ndarray:
-    """(N_BASE + 5 (n_labels - 3) + len(extra),) array of ``dtype`` holding the scene;
-    ``extra`` (one-sphere scenes only) is appended at ``N_BASE``."""
+    """(MAT + 5 packed_rows + len(extra),) array of ``dtype`` holding the scene, its material
+    table padded with rows of nothing; ``extra`` (one-sphere scenes only) is appended at
+    ``N_BASE``."""
     if extra is not None and not scene.is_single_sphere:
         raise ValueError("scene: a method's extra constants are defined for one sphere on "
                          "the plane only")
@@ -89,8 +100,9 @@ def pack(scene: Scene, dtype=np.float32, extra: np.ndarray | None = None) -> np.
             *li.position, *li.intensity, *am.radiance,
             0.0, 1.0, 0.5, 2.0, 1.0 / np.pi, sp.specular * (sp.shininess + 2.0) / (2.0 * np.pi),
             1e-6, 1.0, 1e-6 if np.dtype(dtype) == np.float32 else 1e-12,
-            *materials(scene)]
-    assert len(base) == N_BASE + (n_labels(scene) - N_LABELS) * MAT_STRIDE
+            *materials(scene),
+            *[0.0, 0.0, 0.0, 0.0, 1.0] * (packed_rows(scene) - n_labels(scene))]
+    assert len(base) == MAT + packed_rows(scene) * MAT_STRIDE
     vals = np.asarray(base, dtype=np.float64)
     if extra is not None:
         vals = np.concatenate([vals, np.asarray(extra, dtype=np.float64)])

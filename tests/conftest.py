@@ -15,7 +15,8 @@ inherit it); a value already in the environment wins.
 Shared NeRFs: `trained_nerf` renders a Mitsuba dataset and trains a NeRF on it once per run
 for each (scene, recipe), in a folder of the run's temporary directory that every xdist
 worker of the run sees, under a file lock (the first worker to need it builds it, the
-others wait for it and load it).
+others wait for it and load it). `tiny_runs` does the same for the tiny matrix's runs
+(tests/tiny_matrix.py), which the SIGKILL tests and the browser's matrix report share.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from fake_nerf import fake_nerf  # noqa: E402, F401 (the stand-in ``nerf`` packa
 # datasets above 64 px (test_relight_fit's truth_data: 30 views at 100 px), a pipeline run or
 # a benchmark built through the command line (about 10 s each with numba's kernels cached).
 SLOW_FIXTURES = {"browser", "matrix_report", "score_report", "benchmark_report",
-                 "truth_data", "one_run", "fit_run", "bench"}
+                 "truth_data", "one_run", "fit_run", "bench", "tiny_runs"}
 # Slow tests in files that do not import pytest: two fresh processes that relight (5 s).
 SLOW_TESTS = {"tests/test_relight_cache.py::test_every_method_kernel_loads_from_the_cache"}
 
@@ -91,3 +92,20 @@ def trained_nerf(tmp_path_factory):
         return folder, json.loads(done.read_text())
 
     return get
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tmp_path_factory) -> dict:
+    """`tiny_matrix.run_all`'s folders and what it saw, run once per test run."""
+    from tiny_matrix import run_all
+
+    from validation.store import locked
+
+    folder = run_shared_dir(tmp_path_factory) / "tiny"
+    done = folder / "seen.json"
+    with locked(folder.parent / ".tiny.lock"):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)  # a build that failed half-way
+            seen = run_all(folder)
+            done.write_text(json.dumps(seen))
+    return json.loads(done.read_text())

@@ -10,6 +10,7 @@ written to ``--out`` (nor any staging folder beside it).
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -112,7 +113,7 @@ def test_load_cameras_missing_file(tmp_path):
         load_cameras(tmp_path / "nope.json")
 
 
-# -- commands -------------------------------------------------------------------------------
+# -- commands: every refusal runs as ``python -m ...`` in one process (tests/cli_batch.py) ---
 def _matrix_config(tmp: Path, scene: Path, **matrix) -> Path:
     p = tmp / "m.toml"
     extra = "".join(f"{k} = {v}\n" for k, v in matrix.items())
@@ -120,35 +121,24 @@ def _matrix_config(tmp: Path, scene: Path, **matrix) -> Path:
     return p
 
 
+# A command is ``[module, *args]``: ``python -m module *args``.
 def reference_cmd(tmp, scene, cameras, out):
-    return [sys.executable, "-m", "reference", "render", "--scene", str(scene), "--cameras",
-            str(cameras), "--out", str(out)]
+    return ["reference", "render", "--scene", str(scene), "--cameras", str(cameras),
+            "--out", str(out)]
 
 
 def relight_cmd(tmp, scene, cameras, out, method="exact"):
-    return [sys.executable, "-m", "relight", "--scene", str(scene), "--cameras", str(cameras),
-            "--method", method, "--geometry", "analytic", "--out", str(out)]
+    return ["relight", "--scene", str(scene), "--cameras", str(cameras), "--method", method,
+            "--geometry", "analytic", "--out", str(out)]
 
 
 def matrix_cmd(tmp, scene, cameras, out, **matrix):
-    return [sys.executable, str(ROOT / "validation" / "run_matrix.py"), "--config",
-            str(_matrix_config(tmp, scene, **matrix)), "--out", str(out), "--no-progress"]
+    return ["validation.run_matrix", "--config", str(_matrix_config(tmp, scene, **matrix)),
+            "--out", str(out), "--no-progress"]
 
 
 SCENE_CLIS = {"reference": reference_cmd, "relight": relight_cmd, "run_matrix": matrix_cmd}
 CAMERA_CLIS = {"reference": reference_cmd, "relight": relight_cmd}
-
-
-def check_refused(cmd: list[str], tmp: Path, out: Path, message: str) -> None:
-    before = set(tmp.iterdir())
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
-    err = r.stderr.strip()
-    assert r.returncode == 2, f"exit {r.returncode}; stderr: {r.stderr[-800:]}"
-    assert "Traceback" not in r.stderr, r.stderr[-800:]
-    assert len(err.splitlines()) == 1, f"expected one line on stderr, got: {r.stderr!r}"
-    assert message in err, f"expected {message!r} in {err!r}"
-    assert not out.exists(), f"{out} was written"
-    assert set(tmp.iterdir()) == before, f"left behind: {set(tmp.iterdir()) - before}"
 
 
 def _inputs(tmp: Path, scene_text: str = GOOD_SCENE, cameras_text: str | None = None):
@@ -158,70 +148,6 @@ def _inputs(tmp: Path, scene_text: str = GOOD_SCENE, cameras_text: str | None = 
     return scene, cameras, tmp / "out"
 
 
-@pytest.mark.parametrize("cli", list(SCENE_CLIS))
-@pytest.mark.parametrize(("text", "message"), [b[1:] for b in BAD_SCENES],
-                         ids=[b[0] for b in BAD_SCENES])
-@pytest.mark.slow
-def test_cli_refuses_bad_scene(tmp_path, cli, text, message):
-    scene, cameras, out = _inputs(tmp_path, text)
-    check_refused(SCENE_CLIS[cli](tmp_path, scene, cameras, out), tmp_path, out, message)
-
-
-@pytest.mark.parametrize("cli", list(SCENE_CLIS))
-@pytest.mark.slow
-def test_cli_refuses_missing_scene(tmp_path, cli):
-    _, cameras, out = _inputs(tmp_path)
-    missing = tmp_path / "nope.toml"
-    check_refused(SCENE_CLIS[cli](tmp_path, missing, cameras, out), tmp_path, out,
-                  "scene: file not found:")
-
-
-@pytest.mark.parametrize("cli", list(CAMERA_CLIS))
-@pytest.mark.parametrize(("text", "message"), [b[1:] for b in BAD_CAMERAS],
-                         ids=[b[0] for b in BAD_CAMERAS])
-@pytest.mark.slow
-def test_cli_refuses_bad_cameras(tmp_path, cli, text, message):
-    scene, cameras, out = _inputs(tmp_path, cameras_text=text)
-    check_refused(CAMERA_CLIS[cli](tmp_path, scene, cameras, out), tmp_path, out, message)
-
-
-@pytest.mark.parametrize("cli", list(CAMERA_CLIS))
-@pytest.mark.slow
-def test_cli_refuses_missing_cameras(tmp_path, cli):
-    scene, _, out = _inputs(tmp_path)
-    check_refused(CAMERA_CLIS[cli](tmp_path, scene, tmp_path / "nope.json", out), tmp_path,
-                  out, "cameras: file not found:")
-
-
-@pytest.mark.parametrize(("cmd", "message"), [
-    (lambda t, s, c, o: relight_cmd(t, s, c, o, method="magic"), "magic"),
-    (lambda t, s, c, o: matrix_cmd(t, s, c, o, methods='["exact", "magic"]'),
-     "matrix.methods[1]: unknown value 'magic'; expected one of exact, approx, stylized"),
-], ids=["relight", "run_matrix"])
-@pytest.mark.slow
-def test_cli_refuses_unknown_method(tmp_path, cmd, message):
-    scene, cameras, out = _inputs(tmp_path)
-    check_refused(cmd(tmp_path, scene, cameras, out), tmp_path, out, message)
-
-
-@pytest.mark.slow
-def test_run_matrix_refuses_bad_config(tmp_path):
-    scene, cameras, out = _inputs(tmp_path)
-    check_refused(matrix_cmd(tmp_path, scene, cameras, out, resolutoin="100"), tmp_path, out,
-                  "matrix.resolutoin: unknown key; expected one of scene, scenes, resolution")
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[matrix\n")
-    cmd = [sys.executable, str(ROOT / "validation" / "run_matrix.py"), "--config", str(bad),
-           "--out", str(out)]
-    check_refused(cmd, tmp_path, out, "config: malformed TOML in")
-    cmd[3] = str(tmp_path / "nope.toml")
-    check_refused(cmd, tmp_path, out, "config: file not found:")
-    cmd = [sys.executable, str(ROOT / "validation" / "run_matrix.py"), "--preset", "huge",
-           "--out", str(out)]
-    check_refused(cmd, tmp_path, out, "argument --preset: invalid choice: 'huge'")
-
-
-# -- the NeRF command: its inputs are a dataset folder and options ----------------------------
 def _nerf_dataset(tmp: Path, transforms: str) -> Path:
     data = tmp / "data"
     data.mkdir()
@@ -230,27 +156,203 @@ def _nerf_dataset(tmp: Path, transforms: str) -> Path:
     return data
 
 
-@pytest.mark.parametrize(("case", "message"), [
-    ("missing-data", "data: not a folder: "),
-    ("missing-transforms", "dataset: missing transforms_train.json in "),
-    ("malformed-json", "dataset: malformed JSON in "),
-    ("nan-budget", "budget_s: expected a finite number of seconds > 0, got nan"),
-    ("negative-budget", "budget_s: expected a finite number of seconds > 0, got -5.0"),
-])
+def _nerf_case(case: str):
+    def build(tmp: Path):
+        out = tmp / "out"
+        if case == "missing-data":
+            data = tmp / "nope"
+        elif case == "missing-transforms":
+            data = tmp / "empty"
+            data.mkdir()
+        else:
+            text = '{"camera_angle_x": 0.7, "frames": [' if case == "malformed-json" else \
+                json.dumps(GOOD_CAMERAS)
+            data = _nerf_dataset(tmp, text)
+        budget = {"nan-budget": "nan", "negative-budget": "-5"}.get(case, "10")
+        return ["nerf", "train", "--data", str(data), "--out", str(out / "model.ckpt"),
+                "--budget-s", budget], out
+    return build
+
+
+def _scene_case(make, text):
+    def build(tmp):
+        scene, cameras, out = _inputs(tmp, text)
+        return make(tmp, scene, cameras, out), out
+    return build
+
+
+def _missing_scene_case(make):
+    def build(tmp):
+        _, cameras, out = _inputs(tmp)
+        return make(tmp, tmp / "nope.toml", cameras, out), out
+    return build
+
+
+def _cameras_case(make, text):
+    def build(tmp):
+        scene, cameras, out = _inputs(tmp, cameras_text=text)
+        return make(tmp, scene, cameras, out), out
+    return build
+
+
+def _missing_cameras_case(make):
+    def build(tmp):
+        scene, _, out = _inputs(tmp)
+        return make(tmp, scene, tmp / "nope.json", out), out
+    return build
+
+
+def _malformed_config(tmp):
+    bad = tmp / "bad.toml"
+    bad.write_text("[matrix\n")
+    return ["validation.run_matrix", "--config", str(bad), "--out", str(tmp / "out")], \
+        tmp / "out"
+
+
+NERF_REFUSALS = {
+    "missing-data": "data: not a folder: ",
+    "missing-transforms": "dataset: missing transforms_train.json in ",
+    "malformed-json": "dataset: malformed JSON in ",
+    "nan-budget": "budget_s: expected a finite number of seconds > 0, got nan",
+    "negative-budget": "budget_s: expected a finite number of seconds > 0, got -5.0",
+}
+
+# key -> (build(tmp) -> (command, out), the message stderr must hold)
+CASES: dict[str, tuple] = {}
+for _cli, _make in SCENE_CLIS.items():
+    for _id, _text, _msg in BAD_SCENES:
+        CASES[f"scene/{_id}/{_cli}"] = (_scene_case(_make, _text), _msg)
+    CASES[f"scene/missing/{_cli}"] = (_missing_scene_case(_make), "scene: file not found:")
+for _cli, _make in CAMERA_CLIS.items():
+    for _id, _text, _msg in BAD_CAMERAS:
+        CASES[f"cameras/{_id}/{_cli}"] = (_cameras_case(_make, _text), _msg)
+    CASES[f"cameras/missing/{_cli}"] = (_missing_cameras_case(_make), "cameras: file not found:")
+CASES["method/relight"] = (
+    lambda t: (relight_cmd(t, *_inputs(t), method="magic"), t / "out"), "magic")
+CASES["method/run_matrix"] = (
+    lambda t: (matrix_cmd(t, *_inputs(t), methods='["exact", "magic"]'), t / "out"),
+    "matrix.methods[1]: unknown value 'magic'; expected one of exact, approx, stylized")
+CASES["config/unknown-key"] = (
+    lambda t: (matrix_cmd(t, *_inputs(t), resolutoin="100"), t / "out"),
+    "matrix.resolutoin: unknown key; expected one of scene, scenes, resolution")
+CASES["config/malformed"] = (_malformed_config, "config: malformed TOML in")
+CASES["config/missing"] = (
+    lambda t: (["validation.run_matrix", "--config", str(t / "nope.toml"), "--out",
+                str(t / "out")], t / "out"), "config: file not found:")
+for _case, _msg in NERF_REFUSALS.items():
+    CASES[f"nerf/{_case}"] = (_nerf_case(_case), _msg)
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """Every case of `CASES` run in one process: key -> (result, its folder, what the folder
+    held before the command ran, the command's ``--out``)."""
+    jobs, where = [], {}
+    for i, (key, (build, _)) in enumerate(CASES.items()):
+        tmp = tmp_path_factory.mktemp(f"case{i}")
+        cmd, out = build(tmp)
+        jobs.append({"module": cmd[0], "args": cmd[1:]})
+        where[key] = (tmp, set(tmp.iterdir()), out)
+    batch = tmp_path_factory.mktemp("batch")
+    (batch / "jobs.json").write_text(json.dumps(jobs))
+    r = subprocess.run([sys.executable, str(ROOT / "tests" / "cli_batch.py"),
+                        str(batch / "jobs.json"), str(batch / "results.json")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    results = json.loads((batch / "results.json").read_text())
+    return {key: (res, *where[key]) for key, res in zip(CASES, results, strict=True)}
+
+
+def check_result(r: dict, message: str) -> None:
+    err = r["stderr"].strip()
+    assert r["returncode"] == 2, f"exit {r['returncode']}; stderr: {r['stderr'][-800:]}"
+    assert "Traceback" not in r["stderr"], r["stderr"][-800:]
+    assert len(err.splitlines()) == 1, f"expected one line on stderr, got: {r['stderr']!r}"
+    assert message in err, f"expected {message!r} in {err!r}"
+
+
+def check_refused(refusals, key: str) -> None:
+    r, tmp, before, out = refusals[key]
+    check_result(r, CASES[key][1])
+    assert not out.exists(), f"{out} was written"
+    assert set(tmp.iterdir()) == before, f"left behind: {set(tmp.iterdir()) - before}"
+
+
+@pytest.mark.parametrize("cli", list(SCENE_CLIS))
+@pytest.mark.parametrize("case", [b[0] for b in BAD_SCENES] + ["missing"])
 @pytest.mark.slow
-def test_nerf_cli_refuses(tmp_path, case, message):
+def test_cli_refuses_bad_scene(refusals, case, cli):
+    check_refused(refusals, f"scene/{case}/{cli}")
+
+
+@pytest.mark.parametrize("cli", list(CAMERA_CLIS))
+@pytest.mark.parametrize("case", [b[0] for b in BAD_CAMERAS] + ["missing"])
+@pytest.mark.slow
+def test_cli_refuses_bad_cameras(refusals, case, cli):
+    check_refused(refusals, f"cameras/{case}/{cli}")
+
+
+@pytest.mark.parametrize("cli", ["relight", "run_matrix"])
+@pytest.mark.slow
+def test_cli_refuses_unknown_method(refusals, cli):
+    check_refused(refusals, f"method/{cli}")
+
+
+@pytest.mark.parametrize("case", ["unknown-key", "malformed", "missing"])
+@pytest.mark.slow
+def test_run_matrix_refuses_bad_config(refusals, case):
+    check_refused(refusals, f"config/{case}")
+
+
+@pytest.mark.parametrize("case", list(NERF_REFUSALS))
+@pytest.mark.slow
+def test_nerf_cli_refuses(refusals, case):
+    check_refused(refusals, f"nerf/{case}")
+
+
+@pytest.mark.slow
+def test_run_matrix_file_refuses_an_unknown_preset(tmp_path):
+    """The script as a file, in its own process (it becomes ``python -m
+    validation.run_matrix``): an unknown preset is one line, exit 2, nothing written."""
     out = tmp_path / "out"
-    ckpt = out / "model.ckpt"
-    if case == "missing-data":
-        data = tmp_path / "nope"
-    elif case == "missing-transforms":
-        data = tmp_path / "empty"
-        data.mkdir()
-    else:
-        text = '{"camera_angle_x": 0.7, "frames": [' if case == "malformed-json" else \
-            json.dumps(GOOD_CAMERAS)
-        data = _nerf_dataset(tmp_path, text)
-    budget = {"nan-budget": "nan", "negative-budget": "-5"}.get(case, "10")
-    cmd = [sys.executable, "-m", "nerf", "train", "--data", str(data), "--out", str(ckpt),
-           "--budget-s", budget]
-    check_refused(cmd, tmp_path, out, message)
+    r = subprocess.run([sys.executable, str(ROOT / "validation" / "run_matrix.py"),
+                        "--preset", "huge", "--out", str(out)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
+    check_result({"returncode": r.returncode, "stderr": r.stderr},
+                 "argument --preset: invalid choice: 'huge'")
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+TWIN = """import os, sys
+print("to stdout")
+os.write(2, b"to fd 2\\n")
+if sys.argv[1] == "code":
+    sys.exit(3)
+if sys.argv[1] == "message":
+    sys.exit("a message")
+raise RuntimeError("boom")
+"""
+
+
+def test_batch_sees_what_a_process_sees(tmp_path):
+    """The batch's twin: a command that prints (through ``sys`` and to the file descriptor),
+    exits with a code or a message, or fails with a traceback gives the batch the exit code,
+    stdout and stderr a process of its own gives (the traceback's frames aside)."""
+    (tmp_path / "twin_cmd.py").write_text(TWIN)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    cases = ["code", "message", "raise"]
+    (tmp_path / "jobs.json").write_text(json.dumps(
+        [{"module": "twin_cmd", "args": [c]} for c in cases]))
+    subprocess.run([sys.executable, str(ROOT / "tests" / "cli_batch.py"),
+                    str(tmp_path / "jobs.json"), str(tmp_path / "res.json")], cwd=ROOT,
+                   env=env, check=True, timeout=120)
+    batch = json.loads((tmp_path / "res.json").read_text())
+    for case, got in zip(cases, batch, strict=True):
+        r = subprocess.run([sys.executable, "-m", "twin_cmd", case], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert (got["returncode"], got["stdout"]) == (r.returncode, r.stdout), case
+        if case == "raise":
+            assert got["stderr"].startswith("to fd 2\nTraceback")
+            assert got["stderr"].splitlines()[-1] == r.stderr.splitlines()[-1]
+        else:
+            assert got["stderr"] == r.stderr, case

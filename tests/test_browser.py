@@ -1,9 +1,10 @@
 """The reports in a real browser: Debian's chromium through playwright (no browser download).
 
 Two fresh reports, opened via file:// in a 1300x800 window: the matrix's (the tiny
-configuration of tests/tiny_matrix.py: 32x32, six cells, a 10 s NeRF, run here with
-``python -m validation``) and the scorer's (``python -m reference render`` of two 32x32
-views as the truth, ``python -m relight --method approx`` as the prediction). For each page:
+configuration of tests/tiny_matrix.py: 32x32, six cells, a 4 s NeRF; the uninterrupted run
+of ``tiny_runs``, shared with tests/test_validation_thresholds.py) and the scorer's
+(``python -m reference render`` of two 32x32 views as the truth, ``python -m relight
+--method approx`` as the prediction). For each page:
 every <img> has loaded (naturalWidth > 0), the browser logged no console error or page error,
 and the key tables are there with rows. The matrix report also: a picture in the first
 screen (the first 1300x800 viewport), nothing wider than 1300 px (the page's scroll width,
@@ -23,7 +24,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from tiny_matrix import CONFIG
 
 from core.cameras import Camera, look_at, write_cameras
 
@@ -109,12 +109,9 @@ def wait_images(page) -> None:
 
 
 @pytest.fixture(scope="module")
-def matrix_report(tmp_path_factory) -> Path:
-    tmp = tmp_path_factory.mktemp("matrix")
-    cfg = tmp / "m.toml"
-    cfg.write_text(CONFIG.format(cache=tmp / "cache"))
-    py("-m", "validation", "--config", str(cfg), "--out", str(tmp / "out"), "--no-progress")
-    return tmp / "out" / "report.html"
+def matrix_report(tiny_runs) -> Path:
+    """The tiny matrix's uninterrupted run's report (``tiny_runs``, tests/conftest.py)."""
+    return Path(tiny_runs["uninterrupted"]) / "report.html"
 
 
 @pytest.fixture(scope="module")

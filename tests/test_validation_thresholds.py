@@ -1,18 +1,19 @@
 """The real pipeline on a tiny matrix (slow): SIGKILL and restart, then image-error floors.
 
-The tiny matrix (`CONFIG`): 32x32 pixels, supersample 2, one view, two lights (the report's
-(0, 2.5, 1.5) and (0, 0, 5)) x three sphere colours, a small NeRF (grid 48) trained on 16
-views at 32x32 under the first light for a 10 s wall-clock budget, relit with prior
+The tiny matrix (tests/tiny_matrix.py): 32x32 pixels, supersample 2, one view, two lights (the
+report's (0, 2.5, 1.5) and (0, 0, 5)) x three sphere colours, a small NeRF (grid 48) trained on
+16 views at 32x32 under the first light for a 4 s wall-clock budget, relit with prior
 ``shapes`` and, from its own normals, labels and shadow rays, ``none`` (so the restarts and
 the Dask run below are compared on prior ``none`` too). This field is too small to show a
 thread-count dependence of the normal grids; `tests/test_nerf_normals.py` tests that.
 
-SIGKILL: one run of ``validation/run_matrix.py`` is killed while its NeRF trains (a fresh
-cache: every entry left verifies, the partial build is no entry), started again and killed
-after its first finished cell, then started again to the end: it skips the saved cells and
-ends with exactly the metrics (PSNR, SSIM, max-abs error) of an uninterrupted run. Both use
-the NeRF the first restart trained (the cache), so they agree bit for bit however many
-steps the wall-clock budget allowed.
+SIGKILL (the runs are made once per test run, ``tiny_runs``; the browser's matrix report is
+the uninterrupted one's): one run of ``validation/run_matrix.py`` is killed while its NeRF
+trains (a fresh cache: every entry left verifies, the partial build is no entry), started
+again and killed after its first finished cell, then started again to the end: it skips the
+saved cells and ends with exactly the metrics (PSNR, SSIM, max-abs error) of an
+uninterrupted run. Both use the NeRF the first restart trained (the cache), so they agree bit
+for bit however many steps the wall-clock budget allowed.
 
 Floors: the uninterrupted run's pooled PSNR (all pixels) per method x geometry x component
 must reach the measured value (`MEASURED`, one run on the 2-core machine,
@@ -29,19 +30,13 @@ import math
 import os
 import re
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from tiny_matrix import CONFIG
+from tiny_matrix import start
 
 from validation.metrics import pooled_psnr
-from validation.store import verify
-
-ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "validation" / "run_matrix.py"
 
 COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 # Pooled PSNR (dB, all pixels) per component, in the order of COMPONENTS, measured on the tiny
@@ -49,7 +44,7 @@ COMPONENTS = ("ambient", "diffuse", "specular", "composite", "shadow")
 _EXACT = (162.13, 150.92, 144.06, 146.1, math.inf)
 _APPROX = (162.13, 27.04, 70.54, 33.46, 15.25)
 _STYLIZED = (24.42, 7.19, 24.83, 8.42, 14.5)
-# NeRF geometry has no floor here: this NeRF trains for 10 s and relights a black image (a
+# NeRF geometry has no floor here: this NeRF trains for 4 s and relights a black image (a
 # floor from that run could not fail); the NeRF path's floors need a NeRF that trains.
 MEASURED: dict[tuple[str, str, str], float] = {
     (m, g, c): v
@@ -70,36 +65,6 @@ def floor(method: str, geometry: str, component: str) -> float:
     return min(measured, CAP) - MARGIN.get(f"{method}/{geometry}", DEFAULT_MARGIN)
 
 
-# -- running the command ----------------------------------------------------------------------
-def _start(cfg: Path, out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, str(SCRIPT), "--config", str(cfg), "--out",
-                             str(out), "--no-progress", *extra], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _finish(cfg: Path, out: Path) -> None:
-    p = _start(cfg, out)
-    _, err = p.communicate(timeout=600)
-    assert p.returncode == 0, err[-2000:]
-
-
-def _kill_when(p: subprocess.Popen, ready, timeout: float = 300.0) -> bool | str:
-    """SIGKILL ``p`` as soon as ``ready()``: True; if it ended first, what it said."""
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if p.poll() is not None:
-            _, err = p.communicate()
-            return f"exit {p.returncode}: {err.strip()[-600:]}"
-        if ready():
-            os.kill(p.pid, signal.SIGKILL)
-            p.communicate()
-            return True
-        time.sleep(0.02)
-    os.kill(p.pid, signal.SIGKILL)
-    p.communicate()
-    raise AssertionError("the run never reached the point to kill it at")
-
-
 def _rows(out: Path) -> list[dict[str, str]]:
     with open(out / "metrics.csv") as f:
         return list(csv.DictReader(f))
@@ -111,39 +76,11 @@ def _metrics(out: Path) -> list[tuple]:
                   for r in _rows(out))
 
 
-def _bad_entries(cache: Path) -> list[Path]:
-    return [e for kind in cache.iterdir() for e in kind.iterdir()
-            if not e.name.startswith(".") and not verify(e)]
-
-
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """The killed-and-restarted run and the uninterrupted one, with what was seen between."""
-    tmp = tmp_path_factory.mktemp("tiny")
-    cache = tmp / "cache"
-    cfg = tmp / "m.toml"
-    cfg.write_text(CONFIG.format(cache=cache))
-    out_k, out_u = tmp / "killed", tmp / "uninterrupted"
-    seen: dict[str, object] = {"cfg": cfg}
-
-    p = _start(cfg, out_k)  # 1. killed while the NeRF trains
-    seen["killed_in_training"] = _kill_when(p, lambda: any((cache / "nerf").glob(".*.partial")))
-    seen["bad_after_training_kill"] = _bad_entries(cache)
-    seen["nerf_entries_after_training_kill"] = [
-        e for e in (cache / "nerf").iterdir() if not e.name.startswith(".")]
-
-    p = _start(cfg, out_k)  # 2. restarted, killed after its first finished cell
-    seen["killed_after_cell"] = _kill_when(
-        p, lambda: len(list((out_k / "cells").glob("*.json"))) >= 1)
-    seen["cells_saved"] = len(list((out_k / "cells").glob("*.json")))
-    seen["csv_after_kill"] = (out_k / "metrics.csv").exists()
-    seen["bad_after_cell_kill"] = _bad_entries(cache)
-    seen["partials_left"] = list((cache / "nerf").glob(".*.partial"))
-
-    _finish(cfg, out_k)  # 3. restarted to the end
-    _finish(cfg, out_u)
-    seen["bad_at_end"] = _bad_entries(cache)
-    return out_k, out_u, seen
+def runs(tiny_runs):
+    """The killed-and-restarted run's folder, the uninterrupted one's, and what was seen
+    between (tests/tiny_matrix.py, run once per test run)."""
+    return Path(tiny_runs["killed"]), Path(tiny_runs["uninterrupted"]), tiny_runs
 
 
 # -- SIGKILL ------------------------------------------------------------------------------------
@@ -217,7 +154,7 @@ def test_killed_dask_worker_loses_nothing(runs, tmp_path):
     cell again elsewhere and the run ends with the serial run's metrics."""
     _, out_u, seen = runs
     out = tmp_path / "dask"
-    p = _start(seen["cfg"], out, "--workers", "2")
+    p = start(Path(seen["cfg"]), out, "--workers", "2")
     killed: list[int] = []
 
     def first_cell_then_kill() -> bool:
