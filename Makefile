@@ -33,17 +33,19 @@ screenshot: $(DEV_STAMP)
 	$(PY) scripts/screenshot.py --html out/quick/report.html --out docs/report.png
 
 # The tests on TEST_WORKERS processes (pytest-xdist), whole files to one process so a module's
-# fixture (a trained NeRF) is built once; 1 runs them in this process.
+# fixture (a trained NeRF) is built once, handed out in tests/conftest.py's order (the longest
+# first); 1 runs them in this process.
 TEST_WORKERS ?= 2
+XDIST = $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
 test: $(DEV_STAMP)
 	$(PY) -m ruff check .
-	$(PY) -m pytest -q $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+	$(PY) -m pytest -q $(XDIST)
 
 # The fast tests (`-m "not slow"`: no NeRF training, no Mitsuba render above 64 px, no
 # pipeline run, no browser) for the edit-and-test loop: under a minute with numba's kernels
 # cached (a kernel whose sources changed compiles once, then is cached again).
 check: $(DEV_STAMP)
-	$(PY) -m pytest -q -m "not slow" $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile) --durations=10
+	$(PY) -m pytest -q -m "not slow" $(XDIST) --durations=10
 
 lint: $(DEV_STAMP)
 	$(PY) -m ruff check .

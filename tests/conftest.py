@@ -42,7 +42,27 @@ SLOW_FIXTURES = {"browser", "matrix_report", "score_report", "benchmark_report",
 SLOW_TESTS = {"tests/test_relight_cache.py::test_every_method_kernel_loads_from_the_cache"}
 
 
+# The files xdist hands out first (`make test` keeps this order: --no-loadscope-reorder), the
+# longest first so that the two workers finish together (longest processing time first); every
+# other file follows in collection order. Seconds each in a clean-clone `make test` (cold
+# caches): 62, 55, 44, 42, 30, 26, 25, 25, 24, 24, 21, 20. tests/test_validation_thresholds.py
+# comes late: it shares the runs test_browser.py makes (`tiny_runs`), so it finds them made.
+FIRST = ("test_relight_fit.py", "test_browser.py", "test_nerf_shadow_front.py",
+         "test_relight_shapes.py", "test_relight_closed_form.py", "test_validation_pipeline.py",
+         "test_relight_priors.py", "test_relight_cache.py", "test_sources.py",
+         "test_validation_units.py", "test_relight_cli.py", "test_sweeps_degenerate.py")
+LAST = ("test_validation_thresholds.py",)
+
+
+def _rank(item) -> int:
+    name = item.path.name
+    if name in FIRST:
+        return FIRST.index(name)
+    return len(FIRST) + 1 if name in LAST else len(FIRST)
+
+
 def pytest_collection_modifyitems(config, items):
+    items.sort(key=_rank)  # stable: a file's tests keep their order
     for item in items:
         if (SLOW_FIXTURES & set(getattr(item, "fixturenames", ()))
                 or item.nodeid.split("[")[0] in SLOW_TESTS):

@@ -92,17 +92,28 @@ def main(argv=None) -> int:
 
 
 def _reach(address: str) -> None:
-    """Refuse an unreachable ``--scheduler`` before anything is written."""
+    """Refuse an unreachable ``--scheduler`` before anything is written: at once where
+    nothing listens at a ``tcp://host:port`` address (Dask's client would retry for its
+    whole timeout), else after the client's 10 s."""
+    import socket
+    from urllib.parse import urlsplit
+
     from core.cli import UserError
 
+    def refuse(e: BaseException) -> UserError:
+        return UserError(f"--scheduler: cannot reach a Dask scheduler at {address!r} "
+                         f"({type(e).__name__})")
+
     try:
+        url = urlsplit(address)
+        if url.scheme == "tcp" and url.hostname and url.port:
+            socket.create_connection((url.hostname, url.port), timeout=10).close()
         from distributed import Client
 
         with Client(address, timeout="10s"):
             pass
     except (OSError, ValueError, TypeError) as e:
-        raise UserError(f"--scheduler: cannot reach a Dask scheduler at {address!r} "
-                        f"({type(e).__name__})") from None
+        raise refuse(e) from None
 
 
 def entry(argv=None) -> int:
