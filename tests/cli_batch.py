@@ -2,18 +2,18 @@
 
     python tests/cli_batch.py JOBS.json RESULTS.json
 
-``JOBS.json`` is a list of ``{"module": M, "args": [...]}``; ``RESULTS.json`` gets, for each
-job in order, ``{"returncode": N, "stdout": S, "stderr": S}``. Each job runs with
-`runpy.run_module` (``__main__`` of the module, ``sys.argv`` as the interpreter sets it), with
-file descriptors 1 and 2 redirected to files, so everything the command and the libraries it
-loads print is caught as a subprocess would catch it. ``SystemExit`` gives the exit code as
-the interpreter would (``None`` 0, a message 1 after printing it), and any other exception a
-traceback on stderr and 1.
+`run_batch` does so from a test. ``JOBS.json`` is a list of ``{"module": M, "args": [...]}``;
+``RESULTS.json`` gets, for each job in order, ``{"returncode": N, "stdout": S, "stderr": S}``.
+Each job runs with `runpy.run_module` (``__main__`` of the module, ``sys.argv`` as the
+interpreter sets it), with file descriptors 1 and 2 redirected to files, so everything the
+command and the libraries it loads print is caught as a subprocess would catch it.
+``SystemExit`` gives the exit code as the interpreter would (``None`` 0, a message 1 after
+printing it), and any other exception a traceback on stderr and 1.
 
-Why: tests/test_bad_input.py runs about sixty refusals of the commands; as one process each,
-every refusal paid an interpreter start and the imports of torch, Mitsuba and numba (about
-1 s each). The commands' module entry and their file entry are compared in real processes by
-tests/test_entry_points.py.
+Why: tests/test_bad_input.py and tests/test_relight_cli.py run about seventy refusals of the
+commands; as one process each, every refusal paid an interpreter start and the imports of
+torch, Mitsuba and numba (about 1 s each). The commands' module entry and their file entry are
+compared in real processes by tests/test_entry_points.py.
 """
 
 from __future__ import annotations
@@ -66,6 +66,23 @@ def run_one(module: str, args: list[str]) -> dict:
         err.seek(0)
         return {"returncode": code, "stdout": out.read().decode(errors="replace"),
                 "stderr": err.read().decode(errors="replace")}
+
+
+def run_batch(jobs: list[dict], folder) -> list[dict]:
+    """``jobs`` (``{"module": M, "args": [...]}``) run by this file in one new process from the
+    repository root; their results in order (files ``jobs.json``, ``results.json`` in
+    ``folder``)."""
+    import subprocess
+    from pathlib import Path
+
+    folder = Path(folder)
+    root = Path(__file__).resolve().parent.parent
+    (folder / "jobs.json").write_text(json.dumps(jobs))
+    r = subprocess.run([sys.executable, __file__, str(folder / "jobs.json"),
+                        str(folder / "results.json")], cwd=root, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads((folder / "results.json").read_text())
 
 
 def main(argv: list[str]) -> int:

@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_batch import run_batch
 
 from core.cameras import CameraError, load_cameras
 from core.scene import SceneError, load_scene
@@ -253,13 +254,7 @@ def refusals(tmp_path_factory):
         cmd, out = build(tmp)
         jobs.append({"module": cmd[0], "args": cmd[1:]})
         where[key] = (tmp, set(tmp.iterdir()), out)
-    batch = tmp_path_factory.mktemp("batch")
-    (batch / "jobs.json").write_text(json.dumps(jobs))
-    r = subprocess.run([sys.executable, str(ROOT / "tests" / "cli_batch.py"),
-                        str(batch / "jobs.json"), str(batch / "results.json")], cwd=ROOT,
-                       capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr[-2000:]
-    results = json.loads((batch / "results.json").read_text())
+    results = run_batch(jobs, tmp_path_factory.mktemp("batch"))
     return {key: (res, *where[key]) for key, res in zip(CASES, results, strict=True)}
 
 

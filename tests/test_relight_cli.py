@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_batch import run_batch
 
 import relight
 from core.cameras import Camera, look_at, write_cameras
@@ -20,7 +21,8 @@ from core.imageio import read_exr, write_exr
 from core.scene import Scene
 from reference import closed_form as cf
 
-# every test runs `python -m relight` in a subprocess (1-12 s each): `make test`, not `make check`
+# every test runs `python -m relight` in a subprocess (the refusals all in one, tests/cli_batch.py):
+# `make test`, not `make check`
 pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "scenes" / "default.toml"
@@ -85,21 +87,12 @@ def test_cli_warns_outside_the_domain(cams):
     assert "warning: approx: light not distant" in r.stderr
 
 
-@pytest.mark.parametrize(("geometry", "message"), [
-    ("oracle:", "geometry: bad spec 'oracle:'; expected one of analytic, oracle:DIR, nerf:CKPT"),
-    ("nerf:/no/such.ckpt", "geometry: NeRF checkpoint not found: /no/such.ckpt"),
-    ("mesh", "geometry: bad spec 'mesh'; expected one of analytic, oracle:DIR, nerf:CKPT"),
-])
-def test_cli_bad_geometry(cams, geometry, message):
-    tmp, _ = cams
-    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--method", "exact",
-            "--geometry", geometry, "--out", str(tmp / "bad"))
-    assert r.returncode == 2
-    assert r.stderr.strip() == f"python -m relight: error: {message}"
-    assert not (tmp / "bad").exists()
-
-
-@pytest.mark.parametrize(("args", "message"), [
+BAD_GEOMETRY = {
+    "oracle:": "geometry: bad spec 'oracle:'; expected one of analytic, oracle:DIR, nerf:CKPT",
+    "nerf:/no/such.ckpt": "geometry: NeRF checkpoint not found: /no/such.ckpt",
+    "mesh": "geometry: bad spec 'mesh'; expected one of analytic, oracle:DIR, nerf:CKPT",
+}
+BAD_PRIOR = [
     (["--geometry", "analytic", "--prior", "centre"],
      "prior: --prior centre applies to geometry from depth"),
     (["--geometry", "analytic", "--prior", "none"],
@@ -112,20 +105,46 @@ def test_cli_bad_geometry(cams, geometry, message):
     (["--geometry", "oracle:{oracle}", "--prior", "centre", "--capture", "{scene}"],
      "capture: --capture refines a NeRF's own normals; it needs --prior none and --geometry "
      "nerf:CKPT"),
-])
-def test_cli_bad_prior(cams, args, message):
-    """Each exits 2 with one line naming the field, and writes nothing."""
+]
+
+
+@pytest.fixture(scope="module")
+def refusals(cams, tmp_path_factory):
+    """Every bad geometry and prior of the tests below, ``python -m relight`` on each in one
+    process (tests/cli_batch.py): key -> (result, the ``--out`` it named)."""
     tmp, _ = cams
     (tmp / "oracle_any").mkdir(exist_ok=True)
-    args = [a.format(oracle=tmp / "oracle_any", scene=SCENE) for a in args]
-    if "--method" not in args:
-        args += ["--method", "exact"]
-    r = cli("--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--out",
-            str(tmp / "bad_prior"), *args)
-    assert r.returncode == 2, r.stderr
-    assert len(r.stderr.splitlines()) == 1
-    assert r.stderr.startswith(f"python -m relight: error: {message}"), r.stderr
-    assert not (tmp / "bad_prior").exists() and not list(tmp.glob(".bad_prior*"))
+    jobs = {}
+    for i, geometry in enumerate(BAD_GEOMETRY):
+        jobs[f"geometry/{geometry}"] = (["--method", "exact", "--geometry", geometry],
+                                        tmp / f"bad{i}")
+    for i, (args, _) in enumerate(BAD_PRIOR):
+        args = [a.format(oracle=tmp / "oracle_any", scene=SCENE) for a in args]
+        if "--method" not in args:
+            args += ["--method", "exact"]
+        jobs[f"prior/{i}"] = (args, tmp / f"bad_prior{i}")
+    results = run_batch([{"module": "relight", "args": [
+        "--scene", str(SCENE), "--cameras", str(tmp / "cams.json"), "--out", str(out), *args]}
+        for args, out in jobs.values()], tmp_path_factory.mktemp("batch"))
+    return {key: (r, out) for (key, (_, out)), r in zip(jobs.items(), results, strict=True)}
+
+
+@pytest.mark.parametrize("geometry", list(BAD_GEOMETRY))
+def test_cli_bad_geometry(refusals, geometry):
+    r, out = refusals[f"geometry/{geometry}"]
+    assert r["returncode"] == 2
+    assert r["stderr"].strip() == f"python -m relight: error: {BAD_GEOMETRY[geometry]}"
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("case", range(len(BAD_PRIOR)))
+def test_cli_bad_prior(refusals, case):
+    """Each exits 2 with one line naming the field, and writes nothing."""
+    r, out = refusals[f"prior/{case}"]
+    assert r["returncode"] == 2, r["stderr"]
+    assert len(r["stderr"].splitlines()) == 1
+    assert r["stderr"].startswith(f"python -m relight: error: {BAD_PRIOR[case][1]}"), r["stderr"]
+    assert not out.exists() and not list(out.parent.glob(f".{out.name}*"))
 
 
 def test_cli_prior_centre_from_oracle_depth(cams):
