@@ -2,9 +2,12 @@
 
 For the library loaders (`core.scene.load_scene`, `core.cameras.load_cameras`) the message
 is pinned with ``pytest.raises(match=...)``; for every command (``python -m reference
-render``, ``python -m relight``, ``python -m nerf``, ``validation/run_matrix.py``) the exit code
-is 2, stderr is one line holding the same message, there is no traceback, and nothing is
-written to ``--out`` (nor any staging folder beside it).
+render``, ``python -m relight``, ``python -m nerf``, ``python -m validation.run_matrix``) the
+exit code is 2, stderr is one line holding the same message, there is no traceback, and
+nothing is written to ``--out`` (nor any staging folder beside it). The commands' refusals all
+run in one process (`refusals`, tests/cli_batch.py: each as ``python -m`` runs it; its twin
+`test_batch_sees_what_a_process_sees` holds it to real processes); ``validation/run_matrix.py``
+as a file is refused in a process of its own.
 """
 
 from __future__ import annotations
