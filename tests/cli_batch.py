@@ -68,10 +68,10 @@ def run_one(module: str, args: list[str]) -> dict:
                 "stderr": err.read().decode(errors="replace")}
 
 
-def run_batch(jobs: list[dict], folder) -> list[dict]:
+def run_batch(jobs: list[dict], folder, env: dict | None = None) -> list[dict]:
     """``jobs`` (``{"module": M, "args": [...]}``) run by this file in one new process from the
-    repository root; their results in order (files ``jobs.json``, ``results.json`` in
-    ``folder``)."""
+    repository root (``env``: its environment, default this one's); their results in order
+    (files ``jobs.json``, ``results.json`` in ``folder``)."""
     import subprocess
     from pathlib import Path
 
@@ -79,8 +79,8 @@ def run_batch(jobs: list[dict], folder) -> list[dict]:
     root = Path(__file__).resolve().parent.parent
     (folder / "jobs.json").write_text(json.dumps(jobs))
     r = subprocess.run([sys.executable, __file__, str(folder / "jobs.json"),
-                        str(folder / "results.json")], cwd=root, capture_output=True,
-                       text=True, timeout=600)
+                        str(folder / "results.json")], cwd=root, env=env,
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     return json.loads((folder / "results.json").read_text())
 

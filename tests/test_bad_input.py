@@ -339,12 +339,7 @@ def test_batch_sees_what_a_process_sees(tmp_path):
     (tmp_path / "twin_cmd.py").write_text(TWIN)
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     cases = ["code", "message", "raise"]
-    (tmp_path / "jobs.json").write_text(json.dumps(
-        [{"module": "twin_cmd", "args": [c]} for c in cases]))
-    subprocess.run([sys.executable, str(ROOT / "tests" / "cli_batch.py"),
-                    str(tmp_path / "jobs.json"), str(tmp_path / "res.json")], cwd=ROOT,
-                   env=env, check=True, timeout=120)
-    batch = json.loads((tmp_path / "res.json").read_text())
+    batch = run_batch([{"module": "twin_cmd", "args": [c]} for c in cases], tmp_path, env)
     for case, got in zip(cases, batch, strict=True):
         r = subprocess.run([sys.executable, "-m", "twin_cmd", case], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=120)

@@ -100,10 +100,6 @@ def _reach(address: str) -> None:
 
     from core.cli import UserError
 
-    def refuse(e: BaseException) -> UserError:
-        return UserError(f"--scheduler: cannot reach a Dask scheduler at {address!r} "
-                         f"({type(e).__name__})")
-
     try:
         url = urlsplit(address)
         if url.scheme == "tcp" and url.hostname and url.port:
@@ -113,7 +109,8 @@ def _reach(address: str) -> None:
         with Client(address, timeout="10s"):
             pass
     except (OSError, ValueError, TypeError) as e:
-        raise refuse(e) from None
+        raise UserError(f"--scheduler: cannot reach a Dask scheduler at {address!r} "
+                        f"({type(e).__name__})") from None
 
 
 def entry(argv=None) -> int:
