@@ -13,7 +13,9 @@ cell it is a corner of).
 
 `surface_front` moves points from a ray's surface depth back along that ray (towards the
 camera) to the front of the density's skin, where shadow rays are to start (see its
-docstring).
+docstring). How far that front lies before each point depends on no light:
+`front_offsets` finds it once per view, and `surface_front(..., offsets=)` applies it for
+each light.
 
 `transmittance` is exp(-integral of sigma) along the segment from each point, pushed off its
 surface by ``offset`` (along the shadow ray by default, or along the normal), to the light,
@@ -335,6 +337,26 @@ def _front(sigma, logs, log_interp, pts, dirs, lo, voxel, level, back, n_steps,
     return out
 
 
+@njit(nogil=True, cache=True, error_model="numpy")
+def _to_front(pts, dirs, move, nrm, has_nrm, light, out):  # pragma: no cover - compiled
+    """out[i] = float32(pts[i] - m unit(dirs[i])), m = move[i], or 0 where ``has_nrm`` and
+    nrm[i] does not face the light: `surface_front`'s arithmetic in IEEE order (no
+    fastmath), the same bits as numpy's."""
+    for p in range(pts.shape[0]):
+        m = move[p]
+        if has_nrm:
+            cos = (nrm[p, 0] * (light[0] - pts[p, 0]) + nrm[p, 1] * (light[1] - pts[p, 1])
+                   + nrm[p, 2] * (light[2] - pts[p, 2]))
+            if not cos > 0.0:
+                m = 0.0
+        dl = math.sqrt(dirs[p, 0] * dirs[p, 0] + dirs[p, 1] * dirs[p, 1]
+                       + dirs[p, 2] * dirs[p, 2])
+        dl = max(dl, 1e-300)
+        for a in range(3):
+            out[p, a] = np.float32(pts[p, a] - m * (dirs[p, a] / dl))
+    return out
+
+
 _PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
@@ -434,8 +456,47 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
     return out.reshape(lead)
 
 
+def front_offsets(grid: DensityGrid, points, dirs, *, level: float = FRONT_LOG_TAU,
+                  back: float = FRONT_BACK_VOXELS) -> np.ndarray:
+    """How far before each point, along its camera ray, the density's skin begins: (...)
+    float64 world distances, in [0, ``back`` voxels]; `surface_front` moves a point by it.
+
+    ``points`` (..., 3), ``dirs`` (..., 3), ``level`` and ``back`` as in `surface_front`.
+    It depends on no light, so a relight computes it once per view and hands it to
+    `surface_front` (``offsets=``) for every light (`relight.geometry.Nerf.visibility`).
+    """
+    pts, dr, lead = _points_dirs(grid, points, dirs)
+    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not math.isfinite(
+            level):
+        raise ValueError(f"level: expected a finite number, got {level!r}")
+    bk = _positive("back", back, FRONT_BACK_VOXELS)
+    _, logs = _prepared(grid)
+    move = np.zeros(pts.shape[0], dtype=np.float64)
+    if pts.shape[0] and bk > 0:
+        over_rows(_front, pts.shape[0],
+                  (grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel,
+                   float(level), bk, FRONT_STEPS, move), (0, 0, 0, 1, 1, *(0,) * 5, 1),
+                  bands=_TASKS)
+    return move.reshape(lead)
+
+
+def _points_dirs(grid, points, dirs) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """``points`` and ``dirs`` as C-contiguous float64 (n, 3) and their leading shape, after
+    checking both (ValueError naming the argument)."""
+    pts, lead = _grid_points(grid, points)
+    dr = np.asarray(dirs)
+    if dr.shape != pts.shape or not np.issubdtype(dr.dtype, np.number):
+        raise ValueError(f"dirs: expected shape {pts.shape} like points, got {dr.shape}")
+    pts = np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float64)
+    dr = np.ascontiguousarray(dr.reshape(-1, 3), dtype=np.float64)
+    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(dr))):
+        raise ValueError("points, dirs: expected finite values")
+    return pts, dr, lead
+
+
 def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
-                  level: float = FRONT_LOG_TAU, back: float = FRONT_BACK_VOXELS) -> np.ndarray:
+                  level: float = FRONT_LOG_TAU, back: float = FRONT_BACK_VOXELS,
+                  offsets=None) -> np.ndarray:
     """Each point moved back along its camera ray (towards the camera) to the front of the
     density's skin, where shadow rays from a ray's surface point are to start: (..., 3) float32.
 
@@ -446,7 +507,9 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     - ``normals`` (..., 3) and ``light`` (3,), both or neither: only points whose normal faces
       the light (n . (light - p) > 0) move; the others keep their place;
     - ``level``: log of the optical depth per voxel (sigma x voxel) that marks the front;
-    - ``back``: how far before the point (towards the camera) the search starts, in voxels.
+    - ``back``: how far before the point (towards the camera) the search starts, in voxels;
+    - ``offsets``: (...) `front_offsets` of these points and dirs at this ``level`` and
+      ``back``, computed before (once per view: it depends on no light); None computes it.
 
     The front is the first point, from ``back`` voxels in front of the point (towards the
     camera) up to the point in ``FRONT_STEPS`` steps, at which log(sigma x voxel) reaches
@@ -473,31 +536,27 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     such points lit from the depth point, 713 from the front), so with ``normals`` and
     ``light`` those points stay where they are.
     """
-    pts, lead = _grid_points(grid, points)
-    dr = np.asarray(dirs)
-    if dr.shape != pts.shape or not np.issubdtype(dr.dtype, np.number):
-        raise ValueError(f"dirs: expected shape {pts.shape} like points, got {dr.shape}")
-    pts = np.ascontiguousarray(pts.reshape(-1, 3), dtype=np.float64)
-    dr = np.ascontiguousarray(dr.reshape(-1, 3), dtype=np.float64)
-    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(dr))):
-        raise ValueError("points, dirs: expected finite values")
-    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not math.isfinite(
-            level):
-        raise ValueError(f"level: expected a finite number, got {level!r}")
-    bk = _positive("back", back, FRONT_BACK_VOXELS)
+    pts, dr, lead = _points_dirs(grid, points, dirs)
+    if offsets is None:
+        move = front_offsets(grid, pts, dr, level=level, back=back).reshape(-1)
+    else:
+        move = np.asarray(offsets, dtype=np.float64)
+        if move.shape != lead:
+            raise ValueError(f"offsets: expected shape {lead} like the points, got "
+                             f"{move.shape}")
+        move = move.reshape(-1)
     if (normals is None) != (light is None):
         raise ValueError("normals, light: expected both or neither")
-    if normals is not None:
-        nrm = _normals(normals, lead).reshape(-1, 3).astype(np.float64)
+    if normals is None:
+        nrm, lt = np.zeros((1, 3), dtype=np.float32), np.zeros(3)
+    else:
+        nrm = _normals(normals, lead).reshape(-1, 3)
+        if nrm.dtype not in (np.float32, np.float64):
+            nrm = nrm.astype(np.float64)
+        nrm = np.ascontiguousarray(nrm)
         lt = _light(light)
-    _, logs = _prepared(grid)
-    move = np.zeros(pts.shape[0], dtype=np.float64)
-    if pts.shape[0] and bk > 0:
-        over_rows(_front, pts.shape[0],
-                  (grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel,
-                   float(level), bk, FRONT_STEPS, move), (0, 0, 0, 1, 1, *(0,) * 5, 1),
-                  bands=_TASKS)
-    if normals is not None:
-        move = np.where(np.einsum("ni,ni->n", nrm, lt - pts) > 0.0, move, 0.0)
-    unit = dr / np.maximum(np.linalg.norm(dr, axis=-1, keepdims=True), 1e-300)
-    return (pts - move[:, None] * unit).astype(np.float32).reshape(lead + (3,))
+    out = np.empty(pts.shape, dtype=np.float32)
+    if pts.shape[0]:
+        over_rows(_to_front, pts.shape[0], (pts, dr, move, nrm, normals is not None, lt, out),
+                  (1, 1, 1, int(normals is not None), 0, 0, 1), bands=_TASKS)
+    return out.reshape(lead + (3,))

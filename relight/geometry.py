@@ -110,6 +110,7 @@ class Nerf:
     spec: str = ""
     _model: Any = field(default=None, repr=False)
     _grid: Any = field(default=None, repr=False)
+    _starts: tuple = field(default=(), repr=False)  # (key, the view's shadow-ray starts)
 
     def model(self):
         import nerf
@@ -194,22 +195,41 @@ class Nerf:
         along its camera ray to the front of the density's skin
         (`nerf.visibility.surface_front`: the depth lies behind the surface the images show,
         which moves shadow edges), then pushed off along the shadow ray; 1 where nothing was
-        hit."""
+        hit. What no light changes (the points, their rays, how far each skin's front lies
+        before them) is kept for the last view and serves each further light of it."""
         import nerf.visibility
 
-        o, d = camera.rays(k)
-        depth = maps["depth"]
-        hit = depth > 0.0
+        hit, pts, dirs, nrm, offsets = self._view_starts(camera, k, maps)
         grid = self.grid()
         light = np.asarray(light_position, np.float64)
-        normals = maps.get("normal")
-        nrm = None if normals is None else normals[hit]
-        pts = nerf.visibility.surface_front(grid, o[hit] + depth[hit][:, None] * d[hit],
-                                            d[hit], normals=nrm,
-                                            light=None if nrm is None else light)
-        vis = np.ones(depth.shape, np.float32)
-        vis[hit] = nerf.visibility.transmittance(grid, pts, light, normals=nrm)
+        front = nerf.visibility.surface_front(grid, pts, dirs, normals=nrm,
+                                              light=None if nrm is None else light,
+                                              offsets=offsets)
+        vis = np.ones(hit.shape, np.float32)
+        vis[hit] = nerf.visibility.transmittance(grid, front, light, normals=nrm)
         return vis
+
+    def _view_starts(self, camera: Camera, k: int, maps: dict) -> tuple:
+        """(hit (h*k, w*k) bool, depth points (n, 3) float64, their rays' directions (n, 3),
+        normals (n, 3) or None, `nerf.visibility.front_offsets` (n,)) of ``maps``' view: the
+        light-free part of `visibility`, computed once while the same view's maps (the same
+        depth and normal arrays) come back."""
+        import nerf.visibility
+
+        depth, normals = maps["depth"], maps.get("normal")
+        key = (camera.c2w.tobytes(), camera.w, camera.h, camera.camera_angle_x, int(k))
+        if self._starts and self._starts[0] == key and self._starts[1] is depth and \
+                self._starts[2] is normals:
+            return self._starts[3]
+        self._starts = ()  # the last view's arrays go before this one's are made
+        o, d = camera.rays(k)
+        hit = depth > 0.0
+        dirs = d[hit]
+        pts = o[hit] + depth[hit][:, None] * dirs
+        nrm = None if normals is None else normals[hit]
+        got = (hit, pts, dirs, nrm, nerf.visibility.front_offsets(self.grid(), pts, dirs))
+        self._starts = (key, depth, normals, got)
+        return got
 
 
 def _check_capture(prior: str, capture) -> None:

@@ -62,14 +62,20 @@ def fake_nerf(monkeypatch, tmp_path):
         calls.append(("transmittance", grid, points.shape, normals is not None))
         return closed_form_transmittance(points, light, normals)
 
-    def surface_front(grid, points, dirs, *, normals=None, light=None):
+    def front_offsets(grid, points, dirs):
         # the stand-in's depth is the exact surface: its front is the point itself
-        calls.append(("front", grid, points.shape, normals is not None and light is not None))
+        calls.append(("offsets", grid, points.shape))
+        return np.zeros(points.shape[:-1])
+
+    def surface_front(grid, points, dirs, *, normals=None, light=None, offsets=None):
+        calls.append(("front", grid, points.shape, normals is not None and light is not None,
+                      offsets is not None))
         return np.asarray(points, np.float32)
 
     nerf = types.ModuleType("nerf")
     vis = types.ModuleType("nerf.visibility")
     vis.transmittance = transmittance
+    vis.front_offsets = front_offsets
     vis.surface_front = surface_front
     nerf.visibility = vis
     nerf.load_checkpoint = lambda path: calls.append(("load",)) or Model()

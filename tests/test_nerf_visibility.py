@@ -19,9 +19,11 @@ from nerf.config import NerfConfig
 from nerf.field import MAX_LOG, RadianceField
 from nerf.render import RENDER_OCC_BLOCK, RENDER_OCC_THRESHOLD
 from nerf.visibility import (
+    FRONT_BACK_VOXELS,
     FRONT_LOG_TAU,
     DensityGrid,
     density_grid,
+    front_offsets,
     surface_front,
     transmittance,
 )
@@ -358,7 +360,30 @@ def test_surface_front_shapes_and_bad_input():
     for kw, name in ((dict(dirs=d[:1]), "dirs"), (dict(level=float("nan")), "level"),
                      (dict(back=-1.0), "back"), (dict(normals=d), "normals, light"),
                      (dict(normals=d[:1], light=[0, 0, 5]), "normals"),
-                     (dict(normals=d, light=[0, 0]), "light")):
+                     (dict(normals=d, light=[0, 0]), "light"),
+                     (dict(offsets=np.zeros(10)), "offsets")):
         args = {"dirs": d, **kw}
         with pytest.raises(ValueError, match=name):
             surface_front(grid, pts, **args)
+
+
+def test_front_offsets_found_once_serve_every_light():
+    """`front_offsets` is the light-free part of `surface_front`: handed back (one view, many
+    lights), the same bits as computing it anew; wrong offsets move the points."""
+    grid = ramp_grid()
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(0.1, 0.2, 50), rng.uniform(0.1, 0.2, 50),
+                           rng.uniform(0.9, 1.1, 50)])
+    d = rng.normal(size=(50, 3)) * [0.2, 0.2, 1.0] + [0.0, 0.0, 1.0]
+    nrm = rng.normal(size=(50, 3))
+    off = front_offsets(grid, pts, d)
+    assert off.shape == (50,) and off.dtype == np.float64
+    assert 0.0 <= off.min() and off.max() <= FRONT_BACK_VOXELS * grid.voxel + 1e-12
+    assert off.max() > 0.0
+    for light in ([0.15, 0.15, 5.0], [3.0, -2.0, 0.5]):
+        assert np.array_equal(surface_front(grid, pts, d, normals=nrm, light=light, offsets=off),
+                              surface_front(grid, pts, d, normals=nrm, light=light))
+    assert np.array_equal(surface_front(grid, pts, d, offsets=off), surface_front(grid, pts, d))
+    # twin: offsets of other points move these by other amounts
+    assert not np.allclose(surface_front(grid, pts, d, offsets=off[::-1]),
+                           surface_front(grid, pts, d))

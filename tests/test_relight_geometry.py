@@ -44,7 +44,9 @@ def test_nerf_source_prior_none(fake_nerf):
     n_hit = int((maps["depth"] > 0).sum())
     assert calls.count(("grid",)) == 1  # the density grid is built once
     assert ("transmittance", "grid", (n_hit, 3), True) in calls
-    assert ("front", "grid", (n_hit, 3), True) in calls  # from the skin's front, lit points
+    # from the skin's front, lit points; its offsets found once for the view's two lights
+    assert calls.count(("front", "grid", (n_hit, 3), True, True)) == 2
+    assert calls.count(("offsets", "grid", (n_hit, 3))) == 1
     assert 0 < vis.mean() < 1 and not np.array_equal(vis, vis2)
     o, d = CAM.rays(2, dtype=np.float32)
     got = relight.relight(SCENE, o, d, prior="none", supersample=2, visibility=vis, **maps)
