@@ -49,6 +49,7 @@ FRONT_BACK_VOXELS = 1.0  # `surface_front` searches this far before the depth, i
 FRONT_STEPS = 16         # ... in this many steps
 COS_MIN = 0.25       # push "ray": the shadow ray's start is offset / max(n.l, COS_MIN) out
 _LOG_FLOOR = -1e30   # log sigma of a zero point (exp of any positive share of it is 0)
+_INNER = 1e-6        # a sample this far inside a cell gives each corner a weight >= 1e-18
 _TASKS = 64          # bands of points taken in turn by the threads (`core.threads`: balance)
 # fastmath without nnan / ninf: the kernel uses large finite stand-ins, never inf, but keep
 # the comparisons honest anyway
@@ -144,7 +145,9 @@ def density_grid(field, *, log_interp: bool = True) -> DensityGrid:
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
 def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
     """Block occupancy (uint8, ceil((n - 1) / block) per axis: 1 where a point of the block's
-    closure is > 0) and, with ``log_interp``, log sigma (_LOG_FLOOR at zeros)."""
+    closure is > 0), cell liveness (uint8 (nx - 1, ny - 1, nz - 1): 1 where the density
+    inside the cell can be > 0: with ``log_interp`` every corner > 0, else any corner) and,
+    with ``log_interp``, log sigma (_LOG_FLOOR at zeros)."""
     nx, ny, nz = sigma.shape
     mx = (nx - 2) // block + 1
     my = (ny - 2) // block + 1
@@ -165,6 +168,17 @@ def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
                     if hit:
                         break
                 macro[a, b, c] = hit
+    live = np.zeros((nx - 1, ny - 1, nz - 1), dtype=np.uint8)
+    for i in range(nx - 1):
+        for j in range(ny - 1):
+            for k in range(nz - 1):
+                n_pos = 0
+                for a in range(2):
+                    for b in range(2):
+                        for c in range(2):
+                            if sigma[i + a, j + b, k + c] > 0.0:
+                                n_pos += 1
+                live[i, j, k] = 1 if (n_pos == 8 if log_interp else n_pos > 0) else 0
     if log_interp:
         logs = np.empty_like(sigma)
         for i in range(nx):
@@ -174,7 +188,7 @@ def _prepare(sigma, block, log_interp):  # pragma: no cover - compiled
                     logs[i, j, k] = math.log(v) if v > 0.0 else _LOG_FLOOR
     else:
         logs = np.zeros((1, 1, 1), dtype=sigma.dtype)
-    return macro, logs
+    return macro, live, logs
 
 
 @njit(inline="always", cache=True, fastmath=_FAST, error_model="numpy")
@@ -190,8 +204,8 @@ def _clip(o, d, e, t0, t1):  # pragma: no cover - compiled
 
 
 @njit(nogil=True, cache=True, fastmath=_FAST, error_model="numpy")
-def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_normal, light, lo,
-           voxel, offset, step, out):  # pragma: no cover - compiled
+def _march(sigma, logs, log_interp, macro, live, block, pts, nrm, has_nrm, along_normal, light,
+           lo, voxel, offset, step, out):  # pragma: no cover - compiled
     """out[i] = transmittance from pts[i] (N, 3) to light (3,); see `transmittance`."""
     nx, ny, nz = sigma.shape
     ex, ey, ez = nx - 1.0, ny - 1.0, nz - 1.0     # box of points, voxel units
@@ -271,6 +285,14 @@ def _march(sigma, logs, log_interp, macro, block, pts, nrm, has_nrm, along_norma
             j0 = min(int(y), ny - 2)
             k0 = min(int(z), nz - 2)
             fx, fy, fz = x - i0, y - j0, z - k0
+            if live[i0, j0, k0] == 0 and (not log_interp or (
+                    _INNER < fx < 1.0 - _INNER and _INNER < fy < 1.0 - _INNER
+                    and _INNER < fz < 1.0 - _INNER)):
+                # no density anywhere in the cell (every corner 0; with log_interp a 0
+                # corner of weight > _INNER**3 takes exp below 1e-30): the sample adds
+                # exactly 0, as the interpolation below would
+                t += dt
+                continue
             gx, gy, gz = 1.0 - fx, 1.0 - fy, 1.0 - fz
             g = logs if log_interp else sigma
             v = (gx * (gy * (gz * g[i0, j0, k0] + fz * g[i0, j0, k0 + 1])
@@ -360,8 +382,8 @@ def _to_front(pts, dirs, move, nrm, has_nrm, light, out):  # pragma: no cover - 
 _PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _prepared(grid: DensityGrid) -> tuple[np.ndarray, np.ndarray]:
-    """`_prepare` of ``grid`` (block occupancy, log sigma), computed once per grid: a
+def _prepared(grid: DensityGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_prepare` of ``grid`` (block occupancy, cell liveness, log sigma), once per grid: a
     relight calls `surface_front` and `transmittance` for every light on the same grid."""
     got = _PREPARED.get(grid)
     if got is None:
@@ -445,13 +467,13 @@ def transmittance(grid: DensityGrid, points, light, *, normals=None, offset=None
     stp = _positive("step", step, STEP_VOXELS * grid.voxel)
     if not stp > 0:
         raise ValueError(f"step: expected a finite number > 0, got {step!r}")
-    macro, logs = _prepared(grid)
+    macro, live, logs = _prepared(grid)
     out = np.empty(pts.shape[0], dtype=np.float32)
     if pts.shape[0]:
         over_rows(_march, pts.shape[0],
-                  (grid.sigma, logs, grid.log_interp, macro, MACRO, pts, nrm, has_nrm,
+                  (grid.sigma, logs, grid.log_interp, macro, live, MACRO, pts, nrm, has_nrm,
                    push == "normal", lt, grid.lo, grid.voxel, off, stp, out),
-                  (0, 0, 0, 0, 0, 1, int(has_nrm), *(0,) * 7, 1),
+                  (0, 0, 0, 0, 0, 0, 1, int(has_nrm), *(0,) * 7, 1),
                   bands=_TASKS)
     return out.reshape(lead)
 
@@ -470,7 +492,7 @@ def front_offsets(grid: DensityGrid, points, dirs, *, level: float = FRONT_LOG_T
             level):
         raise ValueError(f"level: expected a finite number, got {level!r}")
     bk = _positive("back", back, FRONT_BACK_VOXELS)
-    _, logs = _prepared(grid)
+    logs = _prepared(grid)[2]
     move = np.zeros(pts.shape[0], dtype=np.float64)
     if pts.shape[0] and bk > 0:
         over_rows(_front, pts.shape[0],
