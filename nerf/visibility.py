@@ -21,7 +21,10 @@ each light.
 surface by ``offset`` (along the shadow ray by default, or along the normal), to the light,
 clipped to the grid's box. One fused numba kernel marches it: midpoint samples ``step`` apart, empty
 ``MACRO`` x ``MACRO`` x ``MACRO``-cell blocks (no non-zero corner) skipped in one jump to
-where the ray leaves them, and the march stops once the transmittance is below ``T_STOP``.
+where the ray leaves them, a sample in a cell without density stepped over without
+interpolating it (the samples after it stay where they were), and the march stops once the
+transmittance is below ``T_STOP`` (docs/decisions.md, "The skin's front is found once per
+view").
 """
 
 from __future__ import annotations
