@@ -3,6 +3,7 @@
     python -m benchmarks.visibility              # both workloads, 1 thread and all threads
     python -m benchmarks.visibility --threads 2  # only 2 threads
     python -m benchmarks.visibility --ckpt M.pt  # also a trained field's own density grid
+    python -m benchmarks.visibility --ckpt M.pt --lights  # one view, the full preset's lights
 
 The grid is an analytic scene on the NeRF's default grid (96 points along the 8.16-wide box,
 voxel 0.0859): a sphere (centre (0, 0, 0.5), radius 0.5) on a plane slab (top z = 0, two voxels
@@ -20,6 +21,13 @@ With ``--ckpt`` (a NeRF of the default scene, whose sphere, plane and light thes
 view's exact points are also marched through the field's own grid (`density_grid`): "wrong"
 then measures the NeRF's shadow geometry, and the numpy integration follows its
 ``log_interp``.
+With ``--lights`` (and ``--ckpt``) it times instead what a matrix view costs: the field's own
+surface at every sub-sample of an 800 x 800, k = 3 view of that camera
+(`relight.geometry.Nerf.render`), then its shadow rays towards each light of
+``validation/presets/full.toml``, once as `relight.geometry.Nerf.visibility` gives them (the
+skin's front found for the first light and kept for the others:
+`nerf.visibility.front_offsets`) and once with the front found anew for each light
+(`surface_front` without ``offsets``), and checks that both give the same bits.
 Times are wall clock on whatever else the machine is doing: the table prints the load.
 """
 
@@ -160,10 +168,61 @@ def timed(grid: DensityGrid, pts, nrm, repeats: int = 5) -> tuple[float, float, 
     return first, float(np.median(warm)), vis
 
 
+def view_lights(ckpt: Path) -> int:
+    """The ``--lights`` table (module docstring)."""
+    import tomllib
+
+    import nerf.visibility as nv
+    from relight.geometry import Nerf
+
+    with open(ROOT / "validation" / "presets" / "full.toml", "rb") as f:
+        lights = [(e["name"], np.array(e["position"], float)) for e in tomllib.load(f)["lights"]]
+    el = math.radians(30.0)
+    eye = 4.03 * np.array([0.6 * math.cos(el), -0.8 * math.cos(el), math.sin(el)])
+    cam, k = Camera(look_at(eye, (0.0, 0.0, 0.3)), 800, 800), 3
+    src = Nerf(ckpt)
+    t0 = time.perf_counter()
+    maps = src.render(cam, k, ("depth", "normal"))
+    render = time.perf_counter() - t0
+    hit = maps["depth"] > 0
+    print(f"{ckpt}: {int(hit.sum())} of {hit.size} sub-samples hit (800 x 800, k = 3; render "
+          f"{render:.2f} s, kernels loaded or compiled first); load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print()
+    print("| light | position | kept front s | front anew s | same bits |")
+    print("|---|---|---|---|---|")
+    src.visibility(cam, k, maps, lights[0][1] + 1.0)  # kernels in, grid built: not timed
+    src._starts = ()  # the view's front found again, in the first timed light
+    grid = src.grid()
+    o, d = cam.rays(k)
+    sums = [0.0, 0.0]
+    for name, pos in lights:
+        t0 = time.perf_counter()
+        kept = src.visibility(cam, k, maps, pos)
+        t1 = time.perf_counter()
+        dh, nrm = d[hit], maps["normal"][hit]
+        front = nv.surface_front(grid, o[hit] + maps["depth"][hit][:, None] * dh, dh,
+                                 normals=nrm, light=pos)
+        anew = np.ones(hit.shape, np.float32)
+        anew[hit] = nv.transmittance(grid, front, pos, normals=nrm)
+        t2 = time.perf_counter()
+        sums[0] += t1 - t0
+        sums[1] += t2 - t1
+        print(f"| {name} | {tuple(float(x) for x in pos)} | {t1 - t0:.2f} | {t2 - t1:.2f} | "
+              f"{'yes' if np.array_equal(kept, anew) else 'NO'} |")
+    print(f"| all {len(lights)} | | {sums[0]:.2f} | {sums[1]:.2f} | |")
+    print()
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=0, help="numba threads (default: 1, then all)")
     ap.add_argument("--ckpt", type=Path, help="also time a trained field's own density grid")
+    ap.add_argument("--lights", action="store_true",
+                    help="with --ckpt: one 800 x 800, k = 3 view's shadow rays towards the "
+                         "full preset's lights (module docstring)")
     args = ap.parse_args(argv)
     most = numba.config.NUMBA_NUM_THREADS
     if args.threads < 0 or args.threads > most:
@@ -172,6 +231,13 @@ def main(argv=None) -> int:
     if args.ckpt is not None and not args.ckpt.is_file():
         print(f"--ckpt: file not found: {args.ckpt}", file=sys.stderr)
         return 2
+    if args.lights:
+        if args.ckpt is None:
+            print("--lights: needs --ckpt (a NeRF checkpoint to march)", file=sys.stderr)
+            return 2
+        if args.threads:
+            numba.set_num_threads(args.threads)
+        return view_lights(args.ckpt)
     threads = [args.threads] if args.threads else sorted({1, most})
     cache = ROOT / "nerf" / "__pycache__"
     cached = any(cache.glob("visibility._march*.nbi")) if cache.is_dir() else False

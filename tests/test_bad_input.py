@@ -245,6 +245,8 @@ CASES["config/missing"] = (
                 str(t / "out")], t / "out"), "config: file not found:")
 for _case, _msg in NERF_REFUSALS.items():
     CASES[f"nerf/{_case}"] = (_nerf_case(_case), _msg)
+CASES["benchmark/visibility-lights"] = (
+    lambda t: (["benchmarks.visibility", "--lights"], t / "out"), "--lights: needs --ckpt")
 
 
 @pytest.fixture(scope="module")
@@ -306,6 +308,11 @@ def test_run_matrix_refuses_bad_config(refusals, case):
 @pytest.mark.slow
 def test_nerf_cli_refuses(refusals, case):
     check_refused(refusals, f"nerf/{case}")
+
+
+@pytest.mark.slow
+def test_visibility_benchmark_refuses_lights_without_a_checkpoint(refusals):
+    check_refused(refusals, "benchmark/visibility-lights")
 
 
 @pytest.mark.slow
