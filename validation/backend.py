@@ -12,6 +12,7 @@ image that comes back from `reference_render` or `relight` is (h, w[, 3]) float.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -22,7 +23,9 @@ from core.scene import Scene
 from core.source_digest import source_digest as _code_digest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-CONVERTED_MAX = 10  # converted copies of geometry maps kept (a view's, for two NeRF sources)
+CONVERTED_MAX = 16  # converted copies of geometry maps kept, the least recently used dropped
+                    # first: a view's maps of two NeRF sources (8), its ones, and each
+                    # source's visibility of the current light
 # A NeRF's geometry is relit in float64, as the controls (analytic geometry, oracle depth,
 # which agree with the reference to 60-180 dB, where float32 shows): one dtype, so a fresh run
 # compiles each method's pixel kernel once, not twice (about 18 s of CPU; python -m
@@ -170,20 +173,24 @@ class RealBackend:
         a = np.asarray(a)
         if a.dtype == dtype and a.flags.c_contiguous:
             return a
-        key = (id(a), a.shape, dtype.str)
-        got = self._conv.get(key)
-        if got is None or got[0] is not a:  # the source is kept, so its id is not reused
-            while len(self._conv) >= CONVERTED_MAX:
-                self._conv.pop(next(iter(self._conv)))  # the oldest
-            got = self._conv[key] = (a, np.ascontiguousarray(a, dtype=dtype))
-        return got[1]
+        # the source is kept beside its copy, so its id is not reused while the entry lives
+        return self._kept((id(a), a.shape, dtype.str), a,
+                          lambda: np.ascontiguousarray(a, dtype=dtype))
 
     def _ones(self, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
         """Ones of ``shape`` (the opacity of oracle depth), made once per view."""
-        key = ("ones", shape, dtype.str)
-        if key not in self._conv:
-            self._conv[key] = (np.empty(0), np.ones(shape, dtype))
-        return self._conv[key][1]
+        return self._kept(("ones", shape, dtype.str), None, lambda: np.ones(shape, dtype))
+
+    def _kept(self, key: tuple, source: Any, make: Callable[[], np.ndarray]) -> np.ndarray:
+        """``make()``, kept under ``key`` (beside ``source``, the array it is made from) for
+        this view; the ``CONVERTED_MAX`` most recently used are kept."""
+        got = self._conv.pop(key, None)
+        if got is None or got[0] is not source:
+            while len(self._conv) >= CONVERTED_MAX:
+                self._conv.pop(next(iter(self._conv)))  # the least recently used
+            got = (source, make())
+        self._conv[key] = got  # now the most recently used
+        return got[1]
 
     def relight(self, scene: Scene, camera: Camera, k: int, method: str,
                 geometry: dict[str, np.ndarray] | None, prior: str = "shapes"
