@@ -361,6 +361,32 @@ def test_reference_geometry_is_reused_within_a_view_only():
                               want["depth"])
 
 
+def test_converted_maps_in_use_outlive_each_lights_visibility():
+    """The backend's float64 copies of a view's maps: the ones every case uses stay while each
+    light brings new visibility maps (the least recently used go first); a map not used for
+    ``CONVERTED_MAX`` conversions is converted again, and a new array is never served an old
+    array's copy."""
+    from validation.backend import CONVERTED_MAX, RealBackend
+
+    b = RealBackend(progress=False)
+    f64 = np.dtype(np.float64)
+    maps = [np.full((4, 5), i, np.float32) for i in range(9)]  # a view's, two sources
+    first = [b._as(m, f64) for m in maps]
+    ones = b._ones((4, 5), f64)
+    for light in range(3 * CONVERTED_MAX):
+        for _src in range(2):  # each source's visibility of this light, then every case
+            vis = np.full((4, 5), 100 + light, np.float32)
+            assert np.array_equal(b._as(vis, f64), vis)
+        assert all(b._as(m, f64) is c for m, c in zip(maps, first, strict=True))
+        assert b._ones((4, 5), f64) is ones
+    # twin: a map left unused while CONVERTED_MAX others come is converted anew
+    lone = np.zeros((4, 5), np.float32)
+    copy = b._as(lone, f64)
+    for i in range(CONVERTED_MAX):
+        b._as(np.full((4, 5), -i, np.float32), f64)
+    assert b._as(lone, f64) is not copy and np.array_equal(b._as(lone, f64), lone)
+
+
 def test_matrix_views_keep_their_distance_from_training_views():
     from core.cameras import hemisphere_views
     from core.views import view_angles
