@@ -97,12 +97,16 @@ def plane_points(margin: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray, 
     return pts.astype(np.float32), nrm.astype(np.float32), flags
 
 
-def view_points() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every pixel of an 800 x 800 view: points, normals, foreground and shadowed flags."""
+def view_camera() -> Camera:
+    """The 800 x 800 camera of the ``view`` workload (radius 4.03, 30 degrees up)."""
     el = math.radians(30.0)
     eye = 4.03 * np.array([0.6 * math.cos(el), -0.8 * math.cos(el), math.sin(el)])
-    cam = Camera(look_at(eye, (0.0, 0.0, 0.3)), 800, 800)
-    o, d = (a.reshape(-1, 3) for a in cam.rays(1))
+    return Camera(look_at(eye, (0.0, 0.0, 0.3)), 800, 800)
+
+
+def view_points() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every pixel of an 800 x 800 view: points, normals, foreground and shadowed flags."""
+    o, d = (a.reshape(-1, 3) for a in view_camera().rays(1))
     oc = o - CENTRE
     b = np.einsum("ij,ij->i", oc, d)
     disc = b * b - (np.einsum("ij,ij->i", oc, oc) - RADIUS ** 2)
@@ -177,9 +181,7 @@ def view_lights(ckpt: Path) -> int:
 
     with open(ROOT / "validation" / "presets" / "full.toml", "rb") as f:
         lights = [(e["name"], np.array(e["position"], float)) for e in tomllib.load(f)["lights"]]
-    el = math.radians(30.0)
-    eye = 4.03 * np.array([0.6 * math.cos(el), -0.8 * math.cos(el), math.sin(el)])
-    cam, k = Camera(look_at(eye, (0.0, 0.0, 0.3)), 800, 800), 3
+    cam, k = view_camera(), 3
     src = Nerf(ckpt)
     t0 = time.perf_counter()
     maps = src.render(cam, k, ("depth", "normal"))

@@ -491,18 +491,28 @@ def front_offsets(grid: DensityGrid, points, dirs, *, level: float = FRONT_LOG_T
     `surface_front` (``offsets=``) for every light (`relight.geometry.Nerf.visibility`).
     """
     pts, dr, lead = _points_dirs(grid, points, dirs)
+    return _front_move(grid, pts, dr, *_level_back(level, back)).reshape(lead)
+
+
+def _level_back(level, back) -> tuple[float, float]:
+    """`surface_front`'s ``level`` and ``back`` (None: the default), checked."""
     if isinstance(level, bool) or not isinstance(level, numbers.Real) or not math.isfinite(
             level):
         raise ValueError(f"level: expected a finite number, got {level!r}")
-    bk = _positive("back", back, FRONT_BACK_VOXELS)
+    return float(level), _positive("back", back, FRONT_BACK_VOXELS)
+
+
+def _front_move(grid: DensityGrid, pts: np.ndarray, dr: np.ndarray, level: float,
+                back: float) -> np.ndarray:
+    """`_front` over checked (n, 3) float64 ``pts`` and ``dr``: (n,) float64."""
     logs = _prepared(grid)[2]
     move = np.zeros(pts.shape[0], dtype=np.float64)
-    if pts.shape[0] and bk > 0:
+    if pts.shape[0] and back > 0:
         over_rows(_front, pts.shape[0],
                   (grid.sigma, logs, grid.log_interp, pts, dr, grid.lo, grid.voxel,
-                   float(level), bk, FRONT_STEPS, move), (0, 0, 0, 1, 1, *(0,) * 5, 1),
+                   level, back, FRONT_STEPS, move), (0, 0, 0, 1, 1, *(0,) * 5, 1),
                   bands=_TASKS)
-    return move.reshape(lead)
+    return move
 
 
 def _points_dirs(grid, points, dirs) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
@@ -562,8 +572,9 @@ def surface_front(grid: DensityGrid, points, dirs, *, normals=None, light=None,
     ``light`` those points stay where they are.
     """
     pts, dr, lead = _points_dirs(grid, points, dirs)
+    level, back = _level_back(level, back)
     if offsets is None:
-        move = front_offsets(grid, pts, dr, level=level, back=back).reshape(-1)
+        move = _front_move(grid, pts, dr, level, back)
     else:
         move = np.asarray(offsets, dtype=np.float64)
         if move.shape != lead:
