@@ -361,7 +361,8 @@ def test_surface_front_shapes_and_bad_input():
                      (dict(back=-1.0), "back"), (dict(normals=d), "normals, light"),
                      (dict(normals=d[:1], light=[0, 0, 5]), "normals"),
                      (dict(normals=d, light=[0, 0]), "light"),
-                     (dict(offsets=np.zeros(10)), "offsets")):
+                     (dict(offsets=np.zeros(10)), "offsets"),
+                     (dict(offsets=np.zeros((2, 5)), level=float("nan")), "level")):
         args = {"dirs": d, **kw}
         with pytest.raises(ValueError, match=name):
             surface_front(grid, pts, **args)
