@@ -68,6 +68,7 @@ results: $(STAMP)
 	$(PY) -m benchmarks.reference --accuracy --markdown docs/results/reference.md
 	$(PY) -m benchmarks.score --markdown docs/results/score.md
 	$(PY) -m benchmarks.benchmark_nerf --markdown docs/results/benchmark.md
+	$(PY) -m benchmarks.nerf_seeds --markdown docs/results/nerf_seeds.md
 	$(PY) -m benchmarks.compile --markdown docs/results/compile.md
 
 clean:

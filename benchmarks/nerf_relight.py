@@ -38,15 +38,9 @@ points) from a robust local plane or sphere fit of the depth points (`nerf.fit_n
 shadow-ray start offsets. A fit's seconds are in t1 of the first row that computes it; rows
 that reuse it (the same window and model) have it cached.
 
-Measured (06:33 UTC, load average 9-10, 2 cores): a scene no setting was
-tuned on (sphere (-0.5, 0.3, 0.55) r 0.55, light (1.5, -2, 2.2)), its 5000-step NeRF trained on
-RGBA + label PNGs only (no depth), 4 views 6.0-13.1 degrees from training, k = 2, 100 x 100:
-composite / worst view / diffuse / shadow dB, sphere / plane normal degrees, depth error:
-shapes 41.70 / 39.01 / 43.48 / 33.42, -, 0.144; centre 31.95 / 30.69 / 28.98 / 18.83,
-4.51 / 0.04; none 27.95 / 24.77 / 24.54 / 15.82, 7.86 / 8.65 (t1 0.54 s, t+ 0.14 s a view).
-Prior none with the truth's depth 27.08, normals 29.99, labels 28.16, visibility 28.87,
-depth + visibility 29.83, normals + visibility 33.82, all four 50.80 dB: no one input limits
-it; normals (with visibility) cost the most, then depth.
+Over training seeds, with the default recipe, `benchmarks.nerf_seeds` runs this evaluation
+and writes its page (docs/results/nerf_seeds.md); the figures that chose the recipe, the
+shadow-ray start and the normals are in docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -61,6 +55,7 @@ import numpy as np
 
 from core.cameras import Camera, hemisphere_views, load_cameras
 from core.imageio import srgb_encode
+from core.metrics import psnr
 from core.scene import Scene
 
 LIGHTS = (((0.0, 0.0, 4.5), (9.0, 9.0, 9.0)),
@@ -112,14 +107,11 @@ def display(x: np.ndarray, comp: str) -> np.ndarray:
 
 def pooled_psnr(pairs: list[tuple[np.ndarray, np.ndarray]], comp: str) -> float:
     """PSNR (dB) of all pixels of (truth, test) pairs together (display values,
-    data_range 1): 10 log10(1 / pooled MSE), which is skimage's PSNR of the concatenation."""
-    from skimage.metrics import peak_signal_noise_ratio
-
+    data_range 1): 10 log10(1 / pooled MSE), `core.metrics.psnr` (skimage's) of the
+    concatenation."""
     a = np.concatenate([display(t, comp).ravel() for t, _ in pairs])
     b = np.concatenate([np.clip(display(x, comp), 0.0, 1.0).ravel() for _, x in pairs])
-    if np.array_equal(a, b):
-        return float("inf")
-    return float(peak_signal_noise_ratio(a, b, data_range=1.0))
+    return psnr(a, b, data_range=1.0)
 
 
 def normal_error(normal: np.ndarray, truth_normal: np.ndarray, sel: np.ndarray) -> float:

@@ -247,6 +247,9 @@ for _case, _msg in NERF_REFUSALS.items():
     CASES[f"nerf/{_case}"] = (_nerf_case(_case), _msg)
 CASES["benchmark/visibility-lights"] = (
     lambda t: (["benchmarks.visibility", "--lights"], t / "out"), "--lights: needs --ckpt")
+CASES["benchmark/nerf-seeds-budget"] = (
+    lambda t: (["benchmarks.nerf_seeds", "--budget-s", "-1", "--work", str(t / "out")],
+               t / "out"), "--budget-s: expected a positive number, got -1.0")
 
 
 @pytest.fixture(scope="module")
@@ -313,6 +316,11 @@ def test_nerf_cli_refuses(refusals, case):
 @pytest.mark.slow
 def test_visibility_benchmark_refuses_lights_without_a_checkpoint(refusals):
     check_refused(refusals, "benchmark/visibility-lights")
+
+
+@pytest.mark.slow
+def test_seeds_benchmark_refuses_a_negative_budget(refusals):
+    check_refused(refusals, "benchmark/nerf-seeds-budget")
 
 
 @pytest.mark.slow

@@ -141,3 +141,32 @@ def test_missing_metrics_or_column_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "none.csv" in err[0] and "no column" in err[1], err
     assert readme.read_text() == README
+
+
+def _seed_run(seed: int, shadow: float) -> dict:
+    none = {"composite": 37.0, "worst": 35.0, "diffuse": 36.0, "shadow": shadow}
+    return {"seed": seed, "steps": 9000 + seed, "train_s": 120.0, "wall_s": 131.0,
+            "load": "2.00 1.50 1.00", "angles": [6.0, 12.5], "none": none,
+            "shapes": {**none, "composite": 44.0}}
+
+
+def test_seeds_page_names_each_seed_below_a_target():
+    """`benchmarks.nerf_seeds.page`: every seed's row, the spread over seeds, and the seeds
+    below each target; a seed above every target is named under none of them."""
+    import argparse
+
+    from benchmarks.nerf_seeds import TARGETS, page
+
+    args = argparse.Namespace(scene="benchmarks/hidden_scene.toml", views=60, res=100,
+                              budget_s=120.0, jobs=2, eval_res=100, k=2)
+    body = page([_seed_run(0, TARGETS["shadow"] - 2.0), _seed_run(1, TARGETS["shadow"] + 1.0),
+                 _seed_run(4, TARGETS["shadow"] - 0.5)], args)
+    rows = {line.split("|")[1].strip(): line for line in body.splitlines()
+            if line.startswith("| ")}
+    assert rows["shadow"].split("|")[2].strip() == f"{TARGETS['shadow'] - 2:.2f} / " \
+        f"{TARGETS['shadow'] - 0.5:.2f} / {TARGETS['shadow'] + 1:.2f}"
+    assert rows["shadow"].split("|")[4].strip() == "0, 4"
+    assert rows["composite"].split("|")[4].strip() == "none"  # 37 >= 36 on every seed
+    assert rows["diffuse"].split("|")[3].strip() == "-"  # no target
+    assert "6.0-12.5 degrees" in body and "--budget-s 120" in body
+    assert all(str(s) in rows for s in (0, 1, 4))  # one row per seed

@@ -1,0 +1,188 @@
+"""The NeRF path over training seeds, on a scene nobody tuned on: the default recipe with a
+wall-clock cap, trained on RGBA + label PNGs only, relit on unseen views against Mitsuba.
+
+    python -m benchmarks.nerf_seeds [--scene benchmarks/hidden_scene.toml] \
+        [--seeds 0 1 2 3 4] [--budget-s 120] [--jobs 2] [--markdown PAGE] [--reuse]
+
+1. the dataset, once: ``python -m reference dataset --scene SCENE --views 60 --res 100`` (48
+   training views; `--views`, `--res`), under ``--work``;
+2. per seed, ``python -m nerf train --data D --out M --seed S --budget-s B --quiet``: the
+   default recipe (no flags: `nerf.config`), bounds from the cameras, no depth, no scene
+   file; ``--jobs`` of them at once (a trainer keeps one core busy), each in a process of
+   its own, so its seconds count what a user waits for. The cap binds (the default recipe's
+   schedule is driven by the budget), so the steps reached follow the machine's load: the
+   page gives both;
+3. per seed, after every training has ended, `benchmarks.nerf_relight`'s evaluation: 4 views
+   each at least 5 and at most 15 degrees from the nearest training view, 3 new lights and a
+   new sphere colour, k = 2, relit by ``exact`` with prior ``none`` (the NeRF's own depth,
+   normals, labels and transmittance: nothing from the scene file) and, as a control handed
+   the scene's shapes, prior ``shapes``.
+
+The page gives each seed (steps, seconds trained, load average at its end) and min / median
+/ max over the seeds, with the targets the NeRF path is held to (`TARGETS`) beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from benchmarks import results_page
+
+ROOT = Path(__file__).resolve().parents[1]
+# prior none, on every seed: pooled composite, the worst view's composite, the shadow (dB)
+TARGETS = {"composite": 36.0, "worst": 34.0, "shadow": 27.0}
+COLUMNS = ("composite", "worst", "diffuse", "shadow")
+
+
+def sh(args: list[str], log: Path) -> float:
+    """Run ``python -m ARGS`` from the repository root, output to ``log``; its seconds."""
+    t0 = time.perf_counter()
+    with open(log, "a") as f:
+        f.write("$ python -m " + shlex.join(args) + "\n")
+        f.flush()
+        r = subprocess.run([sys.executable, "-m", *args], cwd=ROOT, stdout=f, stderr=f)
+    if r.returncode:
+        raise SystemExit(f"nerf_seeds: `python -m {shlex.join(args)}` failed (see {log})")
+    return time.perf_counter() - t0
+
+
+def train(seed: int, args, data: Path, work: Path) -> dict:
+    """Train seed ``seed`` (or, with ``--reuse``, take its checkpoint from an earlier run)."""
+    ckpt = work / f"seed{seed}.pt"
+    done = work / f"seed{seed}.json"
+    if args.reuse and ckpt.is_file() and done.is_file():
+        return json.loads(done.read_text())
+    log = work / f"seed{seed}.log"
+    log.write_text("")
+    secs = sh(["nerf", "train", "--data", str(data), "--out", str(ckpt), "--seed", str(seed),
+               "--budget-s", f"{args.budget_s:g}", "--quiet"], log)
+    got = {"seed": seed, "ckpt": str(ckpt), "wall_s": secs, "load": results_page.loadavg()}
+    done.write_text(json.dumps(got))
+    return got
+
+
+def evaluate(run: dict, args, data: Path) -> dict:
+    """`benchmarks.nerf_relight`'s rows for prior none and shapes of one checkpoint."""
+    import nerf
+    from benchmarks.nerf_relight import Views, conditions, relight_views, unseen_cameras
+    from core.cameras import load_cameras
+    from core.scene import load_scene
+    from relight.geometry import parse_geometry
+
+    scene = load_scene(args.scene)
+    cams = unseen_cameras(load_cameras(data / "transforms_train.json"), args.eval_views,
+                          args.eval_res)
+    src = parse_geometry(f"nerf:{run['ckpt']}")
+    src.check("none")
+    stats = nerf.checkpoint.read_checkpoint(Path(run["ckpt"]))["stats"]
+    v = Views(scene, conditions(scene), [c for c, _ in cams], args.k, src)
+    return {**run, "steps": int(stats["steps"]), "train_s": float(stats["seconds"]),
+            "angles": [a for _, a in cams],
+            "none": relight_views(v, "none"), "shapes": relight_views(v, "shapes")}
+
+
+def page(runs: list[dict], args) -> str:
+    angles = runs[0]["angles"]
+    lines = [
+        f"The scene: `{args.scene}`, which no NeRF or relight setting was tuned on. Dataset: "
+        f"`python -m reference dataset --views {args.views} --res {args.res}` (80 % of the "
+        f"views train). Each NeRF: `python -m nerf train --seed S --budget-s "
+        f"{args.budget_s:g}`, the default recipe, {args.jobs} trained at once, on RGBA and "
+        f"label PNGs only (no depth, no scene file, bounds from the cameras). Evaluation: "
+        f"{len(angles)} views at {args.eval_res} px, k = {args.k}, "
+        f"{min(angles):.1f}-{max(angles):.1f} degrees from the nearest training view; 3 new "
+        f"lights and a new sphere colour under the first (`benchmarks.nerf_relight`), against "
+        f"Mitsuba; PSNR on display values pooled over views x conditions (the worst view's "
+        f"pooled over its conditions), shadow as it is.",
+        "",
+        "What each path was given:",
+        "- **prior none**: the NeRF's own depth, normals, labels and transmittance; nothing "
+        "from the scene file but the materials of the relit condition.",
+        "- **control: prior shapes**: handed the scene's shapes (the NeRF's depth snapped "
+        "onto them).",
+        "",
+        "## Each seed",
+        "",
+        results_page.md_table(
+            ["seed", "steps", "trained (s)", "command (s)", "load at its end",
+             *[f"none: {c}" for c in COLUMNS], "control shapes: composite"],
+            [[r["seed"], r["steps"], f"{r['train_s']:.0f}", f"{r['wall_s']:.0f}",
+              r["load"].split()[0], *[f"{r['none'][c]:.2f}" for c in COLUMNS],
+              f"{r['shapes']['composite']:.2f}"] for r in runs]),
+        "",
+        "## Over the seeds",
+        "",
+        results_page.md_table(
+            ["prior none", "min / median / max", "target (every seed)", "seeds below it"],
+            [[c, results_page.spread(r["none"][c] for r in runs),
+              f"{TARGETS[c]:.0f}" if c in TARGETS else "-",
+              (", ".join(str(r["seed"]) for r in runs if r["none"][c] < TARGETS[c]) or "none")
+              if c in TARGETS else "-"] for c in COLUMNS]),
+        "",
+        f"Training: {results_page.spread((r['steps'] for r in runs), '{:.0f}')} steps in "
+        f"{results_page.spread((r['train_s'] for r in runs), '{:.0f}')} s (min / median / "
+        f"max); the whole command, process start and dataset read included, "
+        f"{results_page.spread((r['wall_s'] for r in runs), '{:.0f}')} s.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.nerf_seeds",
+                                description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default="benchmarks/hidden_scene.toml")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    p.add_argument("--budget-s", type=float, default=120.0, help="each training's cap")
+    p.add_argument("--views", type=int, default=60, help="dataset views")
+    p.add_argument("--res", type=int, default=100, help="dataset resolution")
+    p.add_argument("--eval-views", type=int, default=4)
+    p.add_argument("--eval-res", type=int, default=100)
+    p.add_argument("--k", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
+    p.add_argument("--work", default=".cache/benchmarks/nerf_seeds")
+    p.add_argument("--markdown", metavar="PAGE", help="write the results page here")
+    p.add_argument("--reuse", action="store_true", help="take a seed's checkpoint from an "
+                   "earlier run in WORK instead of training it again")
+    args = p.parse_args(argv)
+    for name in ("budget_s", "views", "res", "eval_views", "eval_res", "k", "jobs"):
+        if not getattr(args, name) > 0:
+            print(f"--{name.replace('_', '-')}: expected a positive number, got "
+                  f"{getattr(args, name)}", file=sys.stderr)
+            return 2
+    if not Path(args.scene).is_file():
+        print(f"--scene: no such file: {args.scene}", file=sys.stderr)
+        return 2
+    if len(set(args.seeds)) != len(args.seeds):
+        print(f"--seeds: each seed once, got {args.seeds}", file=sys.stderr)
+        return 2
+    stamp = results_page.start("benchmarks.nerf_seeds", sys.argv[1:] if argv is None else argv)
+    work = Path(args.work) / f"{Path(args.scene).stem}-{args.views}x{args.res}"
+    work.mkdir(parents=True, exist_ok=True)
+    data = work / "data"
+    if not (data / "transforms_train.json").is_file():
+        sh(["reference", "dataset", "--scene", args.scene, "--views", str(args.views),
+            "--res", str(args.res), "--out", str(data)], work / "dataset.log")
+    with ThreadPoolExecutor(args.jobs) as ex:
+        trained = list(ex.map(lambda s: train(s, args, data, work), args.seeds))
+    runs = []
+    for run in trained:
+        runs.append(evaluate(run, args, data))
+        r = runs[-1]
+        print(f"seed {r['seed']}: {r['steps']} steps in {r['train_s']:.0f} s; prior none "
+              + ", ".join(f"{c} {r['none'][c]:.2f}" for c in COLUMNS), flush=True)
+    body = page(runs, args)
+    print(body)
+    if args.markdown:
+        results_page.write_page(args.markdown, "The NeRF path over seeds", stamp, body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
