@@ -2,24 +2,28 @@
 wall-clock cap, trained on RGBA + label PNGs only, relit on unseen views against Mitsuba.
 
     python -m benchmarks.nerf_seeds [--scene benchmarks/hidden_scene.toml] \
-        [--seeds 0 1 2 3 4] [--budget-s 120] [--jobs 2] [--markdown PAGE] [--reuse]
+        [--captures 0 1 2] [--seeds 0 1 2 3 4] [--budget-s 120] [--jobs 2] \
+        [--markdown PAGE] [--reuse]
 
-1. the dataset, once: ``python -m reference dataset --scene SCENE --views 60 --res 100`` (48
-   training views; `--views`, `--res`), under ``--work``;
-2. per seed, ``python -m nerf train --data D --out M --seed S --budget-s B --quiet``: the
+1. per capture C, once: ``python -m reference dataset --scene SCENE --views 60 --res 100
+   --seed C`` (48 training views; `--views`, `--res`), under ``--work``: the capture's seed
+   places its cameras, so captures differ in their views as two shoots of one scene would;
+2. per capture and seed, ``python -m nerf train --data D --out M --seed S --budget-s B
+   --quiet``: the
    default recipe (no flags: `nerf.config`), bounds from the cameras, no depth, no scene
    file; ``--jobs`` of them at once (a trainer keeps one core busy), each in a process of
    its own, so its seconds count what a user waits for. The cap binds (the default recipe's
    schedule is driven by the budget), so the steps reached follow the machine's load: the
    page gives both;
-3. per seed, after every training has ended, `benchmarks.nerf_relight`'s evaluation: 4 views
+3. per NeRF, after every training has ended, `benchmarks.nerf_relight`'s evaluation: 4 views
    each at least 5 and at most 15 degrees from the nearest training view, 3 new lights and a
    new sphere colour, k = 2, relit by ``exact`` with prior ``none`` (the NeRF's own depth,
    normals, labels and transmittance: nothing from the scene file) and, as a control handed
    the scene's shapes, prior ``shapes``.
 
-The page gives each seed (steps, seconds trained, load average at its end) and min / median
-/ max over the seeds, with the targets the NeRF path is held to (`TARGETS`) beside them.
+The page gives each NeRF (capture, seed, steps, seconds trained, load average at its end)
+and min / median / max over them, with the targets the NeRF path is held to (`TARGETS`)
+beside them.
 """
 
 from __future__ import annotations
@@ -53,8 +57,9 @@ def sh(args: list[str], log: Path) -> float:
     return time.perf_counter() - t0
 
 
-def train(seed: int, args, data: Path, work: Path) -> dict:
-    """Train seed ``seed`` (or, with ``--reuse``, take its checkpoint from an earlier run)."""
+def train(capture: int, seed: int, args, data: Path, work: Path) -> dict:
+    """Train seed ``seed`` on ``data`` (or, with ``--reuse``, take its checkpoint from an
+    earlier run)."""
     ckpt = work / f"seed{seed}.pt"
     done = work / f"seed{seed}.json"
     if args.reuse and ckpt.is_file() and done.is_file():
@@ -63,12 +68,13 @@ def train(seed: int, args, data: Path, work: Path) -> dict:
     log.write_text("")
     secs = sh(["nerf", "train", "--data", str(data), "--out", str(ckpt), "--seed", str(seed),
                "--budget-s", f"{args.budget_s:g}", "--quiet"], log)
-    got = {"seed": seed, "ckpt": str(ckpt), "wall_s": secs, "load": results_page.loadavg()}
+    got = {"capture": capture, "seed": seed, "ckpt": str(ckpt), "data": str(data),
+           "wall_s": secs, "load": results_page.loadavg()}
     done.write_text(json.dumps(got))
     return got
 
 
-def evaluate(run: dict, args, data: Path) -> dict:
+def evaluate(run: dict, args) -> dict:
     """`benchmarks.nerf_relight`'s rows for prior none and shapes of one checkpoint."""
     import nerf
     from benchmarks.nerf_relight import Views, conditions, relight_views, unseen_cameras
@@ -77,7 +83,8 @@ def evaluate(run: dict, args, data: Path) -> dict:
     from relight.geometry import parse_geometry
 
     scene = load_scene(args.scene)
-    cams = unseen_cameras(load_cameras(data / "transforms_train.json"), args.eval_views,
+    cams = unseen_cameras(load_cameras(Path(run["data"]) / "transforms_train.json"),
+                          args.eval_views,
                           args.eval_res)
     src = parse_geometry(f"nerf:{run['ckpt']}")
     src.check("none")
@@ -89,14 +96,16 @@ def evaluate(run: dict, args, data: Path) -> dict:
 
 
 def page(runs: list[dict], args) -> str:
-    angles = runs[0]["angles"]
+    angles = [a for r in runs for a in r["angles"]]
+    name = {id(r): f"{r['capture']}/{r['seed']}" for r in runs}
     lines = [
-        f"The scene: `{args.scene}`, which no NeRF or relight setting was tuned on. Dataset: "
-        f"`python -m reference dataset --views {args.views} --res {args.res}` (80 % of the "
+        f"The scene: `{args.scene}`, which no NeRF or relight setting was tuned on. Captures: "
+        f"`python -m reference dataset --views {args.views} --res {args.res} --seed C` for C "
+        f"in {', '.join(map(str, args.captures))} (the seed places the cameras; 80 % of the "
         f"views train). Each NeRF: `python -m nerf train --seed S --budget-s "
         f"{args.budget_s:g}`, the default recipe, {args.jobs} trained at once, on RGBA and "
-        f"label PNGs only (no depth, no scene file, bounds from the cameras). Evaluation: "
-        f"{len(angles)} views at {args.eval_res} px, k = {args.k}, "
+        f"label PNGs only (no depth, no scene file, bounds from the cameras). Evaluation, per "
+        f"capture: {args.eval_views} views at {args.eval_res} px, k = {args.k}, "
         f"{min(angles):.1f}-{max(angles):.1f} degrees from the nearest training view; 3 new "
         f"lights and a new sphere colour under the first (`benchmarks.nerf_relight`), against "
         f"Mitsuba; PSNR on display values pooled over views x conditions (the worst view's "
@@ -108,22 +117,23 @@ def page(runs: list[dict], args) -> str:
         "- **control: prior shapes**: handed the scene's shapes (the NeRF's depth snapped "
         "onto them).",
         "",
-        "## Each seed",
+        "## Each NeRF",
         "",
         results_page.md_table(
-            ["seed", "steps", "trained (s)", "command (s)", "load at its end",
+            ["capture / seed", "steps", "trained (s)", "command (s)", "load at its end",
              *[f"none: {c}" for c in COLUMNS], "control shapes: composite"],
-            [[r["seed"], r["steps"], f"{r['train_s']:.0f}", f"{r['wall_s']:.0f}",
+            [[name[id(r)], r["steps"], f"{r['train_s']:.0f}", f"{r['wall_s']:.0f}",
               r["load"].split()[0], *[f"{r['none'][c]:.2f}" for c in COLUMNS],
               f"{r['shapes']['composite']:.2f}"] for r in runs]),
         "",
-        "## Over the seeds",
+        "## Over every capture and seed",
         "",
         results_page.md_table(
-            ["prior none", "min / median / max", "target (every seed)", "seeds below it"],
+            ["prior none", "min / median / max", "target (every NeRF)",
+             "capture / seed below it"],
             [[c, results_page.spread(r["none"][c] for r in runs),
               f"{TARGETS[c]:.0f}" if c in TARGETS else "-",
-              (", ".join(str(r["seed"]) for r in runs if r["none"][c] < TARGETS[c]) or "none")
+              (", ".join(name[id(r)] for r in runs if r["none"][c] < TARGETS[c]) or "none")
               if c in TARGETS else "-"] for c in COLUMNS]),
         "",
         f"Training: {results_page.spread((r['steps'] for r in runs), '{:.0f}')} steps in "
@@ -138,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.nerf_seeds",
                                 description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="benchmarks/hidden_scene.toml")
+    p.add_argument("--captures", type=int, nargs="+", default=[0, 1, 2],
+                   help="dataset seeds: where each capture's cameras are")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     p.add_argument("--budget-s", type=float, default=120.0, help="each training's cap")
     p.add_argument("--views", type=int, default=60, help="dataset views")
@@ -159,23 +171,30 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.scene).is_file():
         print(f"--scene: no such file: {args.scene}", file=sys.stderr)
         return 2
-    if len(set(args.seeds)) != len(args.seeds):
-        print(f"--seeds: each seed once, got {args.seeds}", file=sys.stderr)
-        return 2
+    for name in ("captures", "seeds"):
+        got = getattr(args, name)
+        if len(set(got)) != len(got) or min(got) < 0:
+            print(f"--{name}: each once, none negative, got {got}", file=sys.stderr)
+            return 2
     stamp = results_page.start("benchmarks.nerf_seeds", sys.argv[1:] if argv is None else argv)
-    work = Path(args.work) / f"{Path(args.scene).stem}-{args.views}x{args.res}"
-    work.mkdir(parents=True, exist_ok=True)
-    data = work / "data"
-    if not (data / "transforms_train.json").is_file():
-        sh(["reference", "dataset", "--scene", args.scene, "--views", str(args.views),
-            "--res", str(args.res), "--out", str(data)], work / "dataset.log")
+    jobs = []
+    for c in args.captures:
+        work = Path(args.work) / f"{Path(args.scene).stem}-{args.views}x{args.res}-views{c}"
+        work.mkdir(parents=True, exist_ok=True)
+        data = work / "data"
+        if not (data / "transforms_train.json").is_file():
+            sh(["reference", "dataset", "--scene", args.scene, "--views", str(args.views),
+                "--res", str(args.res), "--seed", str(c), "--out", str(data)],
+               work / "dataset.log")
+        jobs += [(c, s, data, work) for s in args.seeds]
     with ThreadPoolExecutor(args.jobs) as ex:
-        trained = list(ex.map(lambda s: train(s, args, data, work), args.seeds))
+        trained = list(ex.map(lambda j: train(j[0], j[1], args, j[2], j[3]), jobs))
     runs = []
     for run in trained:
-        runs.append(evaluate(run, args, data))
+        runs.append(evaluate(run, args))
         r = runs[-1]
-        print(f"seed {r['seed']}: {r['steps']} steps in {r['train_s']:.0f} s; prior none "
+        print(f"capture {r['capture']} seed {r['seed']}: {r['steps']} steps in "
+              f"{r['train_s']:.0f} s; prior none "
               + ", ".join(f"{c} {r['none'][c]:.2f}" for c in COLUMNS), flush=True)
     body = page(runs, args)
     print(body)

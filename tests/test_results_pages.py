@@ -143,30 +143,32 @@ def test_missing_metrics_or_column_exit_2(tmp_path, capsys):
     assert readme.read_text() == README
 
 
-def _seed_run(seed: int, shadow: float) -> dict:
+def _seed_run(capture: int, seed: int, shadow: float) -> dict:
     none = {"composite": 37.0, "worst": 35.0, "diffuse": 36.0, "shadow": shadow}
-    return {"seed": seed, "steps": 9000 + seed, "train_s": 120.0, "wall_s": 131.0,
-            "load": "2.00 1.50 1.00", "angles": [6.0, 12.5], "none": none,
-            "shapes": {**none, "composite": 44.0}}
+    return {"capture": capture, "seed": seed, "steps": 9000 + seed, "train_s": 120.0,
+            "wall_s": 131.0, "load": "2.00 1.50 1.00", "angles": [6.0, 12.5 - capture],
+            "none": none, "shapes": {**none, "composite": 44.0}}
 
 
-def test_seeds_page_names_each_seed_below_a_target():
-    """`benchmarks.nerf_seeds.page`: every seed's row, the spread over seeds, and the seeds
-    below each target; a seed above every target is named under none of them."""
+def test_seeds_page_names_each_nerf_below_a_target():
+    """`benchmarks.nerf_seeds.page`: every NeRF's row, the spread over all of them, and the
+    captures / seeds below each target; a NeRF above every target is named under none."""
     import argparse
 
     from benchmarks.nerf_seeds import TARGETS, page
 
     args = argparse.Namespace(scene="benchmarks/hidden_scene.toml", views=60, res=100,
-                              budget_s=120.0, jobs=2, eval_res=100, k=2)
-    body = page([_seed_run(0, TARGETS["shadow"] - 2.0), _seed_run(1, TARGETS["shadow"] + 1.0),
-                 _seed_run(4, TARGETS["shadow"] - 0.5)], args)
+                              budget_s=120.0, jobs=2, eval_views=2, eval_res=100, k=2,
+                              captures=[0, 1])
+    t = TARGETS["shadow"]
+    body = page([_seed_run(0, 0, t - 2.0), _seed_run(0, 1, t + 1.0), _seed_run(1, 4, t - 0.5)],
+                args)
     rows = {line.split("|")[1].strip(): line for line in body.splitlines()
             if line.startswith("| ")}
-    assert rows["shadow"].split("|")[2].strip() == f"{TARGETS['shadow'] - 2:.2f} / " \
-        f"{TARGETS['shadow'] - 0.5:.2f} / {TARGETS['shadow'] + 1:.2f}"
-    assert rows["shadow"].split("|")[4].strip() == "0, 4"
-    assert rows["composite"].split("|")[4].strip() == "none"  # 37 >= 36 on every seed
+    cells = rows["shadow"].split("|")
+    assert cells[2].strip() == f"{t - 2:.2f} / {t - 0.5:.2f} / {t + 1:.2f}"
+    assert cells[4].strip() == "0/0, 1/4"
+    assert rows["composite"].split("|")[4].strip() == "none"  # 37 >= 36 on every NeRF
     assert rows["diffuse"].split("|")[3].strip() == "-"  # no target
-    assert "6.0-12.5 degrees" in body and "--budget-s 120" in body
-    assert all(str(s) in rows for s in (0, 1, 4))  # one row per seed
+    assert "6.0-12.5 degrees" in body and "--budget-s 120" in body and "in 0, 1" in body
+    assert all(n in rows for n in ("0/0", "0/1", "1/4"))  # one row per NeRF
