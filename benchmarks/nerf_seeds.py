@@ -80,6 +80,8 @@ def evaluate(run: dict, args) -> dict:
     from benchmarks.nerf_relight import Views, conditions, relight_views, unseen_cameras
     from core.cameras import load_cameras
     from core.scene import load_scene
+    from nerf.data import load_split
+    from relight.consistency import capture_check
     from relight.geometry import parse_geometry
 
     scene = load_scene(args.scene)
@@ -90,8 +92,11 @@ def evaluate(run: dict, args) -> dict:
     src.check("none")
     stats = nerf.checkpoint.read_checkpoint(Path(run["ckpt"]))["stats"]
     v = Views(scene, conditions(scene), [c for c, _ in cams], args.k, src)
+    split = load_split(Path(run["data"]), "train")
+    check = capture_check(src, scene, split.cameras, split.display, split.alpha, k=args.k)
     return {**run, "steps": int(stats["steps"]), "train_s": float(stats["seconds"]),
-            "angles": [a for _, a in cams],
+            "angles": [a for _, a in cams], "check": check.psnr,
+            "verdict": check.verdict.split(":")[0],
             "none": relight_views(v, "none"), "shapes": relight_views(v, "shapes")}
 
 
@@ -116,15 +121,20 @@ def page(runs: list[dict], args) -> str:
         "from the scene file but the materials of the relit condition.",
         "- **control: prior shapes**: handed the scene's shapes (the NeRF's depth snapped "
         "onto them).",
+        "- **capture check** (`python -m relight check`, no truth): the training views relit "
+        "under the capture's light against their own PNGs, pooled, and its verdict: what a "
+        "user without the truth is told.",
         "",
         "## Each NeRF",
         "",
         results_page.md_table(
             ["capture / seed", "steps", "trained (s)", "command (s)", "load at its end",
-             *[f"none: {c}" for c in COLUMNS], "control shapes: composite"],
+             *[f"none: {c}" for c in COLUMNS], "control shapes: composite",
+             "capture check", "verdict"],
             [[name[id(r)], r["steps"], f"{r['train_s']:.0f}", f"{r['wall_s']:.0f}",
               r["load"].split()[0], *[f"{r['none'][c]:.2f}" for c in COLUMNS],
-              f"{r['shapes']['composite']:.2f}"] for r in runs]),
+              f"{r['shapes']['composite']:.2f}", f"{r['check']:.2f}", r["verdict"]]
+             for r in runs]),
         "",
         "## Over every capture and seed",
         "",

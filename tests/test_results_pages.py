@@ -147,7 +147,8 @@ def _seed_run(capture: int, seed: int, shadow: float) -> dict:
     none = {"composite": 37.0, "worst": 35.0, "diffuse": 36.0, "shadow": shadow}
     return {"capture": capture, "seed": seed, "steps": 9000 + seed, "train_s": 120.0,
             "wall_s": 131.0, "load": "2.00 1.50 1.00", "angles": [6.0, 12.5 - capture],
-            "none": none, "shapes": {**none, "composite": 44.0}}
+            "none": none, "shapes": {**none, "composite": 44.0}, "check": 36.5,
+            "verdict": "landed"}
 
 
 def test_seeds_page_names_each_nerf_below_a_target():
