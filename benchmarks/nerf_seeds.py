@@ -1,5 +1,6 @@
-"""The NeRF path over training seeds, on a scene nobody tuned on: the default recipe with a
-wall-clock cap, trained on RGBA + label PNGs only, relit on unseen views against Mitsuba.
+"""The NeRF path over captures and training seeds, on a scene nobody tuned on: the default
+recipe with a wall-clock cap, trained on RGBA + label PNGs only, relit on unseen views
+against Mitsuba.
 
     python -m benchmarks.nerf_seeds [--scene benchmarks/hidden_scene.toml] \
         [--captures 0 1 2] [--seeds 0 1 2 3 4] [--budget-s 120] [--jobs 2] \
@@ -9,17 +10,18 @@ wall-clock cap, trained on RGBA + label PNGs only, relit on unseen views against
    --seed C`` (48 training views; `--views`, `--res`), under ``--work``: the capture's seed
    places its cameras, so captures differ in their views as two shoots of one scene would;
 2. per capture and seed, ``python -m nerf train --data D --out M --seed S --budget-s B
-   --quiet``: the
-   default recipe (no flags: `nerf.config`), bounds from the cameras, no depth, no scene
-   file; ``--jobs`` of them at once (a trainer keeps one core busy), each in a process of
-   its own, so its seconds count what a user waits for. The cap binds (the default recipe's
-   schedule is driven by the budget), so the steps reached follow the machine's load: the
-   page gives both;
+   --quiet``: the default recipe (no flags: `nerf.config`), bounds from the cameras, no
+   depth, no scene file; ``--jobs`` of them at once (a trainer keeps one core busy), each
+   in a process of its own, so its seconds count what a user waits for. The cap binds (the
+   default recipe's schedule is driven by the budget), so the steps reached follow the
+   machine's load: the page gives both;
 3. per NeRF, after every training has ended, `benchmarks.nerf_relight`'s evaluation: 4 views
    each at least 5 and at most 15 degrees from the nearest training view, 3 new lights and a
    new sphere colour, k = 2, relit by ``exact`` with prior ``none`` (the NeRF's own depth,
    normals, labels and transmittance: nothing from the scene file) and, as a control handed
-   the scene's shapes, prior ``shapes``.
+   the scene's shapes, prior ``shapes``; beside them the capture check
+   (`relight.consistency.capture_check`, what ``python -m relight check`` tells a user who
+   has no truth) and its verdict.
 
 The page gives each NeRF (capture, seed, steps, seconds trained, load average at its end)
 and min / median / max over them, with the targets the NeRF path is held to (`TARGETS`)
@@ -40,7 +42,7 @@ from pathlib import Path
 from benchmarks import results_page
 
 ROOT = Path(__file__).resolve().parents[1]
-# prior none, on every seed: pooled composite, the worst view's composite, the shadow (dB)
+# prior none, on every NeRF: pooled composite, the worst view's composite, the shadow (dB)
 TARGETS = {"composite": 36.0, "worst": 34.0, "shadow": 27.0}
 COLUMNS = ("composite", "worst", "diffuse", "shadow")
 
@@ -75,7 +77,8 @@ def train(capture: int, seed: int, args, data: Path, work: Path) -> dict:
 
 
 def evaluate(run: dict, args) -> dict:
-    """`benchmarks.nerf_relight`'s rows for prior none and shapes of one checkpoint."""
+    """`benchmarks.nerf_relight`'s rows for prior none and shapes of one checkpoint, and
+    the capture check over its training views."""
     import nerf
     from benchmarks.nerf_relight import Views, conditions, relight_views, unseen_cameras
     from core.cameras import load_cameras
@@ -86,8 +89,7 @@ def evaluate(run: dict, args) -> dict:
 
     scene = load_scene(args.scene)
     cams = unseen_cameras(load_cameras(Path(run["data"]) / "transforms_train.json"),
-                          args.eval_views,
-                          args.eval_res)
+                          args.eval_views, args.eval_res)
     src = parse_geometry(f"nerf:{run['ckpt']}")
     src.check("none")
     stats = nerf.checkpoint.read_checkpoint(Path(run["ckpt"]))["stats"]
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-views", type=int, default=4)
     p.add_argument("--eval-res", type=int, default=100)
     p.add_argument("--k", type=int, default=2)
-    p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
+    p.add_argument("--jobs", type=int, default=2, help="NeRFs trained at once")
     p.add_argument("--work", default=".cache/benchmarks/nerf_seeds")
     p.add_argument("--markdown", metavar="PAGE", help="write the results page here")
     p.add_argument("--reuse", action="store_true", help="take a seed's checkpoint from an "
@@ -209,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     body = page(runs, args)
     print(body)
     if args.markdown:
-        results_page.write_page(args.markdown, "The NeRF path over seeds", stamp, body)
+        results_page.write_page(args.markdown, "The NeRF path over captures and seeds", stamp,
+                                body)
     return 0
 
 
