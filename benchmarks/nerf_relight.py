@@ -38,9 +38,9 @@ points) from a robust local plane or sphere fit of the depth points (`nerf.fit_n
 shadow-ray start offsets. A fit's seconds are in t1 of the first row that computes it; rows
 that reuse it (the same window and model) have it cached.
 
-Over training seeds, with the default recipe, `benchmarks.nerf_seeds` runs this evaluation
-and writes its page (docs/results/nerf_seeds.md); the figures that chose the recipe, the
-shadow-ray start and the normals are in docs/decisions.md.
+Over captures and training seeds, with the default recipe, `benchmarks.nerf_seeds` runs
+this evaluation and writes its page (docs/results/nerf_seeds.md); the figures that chose the
+recipe, the shadow-ray start and the normals are in docs/decisions.md.
 """
 
 from __future__ import annotations
