@@ -42,6 +42,7 @@ from pathlib import Path
 from benchmarks import results_page
 
 ROOT = Path(__file__).resolve().parents[1]
+HIDDEN = "benchmarks/hidden_scene.toml"  # the default scene: nothing was tuned on it
 # prior none, on every NeRF: pooled composite, the worst view's composite, the shadow (dB)
 TARGETS = {"composite": 36.0, "worst": 34.0, "shadow": 27.0}
 COLUMNS = ("composite", "worst", "diffuse", "shadow")
@@ -106,7 +107,9 @@ def page(runs: list[dict], args) -> str:
     angles = [a for r in runs for a in r["angles"]]
     name = {id(r): f"{r['capture']}/{r['seed']}" for r in runs}
     lines = [
-        f"The scene: `{args.scene}`, which no NeRF or relight setting was tuned on. Captures: "
+        f"The scene: `{args.scene}`"
+        f"{', which no NeRF or relight setting was tuned on' if args.scene == HIDDEN else ''}"
+        f". Captures: "
         f"`python -m reference dataset --views {args.views} --res {args.res} --seed C` for C "
         f"in {', '.join(map(str, args.captures))} (the seed places the cameras; 80 % of the "
         f"views train). Each NeRF: `python -m nerf train --seed S --budget-s "
@@ -159,7 +162,7 @@ def page(runs: list[dict], args) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.nerf_seeds",
                                 description=__doc__.splitlines()[0])
-    p.add_argument("--scene", default="benchmarks/hidden_scene.toml")
+    p.add_argument("--scene", default=HIDDEN)
     p.add_argument("--captures", type=int, nargs="+", default=[0, 1, 2],
                    help="dataset seeds: where each capture's cameras are")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])

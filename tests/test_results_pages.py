@@ -172,4 +172,7 @@ def test_seeds_page_names_each_nerf_below_a_target():
     assert rows["composite"].split("|")[4].strip() == "none"  # 37 >= 36 on every NeRF
     assert rows["diffuse"].split("|")[3].strip() == "-"  # no target
     assert "6.0-12.5 degrees" in body and "--budget-s 120" in body and "in 0, 1" in body
+    assert "no NeRF or relight setting was tuned on" in body  # the hidden scene
+    args.scene = "benchmarks/nerf_scene.toml"  # the tuning scene is not called untuned
+    assert "tuned on" not in page([_seed_run(0, 0, t)], args)
     assert all(n in rows for n in ("0/0", "0/1", "1/4"))  # one row per NeRF
