@@ -23,31 +23,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from benchmarks import results_page
+from benchmarks.commands import run_module
 from core.conditions import Condition
 from core.scene import load_scene
 
-ROOT = Path(__file__).resolve().parents[1]
 ALIGNS = ("none", "scale", "channel", "median")
 
 
 def sh(args: list[str], log: Path) -> float:
-    """Run ``python -m ARGS`` from the repository root; its seconds. Output to ``log``."""
-    t0 = time.perf_counter()
-    with open(log, "a") as f:
-        f.write("$ python -m " + shlex.join(args) + "\n")
-        f.flush()
-        r = subprocess.run([sys.executable, "-m", *args], cwd=ROOT, stdout=f, stderr=f)
-    if r.returncode:
-        raise SystemExit(f"benchmark_nerf: `python -m {shlex.join(args)}` failed (see {log})")
-    return time.perf_counter() - t0
+    """`benchmarks.commands.run_module` under this benchmark's name."""
+    return run_module("benchmark_nerf", args, log)
 
 
 def conditions(bench: Path) -> list[Condition]:

@@ -32,16 +32,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
-import subprocess
 import sys
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from benchmarks import results_page
+from benchmarks.commands import run_module
 
-ROOT = Path(__file__).resolve().parents[1]
 HIDDEN = "benchmarks/hidden_scene.toml"  # the default scene: nothing was tuned on it
 # prior none, on every NeRF: pooled composite, the worst view's composite, the shadow (dB)
 TARGETS = {"composite": 36.0, "worst": 34.0, "shadow": 27.0}
@@ -49,15 +46,8 @@ COLUMNS = ("composite", "worst", "diffuse", "shadow")
 
 
 def sh(args: list[str], log: Path) -> float:
-    """Run ``python -m ARGS`` from the repository root, output to ``log``; its seconds."""
-    t0 = time.perf_counter()
-    with open(log, "a") as f:
-        f.write("$ python -m " + shlex.join(args) + "\n")
-        f.flush()
-        r = subprocess.run([sys.executable, "-m", *args], cwd=ROOT, stdout=f, stderr=f)
-    if r.returncode:
-        raise SystemExit(f"nerf_seeds: `python -m {shlex.join(args)}` failed (see {log})")
-    return time.perf_counter() - t0
+    """`benchmarks.commands.run_module` under this benchmark's name."""
+    return run_module("nerf_seeds", args, log)
 
 
 def train(capture: int, seed: int, args, data: Path, work: Path) -> dict:
