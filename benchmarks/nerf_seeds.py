@@ -4,14 +4,15 @@ against Mitsuba.
 
     python -m benchmarks.nerf_seeds [--scene benchmarks/hidden_scene.toml] \
         [--captures 0 1 2] [--seeds 0 1 2 3 4] [--budget-s 120] [--jobs 2] \
-        [--markdown PAGE] [--reuse]
+        [--config RECIPE.toml] [--markdown PAGE] [--reuse]
 
 1. per capture C, once: ``python -m reference dataset --scene SCENE --views 60 --res 100
    --seed C`` (48 training views; `--views`, `--res`), under ``--work``: the capture's seed
    places its cameras, so captures differ in their views as two shoots of one scene would;
 2. per capture and seed, ``python -m nerf train --data D --out M --seed S --budget-s B
-   --quiet``: the default recipe (no flags: `nerf.config`), bounds from the cameras, no
-   depth, no scene file; ``--jobs`` of them at once (a trainer keeps one core busy), each
+   --quiet``: the default recipe (no flags: `nerf.config`), or ``--config RECIPE`` (a
+   candidate read beside it: its checkpoints are named after the file, the captures are
+   shared), bounds from the cameras, no depth, no scene file; ``--jobs`` of them at once (a trainer keeps one core busy), each
    in a process of its own, so its seconds count what a user waits for. The cap binds (the
    default recipe's schedule is driven by the budget), so the steps reached follow the
    machine's load: the page gives both;
@@ -53,14 +54,16 @@ def sh(args: list[str], log: Path) -> float:
 def train(capture: int, seed: int, args, data: Path, work: Path) -> dict:
     """Train seed ``seed`` on ``data`` (or, with ``--reuse``, take its checkpoint from an
     earlier run)."""
-    ckpt = work / f"seed{seed}.pt"
-    done = work / f"seed{seed}.json"
+    name = f"seed{seed}" + (f"-{Path(args.config).stem}" if args.config else "")
+    ckpt = work / f"{name}.pt"
+    done = work / f"{name}.json"
     if args.reuse and ckpt.is_file() and done.is_file():
         return json.loads(done.read_text())
-    log = work / f"seed{seed}.log"
+    log = work / f"{name}.log"
     log.write_text("")
+    recipe = ["--config", args.config] if args.config else []
     secs = sh(["nerf", "train", "--data", str(data), "--out", str(ckpt), "--seed", str(seed),
-               "--budget-s", f"{args.budget_s:g}", "--quiet"], log)
+               "--budget-s", f"{args.budget_s:g}", *recipe, "--quiet"], log)
     got = {"capture": capture, "seed": seed, "ckpt": str(ckpt), "data": str(data),
            "wall_s": secs, "load": results_page.loadavg()}
     done.write_text(json.dumps(got))
@@ -96,6 +99,8 @@ def evaluate(run: dict, args) -> dict:
 def page(runs: list[dict], args) -> str:
     angles = [a for r in runs for a in r["angles"]]
     name = {id(r): f"{r['capture']}/{r['seed']}" for r in runs}
+    recipe = (f" --config {args.config}`, a candidate recipe (not the default)" if args.config
+              else "`, the default recipe")
     lines = [
         f"The scene: `{args.scene}`"
         f"{', which no NeRF or relight setting was tuned on' if args.scene == HIDDEN else ''}"
@@ -103,7 +108,7 @@ def page(runs: list[dict], args) -> str:
         f"`python -m reference dataset --views {args.views} --res {args.res} --seed C` for C "
         f"in {', '.join(map(str, args.captures))} (the seed places the cameras; 80 % of the "
         f"views train). Each NeRF: `python -m nerf train --seed S --budget-s "
-        f"{args.budget_s:g}`, the default recipe, {args.jobs} trained at once, on RGBA and "
+        f"{args.budget_s:g}{recipe}, {args.jobs} trained at once, on RGBA and "
         f"label PNGs only (no depth, no scene file, bounds from the cameras). Evaluation, per "
         f"capture: {args.eval_views} views at {args.eval_res} px, k = {args.k}, "
         f"{min(angles):.1f}-{max(angles):.1f} degrees from the nearest training view; 3 new "
@@ -163,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-res", type=int, default=100)
     p.add_argument("--k", type=int, default=2)
     p.add_argument("--jobs", type=int, default=2, help="NeRFs trained at once")
+    p.add_argument("--config", metavar="RECIPE.toml",
+                   help="train this recipe (`nerf train --config`) instead of the default")
     p.add_argument("--work", default=".cache/benchmarks/nerf_seeds")
     p.add_argument("--markdown", metavar="PAGE", help="write the results page here")
     p.add_argument("--reuse", action="store_true", help="take a seed's checkpoint from an "
@@ -173,9 +180,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"--{name.replace('_', '-')}: expected a positive number, got "
                   f"{getattr(args, name)}", file=sys.stderr)
             return 2
-    if not Path(args.scene).is_file():
-        print(f"--scene: no such file: {args.scene}", file=sys.stderr)
-        return 2
+    for name in ("scene", "config"):
+        if getattr(args, name) is not None and not Path(getattr(args, name)).is_file():
+            print(f"--{name}: no such file: {getattr(args, name)}", file=sys.stderr)
+            return 2
     for name in ("captures", "seeds"):
         got = getattr(args, name)
         if len(set(got)) != len(got) or min(got) < 0:

@@ -160,7 +160,7 @@ def test_seeds_page_names_each_nerf_below_a_target():
 
     args = argparse.Namespace(scene="benchmarks/hidden_scene.toml", views=60, res=100,
                               budget_s=120.0, jobs=2, eval_views=2, eval_res=100, k=2,
-                              captures=[0, 1])
+                              captures=[0, 1], config=None)
     t = TARGETS["shadow"]
     body = page([_seed_run(0, 0, t - 2.0), _seed_run(0, 1, t + 1.0), _seed_run(1, 4, t - 0.5)],
                 args)
@@ -176,3 +176,7 @@ def test_seeds_page_names_each_nerf_below_a_target():
     args.scene = "benchmarks/nerf_scene.toml"  # the tuning scene is not called untuned
     assert "tuned on" not in page([_seed_run(0, 0, t)], args)
     assert all(n in rows for n in ("0/0", "0/1", "1/4"))  # one row per NeRF
+    assert "the default recipe" in body
+    args.config = "cand.toml"  # a candidate is named, and not called the default
+    other = page([_seed_run(0, 0, t)], args)
+    assert "--config cand.toml`, a candidate" in other and "the default recipe" not in other
