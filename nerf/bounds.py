@@ -3,9 +3,12 @@
 A capture gives cameras, not shapes: the box is a cube around the point all optical axes
 pass closest to (what the cameras look at), with half side the largest camera distance to
 it, so it holds everything the rig surrounds (for a ground plane reaching out to the
-cameras, all of it); a configured box replaces it. ``near``: samples start this far along
-each ray, half the smallest camera distance to that point (the Blender sets' near 2 for
-cameras at radius 4), so no density can sit on or just before a camera.
+cameras, all of it); a configured box replaces it. ``near``: training samples start this
+far along each ray, half the smallest camera distance to that point (the Blender sets' near
+2 for cameras at radius 4), so no density can sit on or just before a training camera, where
+that camera alone would see it. Rendering starts where the ray enters the box
+(`nerf.inference.RENDER_NEAR`): a new camera can see content closer than any training camera
+did (a low view over the ground plane), and what no training ray sampled is empty.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from core.cameras import Camera
 @dataclass(frozen=True)
 class Box:
     """Axis-aligned box: ``lo``, ``hi`` (3,) tuples of floats, world units; ``near`` >= 0,
-    the distance along every ray before which nothing is sampled."""
+    the distance along every training ray before which nothing is sampled."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]

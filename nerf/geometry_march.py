@@ -6,7 +6,7 @@ rgb per ray.
     >>> march_geometry(field, rays_o, rays_d, rgb=True)["rgb"]   # + the colour head
 
 One fused numba kernel marches every ray the way `nerf.render.render_flat` does at inference
-(the same box, ``near``, step, occupancy skipping, thresholds, windows and early
+(the same box, ``RENDER_NEAR``, step, occupancy skipping, thresholds, windows and early
 termination) and composites the same quantities:
 
 - ``opacity`` (...): sum_i w_i; ``depth`` (...): where the ray's opacity reaches
@@ -39,6 +39,7 @@ from nerf.inference import (
     DEPTH_MIN_OPACITY,
     LABEL_MIN_OPACITY,
     MEDIAN_OPACITY,
+    RENDER_NEAR,
     RENDER_OCC_BLOCK,
     RENDER_OCC_THRESHOLD,
     RENDER_WEIGHT_THRESHOLD,
@@ -402,7 +403,7 @@ def march_geometry(field: RadianceField, rays_o, rays_d, *, normals: bool = True
     colour = np.empty((n, 3), np.float32)
     if n:
         args = (raw, float(field.shift), float(field.voxel),
-                np.asarray(field.lo.detach().cpu(), np.float64), float(field.near),
+                np.asarray(field.lo.detach().cpu(), np.float64), float(RENDER_NEAR),
                 float(field.step), int(m), int(RENDER_OCC_BLOCK), int(WINDOW_SEGMENTS),
                 float(TERMINATE_T), occ, occ_c, feats, w1, b1, w2, b2, has_labels,
                 cw1, cb1, cw2, cb2, int(field.config.sh_degree), rgb, float(heavy), ggrid,

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import math
 
+RENDER_NEAR = 0.0  # inference rays start here (or where they enter the box): not at the
+                   # training near (`nerf.bounds`), which a new camera's content can be
+                   # closer than (benchmarks.nerf_seeds; docs/decisions.md)
 DEPTH_MIN_OPACITY = 0.01  # depth and normal 0 at or below this opacity
 SURFACE_OPACITY = 0.3  # depth is where a ray's opacity reaches this
 MEDIAN_OPACITY = 0.5   # median_depth is where it reaches this

@@ -16,8 +16,9 @@ Outputs per ray:
   composited softmax; `render_camera` gives ``labels``, the argmax as uint8, 0 below
   ``LABEL_MIN_OPACITY``.
 
-Samples lighter than ``weight_threshold`` get no colour (most of the speed); inference is
-stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``, ``WINDOW_SEGMENTS``),
+Training rays start at the field's ``near`` (`nerf.bounds`), inference rays where they
+enter the box (``RENDER_NEAR``). Samples lighter than ``weight_threshold`` get no colour
+(most of the speed); inference is stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``, ``WINDOW_SEGMENTS``),
 and `render_camera` serves every map from `nerf.geometry_march`'s numba kernel. These
 settings, the opacities above and `surface_tau` live in `nerf.inference`, which the kernel
 shares; they are importable from here too. Training renders each ray up to where its
@@ -38,6 +39,7 @@ from nerf.inference import (
     LABEL_MIN_OPACITY,
     MEDIAN_OPACITY,
     NORMAL_WEIGHT_THRESHOLD,
+    RENDER_NEAR,
     RENDER_OCC_BLOCK,
     RENDER_OCC_THRESHOLD,
     RENDER_WEIGHT_THRESHOLD,
@@ -181,7 +183,8 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                             surface_opacity: float = SURFACE_OPACITY) -> dict[str, Tensor]:
     """`render_rays` without gradients, front to back with early ray termination.
 
-    Same samples and weights as `render_rays` (midpoints); a ray stops after the window in
+    Same samples and weights as `render_rays` (midpoints), from ``RENDER_NEAR`` instead of
+    the training near; a ray stops after the window in
     which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
     (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
     normal. ``depth`` is where the opacity reaches ``surface_opacity`` (0: the expected
@@ -207,7 +210,8 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
            if weight_threshold is None else weight_threshold)
     while alive.numel() and (n_seg is None or lo < n_seg):
         m = alive.numel()
-        s = march(field, rays_o[alive], rays_d[alive], segments=(lo, lo + window))
+        s = march(field, rays_o[alive], rays_d[alive], segments=(lo, lo + window),
+                  near=RENDER_NEAR)
         n_seg = s.n_seg_max
         lo += window
         if s.t.numel():

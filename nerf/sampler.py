@@ -1,7 +1,8 @@
 """Ray marching with occupancy-based empty-space skipping (two levels, pure torch).
 
 Samples sit at a fixed step (``field.step``, half a voxel by default) from where a ray
-enters the box (or from ``field.near``, if later). First the ray is cut into segments of
+enters the box (or from ``near``, if later: ``field.near`` in training, the training near of
+`nerf.bounds`; inference passes `nerf.inference.RENDER_NEAR`). First the ray is cut into segments of
 ``M`` steps (``M * step_ratio`` = 4 voxels = one coarse occupancy cell); segments whose
 midpoint is in no (dilated) occupied coarse cell are dropped. The kept segments are split
 into their ``M`` samples, and a sample is kept if its fine cell is occupied. In training
@@ -50,11 +51,12 @@ def _cells(u: Tensor, shape) -> Tensor:  # [..., 3] voxel coords -> [..., 3] cla
 
 def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world, unit dirs
           *, offset: Tensor | None = None,  # [N] in [0, 1), or None (midpoints)
-          segments: tuple[int, int] | None = None) -> Samples:
+          segments: tuple[int, int] | None = None, near: float | None = None) -> Samples:
     """Samples of ``field``'s occupied cells along the rays.
 
     ``segments`` = (a, b): only the coarse segments a <= j < b of each ray (the samples are
     where the full march puts them), for front-to-back rendering with early termination.
+    ``near``: where samples start at the earliest (None: ``field.near``, training's).
     """
     n = rays_o.shape[0]
     dev = rays_o.device
@@ -63,7 +65,7 @@ def march(field: RadianceField, rays_o: Tensor, rays_d: Tensor,  # [N, 3] world,
     d = rays_d / vox  # voxel units per world unit of t
     hi = torch.tensor([s - 1 for s in field.shape], dtype=o.dtype, device=dev)
     t0, t1 = box_interval(o, d, hi)  # world distances (d carries the scale)
-    t0 = t0.clamp(min=field.near)
+    t0 = t0.clamp(min=field.near if near is None else near)
     step = field.step
     block = getattr(field, "occ_block", COARSE)
     m = max(1, round(block / field.config.step_ratio))  # steps per coarse segment

@@ -19,7 +19,8 @@ sparsity (the per-ray sum of sample opacities), the view-dependent part of the c
 ``tv_density`` and ``tv_features`` x the total variation of the grids over the sampled cells.
 
 A step (`train_step`) runs through `nerf.fused`'s kernels on the CPU (``fused``), else torch's.
-Snapshots (``snapshots``: {seconds: path}): the model a run capped at that budget would have
+The saved field has the density no two training views sample reset (`nerf.carve`: rendering
+starts at the box, not at the training near). Snapshots (``snapshots``: {seconds: path}): the model a run capped at that budget would have
 saved, so one run gives a whole budget sweep. With a step count (cap not hit) two runs of one
 ``seed`` on the same CPU give identical checkpoints; a time budget follows wall time.
 """
@@ -38,6 +39,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from nerf.carve import carve_unseen
 from nerf.checkpoint import best_device, save_checkpoint
 from nerf.config import NerfConfig
 from nerf.data import Dataset, load_dataset
@@ -277,10 +279,13 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
                 "occupied": float(f.occ.float().mean())}
 
     taken: list[dict] = []
+    train_cams = data.splits["train"].cameras
+    carved = 0
 
     def take(b: float, path: Path, step: int, seconds: float) -> None:
         """Save the run capped at ``b`` seconds as it would have ended (module docstring)."""
         snap = copy.deepcopy(field)
+        carve_unseen(snap, train_cams)
         snap.update_occupancy()
         score = round(evaluate(snap, data, config.eval_views), 3)
         snap_curve = [*curve, {"seconds": round(seconds, 3), "step": step, "psnr": score}]
@@ -325,6 +330,8 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         bar.update(0)
         if p >= next_eval / config.eval_points or p >= 1.0:
             t_eval = time.perf_counter()
+            if p >= 1.0:  # the field as it is saved: what no two views sample reset
+                carved = carve_unseen(field, train_cams)
             field.update_occupancy()
             score = evaluate(field, data, config.eval_views)
             curve.append({"seconds": round(seconds, 3), "step": step, "psnr": round(score, 3)})
@@ -334,7 +341,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
                 next_eval += 1
     bar.close()
     field.update_occupancy()
-    stats = stats_of(field, step, seconds, budget_hit, curve[-1]["psnr"])
+    stats = stats_of(field, step, seconds, budget_hit, curve[-1]["psnr"]) | {"carved": carved}
     for b, path in plan:  # budgets this run never reached: it ended before them
         save_checkpoint(path, field, curve=curve, stats=stats | {"budget_s": b}, inputs=inputs)
         taken.append({"budget_s": b, "file": path.name, "steps": step,

@@ -8,9 +8,10 @@ normals, labels and transmittance, nothing from the scene's shapes) is held to a
 the measured value; the negative twin scales the NeRF's depth by 1.05 (the transmittance
 recomputed from the moved points) and must fall below it.
 
-Measured: 23.26 dB (`MEASURED_DB`); depth x 1.05: 17.27 dB. `STEPS` = 800 trained in 63 s,
-inside the issue's 90 s limit. The figures of earlier NeRF and normal choices on this
-fixture: docs/decisions.md, "tests".
+Measured: 29.56 dB (`MEASURED_DB`); depth x 1.05: 25.46 dB. `STEPS` = 2000 trained in 30 s
+(at 800 steps fog still hangs where the training cameras' near was, which a camera rendering
+from the box meets: docs/decisions.md, "Rendering starts at the box"). The figures of earlier
+NeRF and normal choices on this fixture: docs/decisions.md, "tests".
 """
 
 from __future__ import annotations
@@ -23,11 +24,11 @@ from core.cameras import load_cameras
 from core.scene import Scene
 from nerf.config import PRIORS
 
-STEPS = 800  # training in at most 90 s here (module docstring)
+STEPS = 2000  # training in well under 90 s here (module docstring)
 RES, K = 48, 2
 # measured: see the module docstring of benchmarks/nerf_relight.py for the definition
-MEASURED_DB = 23.26  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.4      # 1.86 dB under it
+MEASURED_DB = 29.56  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 27.6      # 1.96 dB under it
 
 
 @pytest.fixture(scope="module")
@@ -75,8 +76,8 @@ def test_capture_shading_refines_the_normals(relit):
     got = relit_psnr(relit, capture=Scene())
     wrong = relit_psnr(relit, capture=Scene().replace(light_position=(-2.0, 1.5, 2.5)))
     print(f"prior none {plain:.2f}, refined {got:.2f}, refined to a wrong light {wrong:.2f} dB")
-    # measured -0.11 dB on an AMD EPYC, +0.04 on the machine the test was written on: an
-    # 800-step NeRF's refinement moves by a tenth of a dB with the CPU's floating point
+    # measured -0.06 dB on an AMD EPYC (-0.11 with 800 steps, +0.04 on the machine the test
+    # was written on): a short NeRF's refinement moves by a tenth of a dB with the CPU
     assert got >= plain - 0.25
-    assert wrong < plain - 0.3  # measured -0.82 dB
-    assert got - wrong > 0.3   # measured +0.71 dB
+    assert wrong < plain - 0.3  # measured -2.86 dB
+    assert got - wrong > 0.3   # measured +2.80 dB

@@ -12,10 +12,9 @@ recomputed from the moved points) and must fall below it. By 5% it no longer doe
 rays start at the skin's front, searched up to a voxel before the depth
 (`nerf.visibility.surface_front`), which takes back a voxel of that 2.3-voxel error.
 
-Measured: 23.71 dB (`MEASURED_DB`); depth x 1.05: 16.54 dB. With the shadow rays from the
-skin's front: 22.97 dB (23.02 from the depth points); depth x 1.05 22.31, x 1.10 13.91 dB.
-`STEPS` = 800 trained in 57 s, inside the issue's 90 s limit. Earlier figures:
-docs/decisions.md, "tests".
+Measured: 31.33 dB (`MEASURED_DB`); depth x 1.10: 13.81 dB. `STEPS` = 2000 trained in 30-38 s.
+At 800 steps fog still hangs where the training cameras' near was, which a camera rendering
+from the box meets (19.54 dB; docs/decisions.md, "Rendering starts at the box").
 """
 
 from __future__ import annotations
@@ -23,10 +22,10 @@ from __future__ import annotations
 import pytest
 from nerf_relit import mesh_relit, relit_psnr
 
-STEPS = 800  # training in at most 90 s here (module docstring)
+STEPS = 2000  # training in well under 90 s here (module docstring)
 K = 2
-MEASURED_DB = 23.71  # pooled composite PSNR of the two views, this fixture
-FLOOR_DB = 21.8      # 1.91 dB under it
+MEASURED_DB = 31.33  # pooled composite PSNR of the two views, this fixture
+FLOOR_DB = 29.4      # 1.93 dB under it
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,13 @@ sphere; 100 x 100, 48 views: at 64 x 64 the NeRF's skin is too soft for the star
 trains the NeRF with its priors for a fixed step count, and relights two views 5-15 degrees
 from every training camera to a new light and a new torus colour (``exact``, prior ``none``:
 the NeRF's depth points, normals, labels and transmittance). The composite and the shadow are
-held to floors under the measured values; the twin starts the shadow rays from the depth
-points themselves, as before the front, and must fall below both: the opacity-0.3 depth lies
-about a third of a voxel inside the skin (docs/decisions.md).
+held to floors under the measured values. Two twins: the shadow rays started from the depth
+points themselves, as before the front, must fall below the shadow floor (the opacity-0.3
+depth lies about a third of a voxel inside the skin: docs/decisions.md); the depth points
+moved 5 % farther (the transmittance recomputed from them) must fall below both.
 
-Measured: composite 31.70 dB, shadow 15.39 dB; the twin 29.97 and 12.92 dB. `STEPS` = 3000
-trained in 29 s.
+Measured: composite 35.41 dB, shadow 25.67 dB; from the depth points 35.26 and 24.73 dB; depth
+x 1.05 29.52 and 15.78 dB. `STEPS` = 3000 trained in 41 s.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from nerf_relit import mesh_relit, relit_psnr
 STEPS = 3000
 DATA_RES, VIEWS = 100, 48
 K = 2
-MEASURED_DB, FLOOR_DB = 31.70, 30.8         # composite; the twin 29.97
-MEASURED_SHADOW_DB, SHADOW_FLOOR_DB = 15.39, 14.2  # shadow; the twin 12.92
+MEASURED_DB, FLOOR_DB = 35.41, 34.5         # composite; depth x 1.05: 29.52
+MEASURED_SHADOW_DB, SHADOW_FLOOR_DB = 25.67, 25.2  # shadow; from the depth 24.73, x 1.05 15.78
 
 
 @pytest.fixture(scope="module")
@@ -41,9 +42,17 @@ def test_shadow_rays_from_the_front_hold_the_floors(relit):
 
 
 @pytest.mark.slow
-def test_shadow_rays_from_the_depth_fall_below_the_floors(relit):
+def test_shadow_rays_from_the_depth_fall_below_the_shadow_floor(relit):
     comp = relit_psnr(relit, "no front", k=K)
     shadow = relit_psnr(relit, "no front", k=K, component="shadow")
     print(f"from the depth: composite {comp:.2f}, shadow {shadow:.2f} dB")
+    assert shadow < SHADOW_FLOOR_DB
+
+
+@pytest.mark.slow
+def test_depth_five_percent_long_falls_below_the_floors(relit):
+    comp = relit_psnr(relit, "depth", k=K)
+    shadow = relit_psnr(relit, "depth", k=K, component="shadow")
+    print(f"depth x 1.05: composite {comp:.2f}, shadow {shadow:.2f} dB")
     assert comp < FLOOR_DB
     assert shadow < SHADOW_FLOOR_DB
