@@ -10,12 +10,12 @@ against Mitsuba.
    --seed C`` (48 training views; `--views`, `--res`), under ``--work``: the capture's seed
    places its cameras, so captures differ in their views as two shoots of one scene would;
 2. per capture and seed, ``python -m nerf train --data D --out M --seed S --budget-s B
-   --quiet``: the default recipe (no flags: `nerf.config`), or ``--config RECIPE`` (a
-   candidate read beside it: its checkpoints are named after the file, the captures are
-   shared), bounds from the cameras, no depth, no scene file; ``--jobs`` of them at once (a trainer keeps one core busy), each
-   in a process of its own, so its seconds count what a user waits for. The cap binds (the
-   default recipe's schedule is driven by the budget), so the steps reached follow the
-   machine's load: the page gives both;
+   --quiet``: the default recipe (no flags: `nerf.config`), or ``--config RECIPE`` (a candidate
+   read beside it: its checkpoints are named after the file, the captures are shared), bounds
+   from the cameras, no depth, no scene file; ``--jobs`` of them at once (a trainer keeps one
+   core busy), each in a process of its own, so its seconds count what a user waits for. The cap
+   binds (the default recipe's schedule is driven by the budget), so the steps reached follow
+   the machine's load: the page gives both;
 3. per NeRF, after every training has ended, `benchmarks.nerf_relight`'s evaluation: 4 views
    each at least 5 and at most 15 degrees from the nearest training view, 3 new lights and a
    new sphere colour, k = 2, relit by ``exact`` with prior ``none`` (the NeRF's own depth,

@@ -16,12 +16,12 @@ Outputs per ray:
   composited softmax; `render_camera` gives ``labels``, the argmax as uint8, 0 below
   ``LABEL_MIN_OPACITY``.
 
-Training rays start at the field's ``near`` (`nerf.bounds`), inference rays where they
-enter the box (``RENDER_NEAR``). Samples lighter than ``weight_threshold`` get no colour
-(most of the speed); inference is stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``, ``WINDOW_SEGMENTS``),
-and `render_camera` serves every map from `nerf.geometry_march`'s numba kernel. These
-settings, the opacities above and `surface_tau` live in `nerf.inference`, which the kernel
-shares; they are importable from here too. Training renders each ray up to where its
+Training rays start at the field's ``near`` (`nerf.bounds`), inference rays where they enter the
+box (``RENDER_NEAR``). Samples lighter than ``weight_threshold`` get no colour (most of the
+speed); inference is stricter (``RENDER_*``, ``NORMAL_WEIGHT_THRESHOLD``, ``TERMINATE_T``,
+``WINDOW_SEGMENTS``), and `render_camera` serves every map from `nerf.geometry_march`'s numba
+kernel. These settings, the opacities above and `surface_tau` live in `nerf.inference`, which
+the kernel shares; they are importable from here too. Training renders each ray up to where its
 transmittance falls below ``config.train_t_stop``.
 Evidence: ``python -m benchmarks.nerf_relight``; the figures: docs/decisions.md.
 """
@@ -180,15 +180,16 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
                             window: int = WINDOW_SEGMENTS,
                             weight_threshold: float | None = None,
                             labels: bool = True,
-                            surface_opacity: float = SURFACE_OPACITY) -> dict[str, Tensor]:
+                            surface_opacity: float = SURFACE_OPACITY,
+                            near: float = RENDER_NEAR) -> dict[str, Tensor]:
     """`render_rays` without gradients, front to back with early ray termination.
 
-    Same samples and weights as `render_rays` (midpoints), from ``RENDER_NEAR`` instead of
-    the training near; a ray stops after the window in
-    which its transmittance fell below ``t_stop``; samples lighter than ``weight_threshold``
-    (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``) get no colour nor
-    normal. ``depth`` is where the opacity reaches ``surface_opacity`` (0: the expected
-    distance on every ray; see the module docstring), ``median_depth`` where it reaches
+    Same samples and weights as `render_rays` (midpoints), from ``near`` (default
+    ``RENDER_NEAR``; ``field.near``: a training camera's rays as trained); a ray stops after the
+    window in which its transmittance fell below ``t_stop``; samples lighter than
+    ``weight_threshold`` (default: the larger of the config's and ``RENDER_WEIGHT_THRESHOLD``)
+    get no colour nor normal. ``depth`` is where the opacity reaches ``surface_opacity`` (0: the
+    expected distance on every ray; see the module docstring), ``median_depth`` where it reaches
     ``MEDIAN_OPACITY``. Returns rgb, opacity, depth, median_depth (and normal; and
     ``label_probs`` for a field with a label head when ``labels``).
     """
@@ -211,7 +212,7 @@ def render_rays_terminating(field: RadianceField, rays_o: Tensor, rays_d: Tensor
     while alive.numel() and (n_seg is None or lo < n_seg):
         m = alive.numel()
         s = march(field, rays_o[alive], rays_d[alive], segments=(lo, lo + window),
-                  near=RENDER_NEAR)
+                  near=near)
         n_seg = s.n_seg_max
         lo += window
         if s.t.numel():
@@ -266,14 +267,14 @@ def label_ids(label_probs: Tensor, opacity: Tensor) -> Tensor:
 def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                 rays_d: np.ndarray | Tensor, *, normals: bool = True, labels: bool = True,
                 normal_method: str = DEFAULT_METHOD, normal_blur: float | None = None,
-                chunk: int = CHUNK,
-                surface_opacity: float = SURFACE_OPACITY) -> dict[str, Tensor]:
+                chunk: int = CHUNK, surface_opacity: float = SURFACE_OPACITY,
+                near: float = RENDER_NEAR) -> dict[str, Tensor]:
     """Render [N, 3] rays in chunks (no gradients); tensors on the field's device.
 
     ``normal_method``: see `nerf.normals` (``samples``: averaged over the samples as the
     march goes; ``depth``, ``smoothed``, ``labelled``: at the depth point; ``labelled``
     takes each ray's label as `render_camera` gives it); ``normal_blur`` None is the
-    method's default; ``surface_opacity``: see `render_rays_terminating`."""
+    method's default; ``surface_opacity``, ``near``: see `render_rays_terminating`."""
     dev = field.lo.device
     o = torch.as_tensor(rays_o, dtype=torch.float32).to(dev).reshape(-1, 3)
     d = torch.as_tensor(rays_d, dtype=torch.float32).to(dev).reshape(-1, 3)
@@ -288,7 +289,7 @@ def render_flat(field: RadianceField, rays_o: np.ndarray | Tensor,
                                         normals=normals and normal_method == "samples",
                                         labels=labels or (normals
                                                           and normal_method == "labelled"),
-                                        surface_opacity=surface_opacity)
+                                        surface_opacity=surface_opacity, near=near)
             if normals and normal_method != "samples":
                 fg = r["opacity"] > DEPTH_MIN_OPACITY
                 nrm = torch.zeros_like(o[i:i + chunk])

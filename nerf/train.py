@@ -19,10 +19,11 @@ sparsity (the per-ray sum of sample opacities), the view-dependent part of the c
 ``tv_density`` and ``tv_features`` x the total variation of the grids over the sampled cells.
 
 A step (`train_step`) runs through `nerf.fused`'s kernels on the CPU (``fused``), else torch's.
-The saved field has the density no two training views sample reset (`nerf.carve`: rendering
-starts at the box, not at the training near). Snapshots (``snapshots``: {seconds: path}): the model a run capped at that budget would have
-saved, so one run gives a whole budget sweep. With a step count (cap not hit) two runs of one
-``seed`` on the same CPU give identical checkpoints; a time budget follows wall time.
+The saved field has the density fewer than two training views sample reset (`nerf.carve`:
+rendering starts at the box, not at the training near). Snapshots (``snapshots``: {seconds:
+path}): the model a run capped at that budget would have saved, so one run gives a whole budget
+sweep. With a step count (cap not hit) two runs of one ``seed`` on the same CPU give identical
+checkpoints; a time budget follows wall time.
 """
 
 from __future__ import annotations

@@ -104,9 +104,10 @@ class NerfMaps:
         try:
             # the expected distance, not nerf.render's surface: the fit was built on it, and
             # its relit composite is the best of the three depths (docs/decisions.md;
-            # evidence: python -m benchmarks.fit --scenes --data D --ckpt M)
+            # evidence: python -m benchmarks.fit --scenes --data D --ckpt M); from the
+            # training near: a training view as the field was fitted to it
             out = render_flat(fld, o[sel], d[sel], normals=not labelled, labels=labelled,
-                              surface_opacity=0.0)
+                              surface_opacity=0.0, near=fld.near)
         finally:
             torch.set_num_threads(threads)
         opacity = out["opacity"].cpu().numpy()
