@@ -331,7 +331,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         bar.update(0)
         if p >= next_eval / config.eval_points or p >= 1.0:
             t_eval = time.perf_counter()
-            if p >= 1.0:  # the field as it is saved: what no two views sample reset
+            if p >= 1.0:  # the field as saved: what fewer than two views sample reset
                 carved = carve_unseen(field, train_cams)
             field.update_occupancy()
             score = evaluate(field, data, config.eval_views)
