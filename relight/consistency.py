@@ -33,9 +33,9 @@ relighting itself gets wrong, about as bad for every field, and a field trained 
 scores its relit views lower, its unseen ones no lower (measurements: docs/decisions.md). The
 verdict needs several views, sees no error that every view shares, and nothing that no
 training view sees. The views render from the box (`nerf.inference.RENDER_NEAR`), as a new
-camera does, so what hangs inside a training camera's near counts against its view; across
-the hidden scene's captures the verdict agrees with the unseen views' targets on 13 of 15
-NeRFs (``python -m benchmarks.nerf_seeds``, docs/results/nerf_seeds.md).
+camera does, so what hangs inside a training camera's near counts against its view (the
+verdict beside the unseen views' figures, per capture and seed: ``python -m
+benchmarks.nerf_seeds``).
 """
 
 from __future__ import annotations
