@@ -18,8 +18,6 @@ sampled by at least two training views. Carving resets the rest (raw 0: one step
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
@@ -47,7 +45,7 @@ def sampling_views(field: RadianceField, cameras: list[Camera]) -> np.ndarray:
             q = rel @ cam.c2w[:3, :3]  # camera space: x right, y up, looking down -z
             z = -q[..., 2]
             zs = np.maximum(z, 1e-9)
-            fx = 0.5 * cam.w / math.tan(0.5 * cam.camera_angle_x)
+            fx = cam.focal
             col = 0.5 * cam.w + fx * q[..., 0] / zs
             row = 0.5 * cam.h - fx * q[..., 1] / zs
             views += ((z > 0) & (col >= 0) & (col <= cam.w) & (row >= 0) & (row <= cam.h)

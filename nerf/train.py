@@ -286,8 +286,7 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
     def take(b: float, path: Path, step: int, seconds: float) -> None:
         """Save the run capped at ``b`` seconds as it would have ended (module docstring)."""
         snap = copy.deepcopy(field)
-        carve_unseen(snap, train_cams)
-        snap.update_occupancy()
+        carve_unseen(snap, train_cams)  # and its occupancy updated
         score = round(evaluate(snap, data, config.eval_views), 3)
         snap_curve = [*curve, {"seconds": round(seconds, 3), "step": step, "psnr": score}]
         st = stats_of(snap, step, seconds, True, score) | {"budget_s": b}
@@ -332,8 +331,9 @@ def train(data_dir: str | Path, out_path: str | Path, *, budget_s: float | None 
         if p >= next_eval / config.eval_points or p >= 1.0:
             t_eval = time.perf_counter()
             if p >= 1.0:  # the field as saved: what fewer than two views sample reset
-                carved = carve_unseen(field, train_cams)
-            field.update_occupancy()
+                carved = carve_unseen(field, train_cams)  # and its occupancy updated
+            else:
+                field.update_occupancy()
             score = evaluate(field, data, config.eval_views)
             curve.append({"seconds": round(seconds, 3), "step": step, "psnr": round(score, 3)})
             t_start += time.perf_counter() - t_eval  # evaluation is not training time
