@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.vectors import norm3
+
 DEFAULT_ANGLE_X = 0.7494921684265137  # the report's Blender cameras
 DEFAULT_RADIUS = 4.03
 
@@ -86,7 +88,7 @@ def camera_directions(w: int, h: int, camera_angle_x: float) -> np.ndarray:
     d[..., 0] = ((u - 0.5 * w) / f)[None, :]
     d[..., 1] = (-(v - 0.5 * h) / f)[:, None]
     d[..., 2] = -1.0
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d /= norm3(d)[..., None]
     return d
 
 
@@ -99,7 +101,7 @@ def rays(camera: Camera, k: int = 1, dtype=np.float64) -> tuple[np.ndarray, np.n
         raise CameraError(f"supersample: expected a positive integer, got {k!r}")
     d_cam = camera_directions(camera.w * k, camera.h * k, camera.camera_angle_x)
     d = d_cam @ camera.c2w[:3, :3].T
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    d /= norm3(d)[..., None]
     o = np.broadcast_to(camera.c2w[:3, 3], d.shape)
     return np.ascontiguousarray(o, dtype=dtype), np.ascontiguousarray(d, dtype=dtype)
 

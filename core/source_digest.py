@@ -3,7 +3,9 @@
 Cached build products (NeRF checkpoints, fitted scenes, numba kernels) are keyed by the code
 that produced them. The digest hashes each module's syntax tree with its docstrings left out
 (comments never reach the tree), so rewriting a docstring or a comment keeps every cache entry,
-while any change to what runs makes a new one.
+while any change to what runs makes a new one. A process keeps each file's tree text by
+the digest of its bytes, so asking again (a run asks once per cache it keys) parses only the
+files that changed.
 """
 
 from __future__ import annotations
@@ -28,6 +30,17 @@ def code_text(source: str) -> str:
     return ast.dump(tree, include_attributes=False)
 
 
+_TEXT: dict[bytes, str] = {}  # sha256 of a file's bytes -> its code_text
+
+
+def _file_text(p: Path) -> str:
+    raw = p.read_bytes()
+    key = hashlib.sha256(raw).digest()
+    if key not in _TEXT:
+        _TEXT[key] = code_text(raw.decode("utf-8"))
+    return _TEXT[key]
+
+
 def source_digest(folders: Iterable[Path], root: Path) -> str:
     """sha256 (16 hex) over every ``*.py`` under ``folders``: each file's path relative to
     ``root`` and its `code_text`."""
@@ -37,5 +50,5 @@ def source_digest(folders: Iterable[Path], root: Path) -> str:
             if "__pycache__" in p.parts:
                 continue
             h.update(str(p.relative_to(root)).encode())
-            h.update(code_text(p.read_text(encoding="utf-8")).encode())
+            h.update(_file_text(p).encode())
     return h.hexdigest()[:16]

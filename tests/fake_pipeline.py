@@ -69,6 +69,9 @@ class FakeBackend:
                 out[c] = 0.5 * out[c]
         return out
 
+    def albedo_linear(self, method: str) -> bool:
+        return False  # the fake's images are not the contract's shading
+
     def domain_warnings(self, scene: Scene, method: str) -> list[str]:
         return ["light below the top"] if method == "approx" and \
             scene.light.position[2] < 1.0 else []
@@ -108,13 +111,13 @@ class FakeBackend:
 
 
 def fake_config(tmp_path: Path, sweeps: bool = True, steps: int | None = None,
-                **matrix) -> MatrixConfig:
+                colours: list[dict] | None = None, **matrix) -> MatrixConfig:
     data = {
         "matrix": {"resolution": 12, "supersample": 2, "views": 2, "grid_cells": 1,
                    "cache_dir": str(tmp_path / "cache"), **matrix},
         "lights": [{"name": "a", "position": [0.0, 2.5, 1.5]},
                    {"name": "b", "position": [2.0, 0.0, 0.8]}],
-        "colours": [{"name": "y", "albedo": [0.8, 0.7, 0.05]}],
+        "colours": colours or [{"name": "y", "albedo": [0.8, 0.7, 0.05]}],
         "training": {"views": 3, "resolution": 8, "budget_s": 5},
         "speed": {"spp": [1, 4]},
         "sweeps": {"resolution": 10, "elevation_deg": [90.0, 0.0], "distance": [1.5, 20.0],

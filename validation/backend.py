@@ -48,6 +48,7 @@ class Backend(Protocol):
     def visibility(self, model: Any, scene: Scene, geometry: dict[str, np.ndarray],
                    camera: Camera, k: int) -> np.ndarray | None: ...
     def domain_warnings(self, scene: Scene, method: str) -> list[str]: ...
+    def albedo_linear(self, method: str) -> bool: ...
     def build_dataset(self, scene: Scene, views: int, res: int, seed: int, out: Path
                       ) -> None: ...
     def train_nerf(self, data_dir: Path, out_path: Path, budget_s: float, seed: int,
@@ -226,6 +227,13 @@ class RealBackend:
                              self._as(opa, dt))
         out = relight.relight(scene, o, d, method=method, supersample=k, **kw)
         return {c: _to_pixels(np.asarray(v), camera, k) for c, v in out.items()}
+
+    def albedo_linear(self, method: str) -> bool:
+        """True if ``method``'s ambient and diffuse are linear in an object's albedo and
+        nothing else depends on it (`validation.colour_basis`)."""
+        from relight import methods
+
+        return bool(methods.get(method).albedo_linear)
 
     def domain_warnings(self, scene: Scene, method: str) -> list[str]:
         from relight import methods

@@ -81,6 +81,9 @@ class Cell:
     cases: tuple[Case, ...]
     labels: dict[str, Any] = field(default_factory=dict)
     grid: bool = False  # its images go into the report
+    # a matrix cell's colour: (the object it recolours, its albedo); its view and light's
+    # other colours differ from it in that albedo only (`validation.colour_basis`)
+    colour: tuple[int | str | None, Albedo] | None = None
 
 
 def matrix_cameras(cfg: MatrixConfig, training: list[np.ndarray] | None = None
@@ -116,7 +119,8 @@ def matrix_cells(cfg: MatrixConfig, base: Scene, cameras: list[Camera]) -> list[
                 cases = tuple(Case(scene, v, k, g, p, m) for m, g, p in kept)
                 cells.append(Cell(name, "matrix", scene, v, k, cases,
                                   {"light": light.name, "colour": colour.name,
-                                   "view": v.name}, grid=name in chosen))
+                                   "view": v.name}, grid=name in chosen,
+                                  colour=(colour.object, tuple(colour.albedo))))
     return cells
 
 

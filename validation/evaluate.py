@@ -7,7 +7,9 @@ relights every case of the cell and measures it against that truth; the rows it 
 long format for the matrix (one per component x region, `MATRIX_COLUMNS`) and one per
 method for a sweep.
 
-Timing columns (all seconds, for that image): ``seconds`` the relight call,
+Timing columns (all seconds, for that image): ``seconds`` the relight call (for a colour
+composed from its view and light's two relights, `validation.colour_basis`, one of those
+calls: what relighting that image costs; the cell's ``relight_s`` stage is what it spent),
 ``reference_seconds`` the truth render, ``geometry_seconds`` the view's geometry (NeRF render
 or oracle depth; once per view, shared by its lights), ``visibility_seconds`` the shadow
 rays through the field for this light (``prior none``), ``metrics_seconds`` the measurement.
@@ -45,8 +47,10 @@ from typing import Any
 import numpy as np
 
 from core.cameras import Camera
+from core.vectors import norm3
 from validation.backend import Backend
 from validation.cases import Case, Cell, materials
+from validation.colour_basis import Basis, basis_scenes, carries
 from validation.config import NERF_SOURCES, MatrixConfig, fitted_source
 from validation.metrics import COMPONENTS, measure
 from validation.regions import regions
@@ -70,6 +74,9 @@ class Context:
     # the shadow rays of the last (view, light): {(source, view, k, light): (transmittance,
     # seconds)}; the cells of one view and light (its colours) share them
     visibility: dict[tuple, tuple[np.ndarray | None, float]] = field(default_factory=dict)
+    # the last (view, light)'s colour bases (`validation.colour_basis`): {(case, view, k,
+    # light): Basis}; its colours' cells compose their images from them
+    bases: dict[tuple, Basis] = field(default_factory=dict)
 
 
 def _visibility(case: Case, cell: Cell, ctx: Context, geo: dict[str, np.ndarray],
@@ -93,6 +100,41 @@ def _visibility(case: Case, cell: Cell, ctx: Context, geo: dict[str, np.ndarray]
     cpu["visibility"] += time.process_time() - c0
     ctx.visibility[key] = (vis, sec)
     return vis, sec, True
+
+
+def _relight(case: Case, cell: Cell, ctx: Context, geo: dict[str, np.ndarray] | None,
+             cpu: dict[str, float]) -> tuple[dict[str, np.ndarray], float, float]:
+    """(``case``'s relit image, the seconds of the relight call it stands for, the seconds it
+    took here). A matrix cell's case whose method is linear in the albedo is composed from
+    its view and light's `Basis` (two relights, made by the first of its colours to need
+    it); any other is relit directly, and both seconds are that call's."""
+    b = ctx.backend
+    obj, albedo = cell.colour if cell.colour is not None else (None, None)
+    if albedo is None or not b.albedo_linear(case.method) or \
+            not carries(case.scene, obj, albedo):
+        t0, c0 = time.perf_counter(), time.process_time()
+        relit = b.relight(case.scene, cell.camera, cell.k, case.method, geo, case.prior)
+        sec = time.perf_counter() - t0
+        cpu["relight"] += time.process_time() - c0
+        return relit, sec, sec
+    cam = cell.camera
+    view = (cam.name, cam.w, cam.h, cam.c2w.tobytes(), cell.k,
+            tuple(float(x) for x in cell.scene.light.position))
+    key = (case.method, case.geometry, case.prior, case.depth_noise, case.nerf_budget_s,
+           obj, *view)
+    t0, c0 = time.perf_counter(), time.process_time()
+    basis = ctx.bases.get(key)
+    if basis is None:
+        if any(k[6:] != view for k in ctx.bases):
+            ctx.bases.clear()  # another view or light
+        zero, one = basis_scenes(case.scene, obj)
+        z = b.relight(zero, cam, cell.k, case.method, geo, case.prior)
+        t1 = time.perf_counter()
+        o = b.relight(one, cam, cell.k, case.method, geo, case.prior)
+        basis = ctx.bases[key] = Basis.of(z, o, time.perf_counter() - t1)
+    relit = basis.compose(albedo)
+    cpu["relight"] += time.process_time() - c0
+    return relit, basis.seconds, time.perf_counter() - t0
 
 
 def _source(case: Case) -> str:
@@ -155,13 +197,10 @@ def evaluate(cell: Cell, ctx: Context,
                 geo = {**geo, "visibility": vis}
             if fresh:
                 stages["visibility_s"] += vis_s
-        t0, c0 = time.perf_counter(), time.process_time()
         # case.scene: the cell's, or for recovered:* the fitted scene edited alike
-        relit = b.relight(case.scene, cell.camera, cell.k, case.method, geo, case.prior)
-        sec = time.perf_counter() - t0
-        cpu["relight"] += time.process_time() - c0
+        relit, sec, spent = _relight(case, cell, ctx, geo, cpu)
         tag = f"{case.method}/{case.geometry}/{case.prior}"
-        stages["relight_s"][tag] = sec
+        stages["relight_s"][tag] = spent
         t0, c0 = time.perf_counter(), time.process_time()
         meas = measure(truth, relit, truth["mask"], COMPONENTS, cache)
         m_s = time.perf_counter() - t0
@@ -251,8 +290,8 @@ def geometry_errors(truth_depth: np.ndarray, truth_normal: np.ndarray | None,
     if normal is not None and truth_normal is not None:
         a = normal[fg].astype(np.float64)
         b = truth_normal[fg].astype(np.float64)
-        a /= np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
-        b /= np.maximum(np.linalg.norm(b, axis=-1, keepdims=True), 1e-12)
+        a /= np.maximum(norm3(a), 1e-12)[:, None]
+        b /= np.maximum(norm3(b), 1e-12)[:, None]
         cos = np.clip((a * b).sum(-1), -1.0, 1.0)
         out["normal_deg"] = float(np.degrees(np.arccos(cos)).mean())
     return out

@@ -185,7 +185,8 @@ def _run(stack: contextlib.ExitStack, cfg: MatrixConfig, out: str | Path,
         # grid_cells = 0 keeps no cell's images
         t0 = time.perf_counter()
         shown = picks(docs) or {}
-        again = [replace(c, grid=True) for c in cells if not c.grid and c.name in
+        # (each alone: its colour relit directly, not from two relights for one image)
+        again = [replace(c, grid=True, colour=None) for c in cells if not c.grid and c.name in
                  (shown.get("median"), shown.get("worst"))] if cfg.grid_cells else []
         if again:
             run_cells(again, spec, out / "report_cells", client, progress, "report images")

@@ -106,4 +106,5 @@ METHOD = KernelMethod(
     domain_warnings=domain_warnings,
     summary="the report's tricks (view cone, terminator sigmoid, shadow ellipse) with "
             "physical shading",
+    albedo_linear=True,
 )

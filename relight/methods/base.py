@@ -203,6 +203,10 @@ class KernelMethod:
     any_priors: tuple[str, ...] = ()
     # numba options of the one-sphere kernels (`bind`'s ``options``; None: `relight.jit.KERNEL`)
     options: dict | None = None
+    # every sub-sample is the contract's shading (`relight.shading.shade`), so ambient and
+    # diffuse are linear in each object's albedo and nothing else depends on it
+    # (`validation.colour_basis` composes colours from two relights on that)
+    albedo_linear: bool = False
 
     def check_scene(self, scene: Scene, prior: str, with_depth: bool) -> None:
         """ValueError, one line naming ``scene`` or ``prior``, where this method is not

@@ -292,4 +292,5 @@ METHOD = KernelMethod(
     summary="the contract's shading model in closed form (ray-sphere, ray-plane, shadow ray)",
     any_scene=any_scene,
     any_priors=("none",),
+    albedo_linear=True,
 )

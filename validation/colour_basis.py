@@ -1,0 +1,80 @@
+"""A view and light's colours from two relights: what the matrix's colours share.
+
+The contract's shading is linear in an object's albedo rho: ambient = rho A and diffuse =
+rho / pi E, while specular, the shadow and the region mask do not depend on rho at all
+(DESIGN.md "Shading model"; `relight.shading.shade`). A method whose every sub-sample is that
+shading (`relight.methods` ``albedo_linear``: ``exact`` and ``approx``; not ``stylized``,
+whose flat colour goes through the sRGB curve) gives, for object o's albedo a per channel,
+
+    ambient(a) = ambient(0) + a (ambient(1) - ambient(0)),  diffuse alike,
+    composite = ambient + diffuse + specular (summed in that order, as the kernels store it),
+
+with ambient(0) and ambient(1) the images relit with o's albedo 0 and 1: the box average over
+a pixel's sub-samples is linear too, so a pixel that mixes o and the plane is exact as well.
+The matrix relights a view and light's colours as those two images (`Basis`) and composes
+each colour from them: two relights where there were four. The composed image equals the
+direct relight to rounding (relative 1e-15; the plane's pixels, where the difference is 0,
+bit for bit): ``tests/test_colour_basis.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.conditions import recolour, resolve
+from core.scene import Scene
+
+Albedo = tuple[float, float, float]
+
+
+def basis_scenes(scene: Scene, obj: int | str | None) -> tuple[Scene, Scene]:
+    """``scene`` with object ``obj``'s albedo 0 and 1 (every channel)."""
+    return recolour(scene, obj, (0.0, 0.0, 0.0)), recolour(scene, obj, (1.0, 1.0, 1.0))
+
+
+def carries(scene: Scene, obj: int | str | None, albedo: Albedo) -> bool:
+    """True if ``scene``'s object ``obj`` has ``albedo`` (the colour is composable there)."""
+    try:
+        have = resolve(scene, obj).shape.albedo
+    except ValueError:
+        return False
+    return tuple(float(x) for x in have) == tuple(float(x) for x in albedo)
+
+
+@dataclass
+class Basis:
+    """The two relights of one case's view and light: ``zero`` (the object's albedo 0: every
+    component, the mask included) and the differences ``ambient`` and ``diffuse`` of the
+    albedo-1 relight from it; ``seconds``: one relight call's wall time (what relighting one
+    image of the case costs)."""
+
+    zero: dict[str, np.ndarray]
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    seconds: float
+
+    @classmethod
+    def of(cls, zero: dict[str, np.ndarray], one: dict[str, np.ndarray],
+           seconds: float) -> Basis:
+        """From the relights at albedo 0 and 1 ({component: (h, w[, 3])}, `relight`'s); the
+        arrays it keeps are read-only, as every composed image shares them."""
+        b = cls(dict(zero), np.subtract(one["ambient"], zero["ambient"]),
+                np.subtract(one["diffuse"], zero["diffuse"]), seconds)
+        for a in (*b.zero.values(), b.ambient, b.diffuse):
+            a.flags.writeable = False
+        return b
+
+    def compose(self, albedo: Albedo) -> dict[str, np.ndarray]:
+        """The image relit with the object's albedo ``albedo`` (module docstring)."""
+        z = self.zero
+        a = np.asarray(albedo, dtype=z["ambient"].dtype)
+        amb = self.ambient * a
+        amb += z["ambient"]
+        dif = self.diffuse * a
+        dif += z["diffuse"]
+        com = amb + dif
+        com += z["specular"]
+        return {"ambient": amb, "diffuse": dif, "specular": z["specular"], "composite": com,
+                "shadow": z["shadow"], "mask": z["mask"]}
