@@ -89,7 +89,7 @@ def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
     if d.ndim < 1 or d.shape[-1] != 3:
         raise ValueError(f"rays_d: expected shape (..., 3), got {d.shape}")
     try:
-        o = np.broadcast_to(o, d.shape)
+        full = np.broadcast_to(o, d.shape)
     except ValueError:
         raise ValueError(f"rays_o: shape {o.shape} does not broadcast to rays_d's "
                          f"{d.shape}; expected (..., 3) like rays_d") from None
@@ -113,11 +113,14 @@ def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
     if "visibility" in out and (ranges["visibility"][0] < 0.0
                                 or ranges["visibility"][1] > 1.0):
         raise ValueError("visibility: expected values in [0, 1] (a transmittance)")
-    # one memory layout (C-contiguous) per dtype: one compiled kernel variant each
-    o = np.ascontiguousarray(o, dtype=dtype)
+    # one memory layout (C-contiguous) per dtype: one compiled kernel variant each; one
+    # origin for every ray (a pinhole camera's) stays one (1, 1, 3) origin, which the kernels
+    # read for each ray instead of a grid of copies
+    o = np.ascontiguousarray(o.reshape(1, 1, 3) if o.size == 3 else full, dtype=dtype)
     d = np.ascontiguousarray(d, dtype=dtype)
     if d.ndim != 3:  # any (..., 3) batch becomes one row of rays
-        o, d = o.reshape(1, -1, 3), d.reshape(1, -1, 3)
+        d = d.reshape(1, -1, 3)
+        o = o if o.shape[:2] == (1, 1) else o.reshape(1, -1, 3)
         out = {n: a.reshape(1, -1, *a.shape[len(lead):]) for n, a in out.items()}
     return o, d, out, lead, kind
 

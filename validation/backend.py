@@ -154,12 +154,14 @@ class RealBackend:
     # -- relight ---------------------------------------------------------------------------
     def _rays(self, camera: Camera, k: int, dtype=np.float64
               ) -> tuple[np.ndarray, np.ndarray]:
-        """The camera's sub-sample rays, built once per camera (every case of a cell), in
-        float64 or another ``dtype`` (a copy, made once too)."""
+        """The camera's centre (3,) and sub-sample ray directions (h*k, w*k, 3), built once
+        per camera (every case of a cell), in float64 or another ``dtype`` (a copy, made once
+        too): one origin, which `relight` reads for every ray."""
         key = (camera.name, camera.w, camera.h, camera.camera_angle_x, k,
                camera.c2w.tobytes())
         if self._ray_key != key:
-            self._ray_key, self._ray_val = key, {np.dtype(np.float64): camera.rays(k)}
+            self._ray_key = key
+            self._ray_val = {np.dtype(np.float64): (camera.origin, camera.rays(k)[1])}
             self._conv.clear()  # another view: its maps are other arrays
         dt = np.dtype(dtype)
         if dt not in self._ray_val:

@@ -47,8 +47,12 @@ from relight.params import ANALYTIC, INV_SAMPLES, NONE, ONE, PRIORS, ZERO
 
 @njit(**SCALAR)
 def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, prm):
-    """The sample arguments of the ray at (y, x) of the (H*k, W*k) grids; d normalised."""
+    """The sample arguments of the ray at (y, x) of the (H*k, W*k) grids; d normalised; ``o``
+    either such a grid or (1, 1, 3), one origin for every ray (an axis of length 1 is read
+    at 0, as numpy broadcasts it)."""
     dx, dy, dz = unit(d[y, x, 0], d[y, x, 1], d[y, x, 2], prm)
+    oy = y if o.shape[0] > 1 else 0
+    ox = x if o.shape[1] > 1 else 0
     z = prm[ZERO]
     t = depth[y, x] if mode != ANALYTIC else z
     a = opacity[y, x] if has_opacity else prm[ONE]
@@ -58,7 +62,7 @@ def inputs(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, x, p
     else:
         nx, ny, nz = z, z, z
         label, v = np.int64(0), prm[ONE]
-    return o[y, x, 0], o[y, x, 1], o[y, x, 2], dx, dy, dz, t, a, nx, ny, nz, label, v
+    return o[oy, ox, 0], o[oy, ox, 1], o[oy, ox, 2], dx, dy, dz, t, a, nx, ny, nz, label, v
 
 
 @njit(**SCALAR)
@@ -227,7 +231,8 @@ class KernelMethod:
             out: dict[str, np.ndarray]) -> None:
         """Fill ``out`` (the arrays of `relight.api.allocate`) in place.
 
-        o, d: (H*k, W*k, 3) C-contiguous, one float dtype; ``maps``: C-contiguous (H*k, W*k)
+        o, d: (H*k, W*k, 3) C-contiguous, one float dtype (o may be (1, 1, 3): one origin
+        for every ray, read once a sample instead of a grid of copies); ``maps``: C-contiguous (H*k, W*k)
         ``depth``, ``opacity``, ``visibility`` of that dtype, ``labels`` uint8 and ``normal``
         (H*k, W*k, 3), each optional (no opacity: 1 wherever depth > 0); ``mode`` a
         `relight.params` geometry mode.

@@ -156,7 +156,8 @@ def inputs_any(o, d, depth, opacity, normal, labels, vis, mode, has_opacity, y, 
     """The ray at (y, x) in float64, d normalised; the depth inputs as constants (unused)."""
     dx, dy, dz = float(d[y, x, 0]), float(d[y, x, 1]), float(d[y, x, 2])
     inv = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-    ox, oy, oz = float(o[y, x, 0]), float(o[y, x, 1]), float(o[y, x, 2])
+    i, j = (y if o.shape[0] > 1 else 0), (x if o.shape[1] > 1 else 0)  # o may be (1, 1, 3)
+    ox, oy, oz = float(o[i, j, 0]), float(o[i, j, 1]), float(o[i, j, 2])
     return ox, oy, oz, dx * inv, dy * inv, dz * inv, 0.0, 1.0, 0.0, 0.0, 0.0, np.int64(0), 1.0
 
 
@@ -257,7 +258,8 @@ ANY = {"inputs": inputs_any, "begin_row": begin_row_any, "shade_sample": sample_
 def any_scene(scene: Scene, o, d, k: int, out: dict, depth=None, normal=None) -> None:
     """Analytic geometry on any scene into ``out`` (`relight.api.allocate`'s arrays), and the
     kept sub-sample's depth (H, W) and normal (H, W, 3) into float32 ``depth``, ``normal``
-    (scratch when None); o, d (H*k, W*k, 3) C-contiguous, one float dtype. Every k runs
+    (scratch when None); o, d (H*k, W*k, 3) C-contiguous, one float dtype (o may be
+    (1, 1, 3), `relight.methods.base.inputs`). Every k runs
     `_pixels`: one kernel per dtype."""
     p = pack_scene(scene)
     b = p.bvh
@@ -275,7 +277,8 @@ def any_scene(scene: Scene, o, d, k: int, out: dict, depth=None, normal=None) ->
                tuple(prm), *geo, out["ambient"], out["diffuse"], out["specular"],
                out["composite"], out["shadow"], out["mask"], depth, normal,
                np.empty((hh, STACK + 1), np.int32)),
-              (k, k, 0, 0, 0, 0, 0, 0, 0, 0, 0, *(0,) * 15, *(1,) * 9))
+              (k if o.shape[0] == d.shape[0] else 0, k, 0, 0, 0, 0, 0, 0, 0, 0, 0, *(0,) * 15,
+               *(1,) * 9))
 
 
 def domain_warnings(scene: Scene) -> list[str]:

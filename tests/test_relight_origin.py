@@ -1,0 +1,41 @@
+"""One origin for every ray (a pinhole camera's, given as (3,)) relights to the same bits as
+the grid of its copies, in the one-sphere kernels, the any-scene kernel and a flat batch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import relight
+from core.cameras import Camera, look_at
+from core.scene import load_scene
+
+
+@pytest.mark.parametrize("scene_file,method,k", [
+    ("scenes/default.toml", "exact", 1), ("scenes/default.toml", "exact", 2),
+    ("scenes/default.toml", "approx", 2), ("scenes/default.toml", "stylized", 1),
+    ("scenes/two_spheres.toml", "exact", 2)])
+def test_one_origin_is_the_grid_of_its_copies(scene_file, method, k):
+    scene = load_scene(scene_file)
+    cam = Camera(look_at((3.0, -2.0, 2.2)), 20, 16)
+    o, d = cam.rays(k)
+    want = relight.relight(scene, o, d, method=method, supersample=k)
+    got = relight.relight(scene, cam.origin, d, method=method, supersample=k)
+    for c in want:
+        assert np.array_equal(got[c], want[c]), c
+    # the twin: another origin is seen (the comparison is not vacuous)
+    moved = relight.relight(scene, cam.origin + 0.05, d, method=method, supersample=k)
+    assert not np.array_equal(moved["composite"], want["composite"])
+
+
+def test_a_flat_batch_with_one_origin():
+    scene = load_scene("scenes/default.toml")
+    cam = Camera(look_at((3.0, -2.0, 2.2)), 12, 10)
+    o, d = cam.rays(1)
+    depth = np.full(d.shape[:2], 3.5)
+    flat = d.reshape(-1, 3)
+    want = relight.relight(scene, o.reshape(-1, 3), flat, depth=depth.ravel())
+    got = relight.relight(scene, cam.origin, flat, depth=depth.ravel())
+    assert got["composite"].shape == (120, 3)
+    for c in want:
+        assert np.array_equal(got[c], want[c]), c
