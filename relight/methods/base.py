@@ -232,10 +232,10 @@ class KernelMethod:
         """Fill ``out`` (the arrays of `relight.api.allocate`) in place.
 
         o, d: (H*k, W*k, 3) C-contiguous, one float dtype (o may be (1, 1, 3): one origin
-        for every ray, read once a sample instead of a grid of copies); ``maps``: C-contiguous (H*k, W*k)
-        ``depth``, ``opacity``, ``visibility`` of that dtype, ``labels`` uint8 and ``normal``
-        (H*k, W*k, 3), each optional (no opacity: 1 wherever depth > 0); ``mode`` a
-        `relight.params` geometry mode.
+        for every ray, read once a sample instead of a grid of copies); ``maps``:
+        C-contiguous (H*k, W*k) ``depth``, ``opacity``, ``visibility`` of that dtype,
+        ``labels`` uint8 and ``normal`` (H*k, W*k, 3), each optional (no opacity: 1 wherever
+        depth > 0); ``mode`` a `relight.params` geometry mode.
         """
         if not scene.is_single_sphere and mode == ANALYTIC:
             self.check_scene(scene, "shapes", False)
