@@ -142,3 +142,20 @@ def test_the_matrix_composes_its_colours_to_the_same_metrics(tmp_path):
     assert linear > 0
     saved = cells * linear - cells // len(ALBEDOS) * 2 * linear
     assert composed.relights == direct.relights - saved
+
+
+def test_the_compiled_compose_is_numpys_arithmetic_bit_for_bit():
+    rng = np.random.default_rng(1)
+    h, w = 37, 23
+    zero = {c: rng.random((h, w, 3)) for c in ("ambient", "diffuse", "specular", "composite")}
+    zero["shadow"], zero["mask"] = rng.random((h, w)), np.zeros((h, w), np.uint8)
+    one = {c: v + rng.random(v.shape) for c, v in zero.items()}
+    basis = Basis.of(zero, one, 0.0)
+    a = np.array(ALBEDOS[0])
+    got = basis.compose(ALBEDOS[0])
+    amb = (one["ambient"] - zero["ambient"]) * a + zero["ambient"]
+    dif = (one["diffuse"] - zero["diffuse"]) * a + zero["diffuse"]
+    assert np.array_equal(got["ambient"], amb) and np.array_equal(got["diffuse"], dif)
+    assert np.array_equal(got["composite"], (amb + dif) + zero["specular"])
+    # the twin: the other order of the composite's sum is not always the same bits
+    assert not np.array_equal(got["composite"], amb + (dif + zero["specular"]))
