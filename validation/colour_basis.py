@@ -70,9 +70,9 @@ def _compose(sa, za, sd, zd, sp, a0, a1, a2, amb, dif, com):
 @dataclass
 class Basis:
     """The two relights of one case's view and light: ``zero`` (the object's albedo 0: every
-    component, the mask included) and the differences ``ambient`` and ``diffuse`` of the
-    albedo-1 relight from it; ``seconds``: one relight call's wall time (what relighting one
-    image of the case costs)."""
+    component but the composite, the mask included) and the differences ``ambient`` and
+    ``diffuse`` of the albedo-1 relight from it; ``seconds``: one relight call's wall time
+    (what relighting one image of the case costs)."""
 
     zero: dict[str, np.ndarray]
     ambient: np.ndarray
@@ -84,7 +84,8 @@ class Basis:
            seconds: float) -> Basis:
         """From the relights at albedo 0 and 1 ({component: (h, w[, 3])}, `relight`'s); the
         arrays it keeps are read-only, as every composed image shares them."""
-        b = cls(dict(zero), np.subtract(one["ambient"], zero["ambient"]),
+        zero = {c: v for c, v in zero.items() if c != "composite"}  # composed anew
+        b = cls(zero, np.subtract(one["ambient"], zero["ambient"]),
                 np.subtract(one["diffuse"], zero["diffuse"]), seconds)
         for a in (*b.zero.values(), b.ambient, b.diffuse):
             a.flags.writeable = False
