@@ -25,7 +25,8 @@ geometry cached (load average printed: timings under load).
 
 ``--diagnose`` adds, per light, where the NeRF's shadow edges are (`shadow_edges`: its
 occluder's outline from the truth's points, and how far its own points move each shadow ray
-toward the sphere), prior ``none`` with the shadow rays started from the depth points
+toward the sphere), per view the plane's normal error by how many training views sample the
+ground there (`coverage`), prior ``none`` with the shadow rays started from the depth points
 themselves instead of the skin's front (`nerf.visibility.surface_front`: the rejected
 alternative), then prior ``none`` with one NeRF input at a time (and two pairs) replaced by
 the truth's (depth, normal, labels, visibility: the truth's 0/1 segment test against the
@@ -381,6 +382,44 @@ def shadow_edges(v: Views) -> list[str]:
     return lines
 
 
+COVERAGE_EDGES = (0, 6, 12, 24)  # bins of how many training views sample a point
+
+
+def coverage(v: Views, ckpt: Path, train: list[Camera]) -> list[str]:
+    """Per view, the plane's normal error (degrees, the field's normal against the truth's)
+    binned by how many training views sample the true point (`nerf.carve.sampling_views`:
+    frustum beyond the field's near, nearest grid point): the share of the plane's
+    sub-samples in each bin, their mean error and their share of the summed squared error.
+    Where few views sample the ground the field's surface there is least constrained."""
+    from nerf import carve
+    from nerf.checkpoint import load_checkpoint
+
+    f = load_checkpoint(ckpt, "cpu")
+    count = carve.sampling_views(f, train)
+    lo, vox, top = f.lo.numpy().astype(np.float64), f.voxel, np.array(count.shape) - 1
+    lines = []
+    for i, cam in enumerate(v.cams):
+        geo, maps = v.geo[i], v.maps[i]
+        o, d = cam.rays(v.k)
+        sel = (np.rint(geo["mask"]) == 2) & (maps["depth"] > 0)
+        p = (o + geo["depth"][..., None] * d)[sel]
+        g = np.clip(np.round((p - lo) / vox).astype(int), 0, top)
+        c = count[g[:, 0], g[:, 1], g[:, 2]]
+        err = np.degrees(np.arccos(np.clip(
+            (maps["normal"][sel].astype(np.float64) * geo["normal"][sel]).sum(-1), -1.0, 1.0)))
+        total = float((err ** 2).sum()) or 1.0
+        parts = []
+        for a, b in zip(COVERAGE_EDGES, (*COVERAGE_EDGES[1:], None), strict=True):
+            s = (c >= a) & (c < b) if b is not None else c >= a
+            if s.any():
+                parts.append(f"{a}-{b - 1 if b else ''} views: {s.mean():.2f} of the plane, "
+                             f"{err[s].mean():.1f} deg, {(err[s] ** 2).sum() / total:.2f} of "
+                             f"the squared error")
+        lines.append(f"# {cam.name}: plane normal error {err.mean():.2f} deg; " +
+                     "; ".join(parts))
+    return lines
+
+
 _FITS: dict = {}
 
 
@@ -479,6 +518,10 @@ def main(argv: list[str] | None = None) -> int:
             print(line, flush=True)
         print(row("none, shadow rays from the depth", relight_views(v, "none", no_front)),
               flush=True)
+        print("# coverage: the plane's normal error by the training views that sample the "
+              "true point")
+        for line in coverage(v, args.ckpt, train):
+            print(line, flush=True)
         print("# prior none, one input from the truth (the rest the NeRF's)")
         for what in ("depth", "normal", "labels", "visibility", "depth+visibility",
                      "normal+visibility", "all"):
