@@ -116,7 +116,8 @@ def _prepare(rays_o, rays_d, maps: dict, k: int, labels: int):
     # one memory layout (C-contiguous) per dtype: one compiled kernel variant each; one
     # origin for every ray (a pinhole camera's) stays one (1, 1, 3) origin, which the kernels
     # read for each ray instead of a grid of copies
-    o = np.ascontiguousarray(o.reshape(1, 1, 3) if o.size == 3 else full, dtype=dtype)
+    one = o.size == 3 and o.shape[-1] == 3  # (3,), (1, 3), (1, 1, 3): one point
+    o = np.ascontiguousarray(o.reshape(1, 1, 3) if one else full, dtype=dtype)
     d = np.ascontiguousarray(d, dtype=dtype)
     if d.ndim != 3:  # any (..., 3) batch becomes one row of rays
         d = d.reshape(1, -1, 3)

@@ -39,3 +39,15 @@ def test_a_flat_batch_with_one_origin():
     assert got["composite"].shape == (120, 3)
     for c in want:
         assert np.array_equal(got[c], want[c]), c
+
+
+def test_origins_along_another_axis_are_not_taken_for_one_point():
+    """(3, 1) origins broadcast over (3, 3) rays give each ray its own row's origin (x, x, x),
+    not the one point (x0, x1, x2)."""
+    scene = load_scene("scenes/default.toml")
+    d = np.array([[0.0, 0.3, -1.0], [0.1, 0.0, -1.0], [-0.1, 0.2, -1.0]])
+    o = np.array([[0.2], [0.3], [3.0]])
+    want = relight.relight(scene, np.broadcast_to(o, d.shape).copy(), d)
+    got = relight.relight(scene, o, d)
+    for c in want:
+        assert np.array_equal(got[c], want[c]), c
