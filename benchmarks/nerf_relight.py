@@ -348,6 +348,15 @@ def half_level(miss: np.ndarray, vis: np.ndarray, lo: float = -0.1, hi: float = 
     return float(np.interp(0.5, prof[ok], cen[ok])) if ok.sum() > 1 else float("nan")
 
 
+def truth_plane(v: Views, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """View ``i``'s plane sub-samples (the truth's plane where the NeRF hit something): their
+    mask (h*k, w*k), their true points (n, 3), and the rays' o, d (h*k, w*k, 3)."""
+    geo, maps = v.geo[i], v.maps[i]
+    o, d = v.cams[i].rays(v.k)
+    sel = (np.rint(geo["mask"]) == 2) & (maps["depth"] > 0)
+    return sel, (o + geo["depth"][..., None] * d)[sel], o, d
+
+
 def shadow_edges(v: Views) -> list[str]:
     """Per light, over plane sub-samples whose true shadow segment passes within 0.1 of the
     sphere: the miss distance at which the NeRF's transmittance from the truth's points
@@ -361,11 +370,9 @@ def shadow_edges(v: Views) -> list[str]:
     for name, sc in v.conds[:3]:  # the three lights (L1+col is L1's geometry)
         m_truth, shift = [], []
         t_truth = []
-        for i, cam in enumerate(v.cams):
+        for i in range(len(v.cams)):
             geo, maps = v.geo[i], v.maps[i]
-            o, d = cam.rays(v.k)
-            sel = (np.rint(geo["mask"]) == 2) & (maps["depth"] > 0)
-            xt = (o + geo["depth"][..., None] * d)[sel]
+            sel, xt, o, d = truth_plane(v, i)
             xn = (o + maps["depth"][..., None] * d)[sel]
             mt, between = miss_distance(sc, xt, sc.light.position)
             mn, _ = miss_distance(sc, xn, sc.light.position)
@@ -385,24 +392,21 @@ def shadow_edges(v: Views) -> list[str]:
 COVERAGE_EDGES = (0, 6, 12, 24)  # bins of how many training views sample a point
 
 
-def coverage(v: Views, ckpt: Path, train: list[Camera]) -> list[str]:
+def coverage(v: Views, train: list[Camera]) -> list[str]:
     """Per view, the plane's normal error (degrees, the field's normal against the truth's)
     binned by how many training views sample the true point (`nerf.carve.sampling_views`:
     frustum beyond the field's near, nearest grid point): the share of the plane's
     sub-samples in each bin, their mean error and their share of the summed squared error.
     Where few views sample the ground the field's surface there is least constrained."""
     from nerf import carve
-    from nerf.checkpoint import load_checkpoint
 
-    f = load_checkpoint(ckpt, "cpu")
+    f = v.src.model()  # the field the maps came from, loaded once
     count = carve.sampling_views(f, train)
     lo, vox, top = f.lo.numpy().astype(np.float64), f.voxel, np.array(count.shape) - 1
     lines = []
     for i, cam in enumerate(v.cams):
         geo, maps = v.geo[i], v.maps[i]
-        o, d = cam.rays(v.k)
-        sel = (np.rint(geo["mask"]) == 2) & (maps["depth"] > 0)
-        p = (o + geo["depth"][..., None] * d)[sel]
+        sel, p, _, _ = truth_plane(v, i)
         g = np.clip(np.round((p - lo) / vox).astype(int), 0, top)
         c = count[g[:, 0], g[:, 1], g[:, 2]]
         err = np.degrees(np.arccos(np.clip(
@@ -520,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
         print("# coverage: the plane's normal error by the training views that sample the "
               "true point")
-        for line in coverage(v, args.ckpt, train):
+        for line in coverage(v, train):
             print(line, flush=True)
         print("# prior none, one input from the truth (the rest the NeRF's)")
         for what in ("depth", "normal", "labels", "visibility", "depth+visibility",

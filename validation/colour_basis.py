@@ -84,7 +84,8 @@ class Basis:
            seconds: float) -> Basis:
         """From the relights at albedo 0 and 1 ({component: (h, w[, 3])}, `relight`'s); the
         arrays it keeps are read-only, as every composed image shares them."""
-        zero = {c: v for c, v in zero.items() if c != "composite"}  # composed anew
+        # C-contiguous, as the compiled compose reads them; the composite is composed anew
+        zero = {c: np.ascontiguousarray(v) for c, v in zero.items() if c != "composite"}
         b = cls(zero, np.subtract(one["ambient"], zero["ambient"]),
                 np.subtract(one["diffuse"], zero["diffuse"]), seconds)
         for a in (*b.zero.values(), b.ambient, b.diffuse):
@@ -92,21 +93,13 @@ class Basis:
         return b
 
     def compose(self, albedo: Albedo) -> dict[str, np.ndarray]:
-        """The image relit with the object's albedo ``albedo`` (module docstring)."""
+        """The image relit with the object's albedo ``albedo`` (module docstring); the
+        colour components are (h, w, 3), as `relight` and the backend return them."""
         z = self.zero
         a = np.asarray(albedo, dtype=z["ambient"].dtype)
         parts = (self.ambient, z["ambient"], self.diffuse, z["diffuse"], z["specular"])
-        if len({(p.shape, p.dtype) for p in parts}) != 1 or parts[0].ndim != 3 or \
-                parts[0].shape[2] != 3 or not all(p.flags.c_contiguous for p in parts):
-            amb = self.ambient * a  # not one (h, w, 3) layout: numpy's passes
-            amb += z["ambient"]
-            dif = self.diffuse * a
-            dif += z["diffuse"]
-            com = amb + dif
-            com += z["specular"]
-        else:
-            amb, dif, com = (np.empty_like(parts[0]) for _ in range(3))
-            over_rows(_compose, amb.shape[0], (*parts, *a.tolist(), amb, dif, com),
-                      (1, 1, 1, 1, 1, 0, 0, 0, 1, 1, 1))
+        amb, dif, com = (np.empty_like(parts[0]) for _ in range(3))
+        over_rows(_compose, amb.shape[0], (*parts, *a.tolist(), amb, dif, com),
+                  (1, 1, 1, 1, 1, 0, 0, 0, 1, 1, 1))
         return {"ambient": amb, "diffuse": dif, "specular": z["specular"], "composite": com,
                 "shadow": z["shadow"], "mask": z["mask"]}
